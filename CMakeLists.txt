@@ -1,0 +1,65 @@
+cmake_minimum_required(VERSION 3.18)
+project(tulip VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+add_compile_options(-Wall -Wextra)
+
+option(TULIP_BUILD_TESTS "Build the test suite" ON)
+set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/../shared/fixtures" CACHE PATH "Reference fixtures")
+
+find_package(Threads REQUIRED)
+find_package(PNG REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(Torch REQUIRED)
+find_package(CLI11 CONFIG QUIET)
+
+# Torch headers are not ours: keep their warnings out of -Wall -Wextra.
+foreach(t torch torch_library torch_cpu c10)
+  if(TARGET ${t})
+    get_target_property(_inc ${t} INTERFACE_INCLUDE_DIRECTORIES)
+    if(_inc)
+      set_target_properties(${t} PROPERTIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_inc}")
+    endif()
+  endif()
+endforeach()
+
+# tulip_base: plain C++ (no LibTorch): util, lidar, sim, data, eval.
+file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
+  util/*.cpp lidar/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
+add_library(tulip_base STATIC ${TULIP_BASE_SRC})
+target_include_directories(tulip_base PUBLIC ${CMAKE_SOURCE_DIR})
+target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json)
+target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
+
+# tulip: the network, training and inference (LibTorch).
+file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
+add_library(tulip STATIC ${TULIP_TORCH_SRC})
+target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES})
+target_precompile_headers(tulip PRIVATE <torch/torch.h>)
+
+file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp)
+add_executable(tulip_cli ${TULIP_CLI_SRC})
+set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_link_libraries(tulip_cli PRIVATE tulip)
+target_precompile_headers(tulip_cli REUSE_FROM tulip)
+if(TARGET CLI11::CLI11)
+  target_link_libraries(tulip_cli PRIVATE CLI11::CLI11)
+endif()
+
+file(GLOB TULIP_EXAMPLES CONFIGURE_DEPENDS examples/*.cpp)
+foreach(src ${TULIP_EXAMPLES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE tulip)
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/examples)
+endforeach()
+
+if(TULIP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

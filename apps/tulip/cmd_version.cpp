@@ -1,0 +1,13 @@
+#include <iostream>
+
+#include "apps/tulip/command.h"
+
+namespace {
+tulip::cli::Registrar reg({"version", "Print the version and the LibTorch build it uses",
+                           [](CLI::App&) -> std::function<int()> {
+                             return [] {
+                               std::cout << "tulip " << TULIP_VERSION << "\n";
+                               return 0;
+                             };
+                           }});
+}  // namespace

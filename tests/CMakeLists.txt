@@ -1,0 +1,25 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One test binary per library folder: tests/<module>/*.cpp -> test_<module>.
+# Plain modules link tulip_base only; torch modules link tulip.
+set(PLAIN_MODULES util lidar sim data eval)
+set(TORCH_MODULES model train infer cli)
+foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${m}/*.cpp)
+  if(NOT srcs)
+    continue()
+  endif()
+  add_executable(test_${m} ${srcs})
+  target_compile_definitions(test_${m} PRIVATE
+    TULIP_FIXTURES="${TULIP_FIXTURES}"
+    TULIP_BINARY="$<TARGET_FILE:tulip_cli>"
+    TULIP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  if(m IN_LIST TORCH_MODULES)
+    target_link_libraries(test_${m} PRIVATE tulip GTest::gtest_main)
+    target_precompile_headers(test_${m} REUSE_FROM tulip)
+  else()
+    target_link_libraries(test_${m} PRIVATE tulip_base GTest::gtest_main)
+  endif()
+  gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${m})
+endforeach()

@@ -1,0 +1,23 @@
+// Error types shared by the library and the CLI.
+// DataError: a file or its contents are wrong (CLI exit 1).
+// UsageError: the caller asked for something impossible (CLI exit 2).
+#pragma once
+#include <stdexcept>
+#include <string>
+
+namespace tulip {
+
+struct DataError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+struct UsageError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// "path: message", the form every file error takes.
+inline DataError file_error(const std::string& path, const std::string& msg) {
+  return DataError(path + ": " + msg);
+}
+
+}  // namespace tulip
