@@ -42,7 +42,7 @@ add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES})
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
 
-file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp)
+file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp bench/*.cpp)
 add_executable(tulip_cli ${TULIP_CLI_SRC})
 set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(tulip_cli PRIVATE tulip)
