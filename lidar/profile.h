@@ -21,6 +21,10 @@ struct SensorProfile {
   int full_rows = 64;           // rows of the full (high-res) beam grid = rows*row_stride
   float max_range = 80.f;       // normalization divisor (m)
   float min_range = 0.f;        // valid interval lower bound (m)
+  // project(): ranges above clip_range (when > 0) or below clip_min_range
+  // become 0 while the intensity is kept (the reference's order of operations).
+  float clip_range = 0.f;
+  float clip_min_range = 0.f;
   float valid_min = 0.f;        // kept interval on normalized predictions (SPEC §5)
   float valid_max = 1.f;
   float fov_up_deg = 2.f, fov_down_deg = -24.8f;     // Kitti/Carla/Uniform without table
@@ -35,6 +39,10 @@ struct SensorProfile {
   SensorProfile downsampled(int factor) const;
   // Elevation (degrees) of image row `row` of this profile.
   float elevation_of_row(int row) const;
+  // Elevation (degrees) of row `full_row` of the full beam grid.
+  float elevation_of_full_row(int full_row) const;
+  // Pixel shift of image row `row` (Ouster destaggering; 0 otherwise).
+  int shift_of_row(int row) const;
 };
 
 // "kitti", "durlar", "carla"; rows/cols <= 0 keep the profile's defaults
