@@ -7,6 +7,7 @@
 #include "lidar/npy.h"
 #include "lidar/projection.h"
 #include "util/atomic_file.h"
+#include "util/error.h"
 
 using namespace tulip;
 
@@ -86,4 +87,201 @@ TEST(Projection, KittiBinMatchesReferenceImage) {
   EXPECT_EQ(st.input, 120000u);
   EXPECT_EQ(st.non_finite, 0u);
   EXPECT_EQ(st.projected + st.out_of_view, st.input);
+}
+
+namespace {
+
+// A synthetic image with valid ranges everywhere except a few holes.
+RangeImage synthetic_image(const SensorProfile& p) {
+  RangeImage img(p.rows, p.cols);
+  for (int v = 0; v < p.rows; ++v)
+    for (int u = 0; u < p.cols; ++u) {
+      const size_t i = size_t(v) * p.cols + u;
+      img.range[i] = (u * 7 + v * 13) % 17 == 0 ? 0.f : 3.f + float((u * 31 + v * 17) % 500) / 10.f;
+      img.intensity[i] = float((u + v) % 100) / 100.f;
+    }
+  return img;
+}
+
+void expect_round_trip(const SensorProfile& p) {
+  const RangeImage img = synthetic_image(p);
+  PointCloud pts = unproject(img, p);
+  if (p.model != BeamModel::Ouster) {  // geometric profiles: drop the zero-range points
+    PointCloud valid;
+    for (const Point& q : pts.points)
+      if (q.x != 0.f || q.y != 0.f || q.z != 0.f) valid.points.push_back(q);
+    pts = valid;
+  }
+  ProjectStats st;
+  const RangeImage back = project(pts, p, &st);
+  EXPECT_EQ(st.out_of_view, 0u) << p.name;
+  EXPECT_EQ(st.overwritten, 0u) << p.name;
+  size_t wrong = 0;
+  for (size_t i = 0; i < img.size(); ++i) {
+    if (img.range[i] == 0.f) continue;
+    if (std::fabs(back.range[i] - img.range[i]) > 1e-4f * img.range[i]) ++wrong;
+    if (back.intensity[i] != img.intensity[i]) ++wrong;
+  }
+  EXPECT_EQ(wrong, 0u) << p.name << " " << p.rows << "x" << p.cols;
+}
+
+}  // namespace
+
+TEST(Projection, CarlaRoundTripIsIdentityOnValidPixels) {
+  expect_round_trip(builtin_profile("carla", 32, 2048));
+  expect_round_trip(builtin_profile("carla", 128, 1024).downsampled(4));
+}
+
+TEST(Projection, DurlarRoundTripIsIdentityOnValidPixels) {
+  expect_round_trip(builtin_profile("durlar"));
+  expect_round_trip(builtin_profile("durlar").downsampled(4));
+}
+
+TEST(Projection, UniformCustomRoundTripIsIdentityOnValidPixels) {
+  SensorProfile p;
+  p.name = "custom";
+  p.model = BeamModel::Uniform;
+  p.rows = p.full_rows = 40;
+  p.cols = 900;
+  p.fov_up_deg = 10.f;
+  p.fov_down_deg = -30.f;
+  expect_round_trip(p);
+  p.elevation_deg.clear();
+  for (int i = 0; i < 40; ++i) p.elevation_deg.push_back(12.f - i * (i < 20 ? 0.5f : 1.2f));
+  expect_round_trip(p);
+}
+
+TEST(Projection, KittiRoundTripKeepsTheReferenceOneColumnOffset) {
+  const SensorProfile p = builtin_profile("kitti");
+  const RangeImage img = synthetic_image(p);
+  const RangeImage back = project(unproject(img, p), p);
+  // The j+1 of the unprojection against trunc() of the projection: pixel
+  // centres sit on bin edges, so a point lands one column right, or across
+  // the edge in its own column or two to the right: the reference's quirk, kept.
+  size_t from_left = 0, from_near = 0, filled = 0;
+  for (int v = 0; v < p.rows; ++v)
+    for (int u = 0; u < p.cols; ++u) {
+      const float got = back.at(v, u);
+      if (got == 0.f) continue;
+      ++filled;
+      auto from = [&](int du) { return std::fabs(img.at(v, (u + p.cols - du) % p.cols) - got) < 1e-3f; };
+      if (from(1)) ++from_left;
+      else if (from(0) || from(2)) ++from_near;
+    }
+  EXPECT_EQ(from_left + from_near, filled);
+  EXPECT_GT(from_left, filled / 2);
+}
+
+TEST(Projection, LowResKittiUsesEveryFourthBeamOfTheFullGrid) {
+  const SensorProfile full = builtin_profile("kitti");
+  const SensorProfile low = builtin_profile("kitti", 16);
+  EXPECT_EQ(low.rows, 16);
+  EXPECT_EQ(low.row_stride, 4);
+  for (int r = 0; r < 16; ++r) EXPECT_EQ(low.elevation_of_row(r), full.elevation_of_row(4 * r));
+  // unproject of a low-res image = rows 0, 4, 8 .. of the full image's points.
+  const RangeImage img = synthetic_image(full);
+  RangeImage lo(16, 1024);
+  for (int r = 0; r < 16; ++r)
+    for (int u = 0; u < 1024; ++u) lo.at(r, u) = img.at(4 * r, u);
+  const PointCloud a = unproject(img, full), b = unproject(lo, low);
+  for (int r = 0; r < 16; ++r)
+    for (int u = 0; u < 1024; ++u) {
+      const Point &p = a.points[size_t(4 * r) * 1024 + u], &q = b.points[size_t(r) * 1024 + u];
+      ASSERT_EQ(p.x, q.x);
+      ASSERT_EQ(p.y, q.y);
+      ASSERT_EQ(p.z, q.z);
+    }
+  // project onto the low-res grid keeps only the beams of the kept rows.
+  ProjectStats st;
+  const RangeImage plo = project(a, low, &st);
+  const RangeImage pfull = project(a, full);
+  for (int r = 0; r < 16; ++r)
+    for (int u = 0; u < 1024; ++u) ASSERT_EQ(plo.at(r, u), pfull.at(4 * r, u));
+  EXPECT_GT(st.out_of_view, st.projected);
+}
+
+TEST(Projection, BeamRayAgreesWithUnproject) {
+  for (const SensorProfile& p : {builtin_profile("kitti"), builtin_profile("durlar"), builtin_profile("carla", 64, 1024),
+                                 builtin_profile("durlar", 32)}) {
+    RangeImage img(p.rows, p.cols);
+    for (size_t i = 0; i < img.size(); ++i) img.range[i] = 5.f + float(i % 97);
+    const PointCloud pts = unproject(img, p);
+    const int W = p.cols;
+    for (int v = 0; v < p.rows; v += 3)
+      for (int u = 0; u < W; u += 37) {
+        const BeamRay b = beam_ray(p, v, u);
+        const float r = img.at(v, u);
+        const int s = p.shift_of_row(v);
+        const Point& q = pts.points[size_t(v) * W + (u + W - s) % W];
+        const float n = std::sqrt(b.direction[0] * b.direction[0] + b.direction[1] * b.direction[1] +
+                                  b.direction[2] * b.direction[2]);
+        EXPECT_NEAR(n, 1.f, 1e-6f);
+        EXPECT_NEAR(b.origin[0] + (r - b.range_offset) * b.direction[0], q.x, 1e-4f) << p.name;
+        EXPECT_NEAR(b.origin[1] + (r - b.range_offset) * b.direction[1], q.y, 1e-4f) << p.name;
+        EXPECT_NEAR(b.origin[2] + (r - b.range_offset) * b.direction[2], q.z, 1e-4f) << p.name;
+      }
+  }
+  EXPECT_THROW(beam_ray(builtin_profile("kitti"), 64, 0), UsageError);
+}
+
+TEST(Projection, NonFinitePointsAreSkippedAndCounted) {
+  const float nan = std::nanf(""), inf = INFINITY;
+  PointCloud c;
+  c.points = {{10, 0, 0, 0.5f}, {nan, 1, 1, 1}, {1, inf, 1, 1}, {1, 1, -inf, 1}, {0, 10, -1, 0.25f}};
+  for (const char* name : {"kitti", "carla"}) {
+    ProjectStats st;
+    const RangeImage img = project(c, builtin_profile(name), &st);
+    EXPECT_EQ(st.input, 5u);
+    EXPECT_EQ(st.non_finite, 3u);
+    EXPECT_EQ(st.projected, 2u) << name;
+    for (float r : img.range) EXPECT_TRUE(std::isfinite(r));
+  }
+  // Ouster: a NaN point leaves its pixel empty.
+  const SensorProfile d = builtin_profile("durlar");
+  PointCloud o;
+  o.points.assign(d.rows * size_t(d.cols), Point{5, 5, 1, 0.5f});
+  o.points[7] = {nan, 0, 0, 1};
+  ProjectStats st;
+  const RangeImage img = project(o, d, &st);
+  EXPECT_EQ(st.non_finite, 1u);
+  EXPECT_EQ(st.projected, img.size() - 1);
+}
+
+TEST(Projection, LaterPointWinsAPixel) {
+  PointCloud c;
+  c.points = {{0, 10, -1, 0.1f}, {0, 20, -2, 0.9f}};  // same direction
+  ProjectStats st;
+  const RangeImage img = project(c, builtin_profile("kitti"), &st);
+  EXPECT_EQ(st.overwritten, 1u);
+  size_t n = 0;
+  for (size_t i = 0; i < img.size(); ++i)
+    if (img.range[i] != 0.f) {
+      ++n;
+      EXPECT_NEAR(img.range[i], std::sqrt(404.f), 1e-4f);
+      EXPECT_EQ(img.intensity[i], 0.9f);
+    }
+  EXPECT_EQ(n, 1u);
+}
+
+TEST(Projection, KittiFarPointsKeepIntensityWithZeroRange) {
+  PointCloud c;
+  c.points = {{0, 130, -5, 0.7f}};
+  const RangeImage img = project(c, builtin_profile("kitti"));
+  size_t n = 0;
+  for (size_t i = 0; i < img.size(); ++i)
+    if (img.intensity[i] == 0.7f) {
+      ++n;
+      EXPECT_EQ(img.range[i], 0.f);
+    }
+  EXPECT_EQ(n, 1u);
+}
+
+TEST(Projection, DurlarNeedsAFullStaggeredScan) {
+  PointCloud c;
+  c.points.resize(1000);
+  EXPECT_THROW(project(c, builtin_profile("durlar")), DataError);
+}
+
+TEST(Projection, ImageShapeMustFitTheProfile) {
+  EXPECT_THROW(unproject(RangeImage(32, 1024), builtin_profile("kitti")), DataError);
 }
