@@ -63,6 +63,12 @@ void restore_input_rows(std::vector<float>& pred, const float* input_high, const
     std::copy(input_high + r * w, input_high + (r + 1) * w, pred.begin() + r * w);
 }
 
+size_t point_index(const SensorProfile& p, int row, int col) {
+  if (p.model != BeamModel::Ouster) return size_t(row) * p.cols + col;
+  const int shift = p.shift_of_row(row);
+  return size_t(row) * p.cols + size_t(((col + p.cols - shift) % p.cols + p.cols) % p.cols);
+}
+
 std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_norm, const SensorProfile& high,
                                       int factor, bool mc) {
   std::vector<float> pred = clip_prediction(pred_norm, high, mc);
@@ -71,14 +77,6 @@ std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_no
 }
 
 namespace {
-
-// Index in unproject_normalized's output of pixel (row, col): identity except
-// for the Ouster model, whose points come out destaggered (SPEC §1).
-size_t point_index(const SensorProfile& p, int row, int col) {
-  if (p.model != BeamModel::Ouster) return size_t(row) * p.cols + col;
-  const int shift = p.shift_of_row(row);
-  return size_t(row) * p.cols + size_t(((col + p.cols - shift) % p.cols + p.cols) % p.cols);
-}
 
 // Accumulates the pixels of one scored subset (the frame, or one range bin).
 struct Subset {

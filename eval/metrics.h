@@ -66,6 +66,10 @@ void restore_input_rows(std::vector<float>& pred, const float* input_high, const
 std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_norm, const SensorProfile& high,
                                       int factor, bool mc);
 
+// Index in unproject_normalized()'s output of pixel (row, col): the pixel
+// index, except for the Ouster model, whose points come out destaggered (SPEC §1).
+size_t point_index(const SensorProfile& profile, int row, int col);
+
 // gt_norm, pred_norm: normalized high.rows x high.cols images (row-major);
 // the low-res input is rows 0, f, 2f, ... of gt_norm. Non-finite values ->
 // DataError. `voxel_m` is the occupancy voxel size.
