@@ -41,6 +41,10 @@ file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES})
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
+# CUDA builds of LibTorch carry c10d's NCCL process group.
+if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
+  target_compile_definitions(tulip PRIVATE TULIP_HAVE_NCCL)
+endif()
 
 file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp bench/*.cpp)
 add_executable(tulip_cli ${TULIP_CLI_SRC})
