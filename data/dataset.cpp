@@ -134,8 +134,7 @@ DataConfig data_config(const std::string& root, const SensorProfile& profile, in
 std::vector<FileEntry> list_split(const DataConfig& cfg, Split split) {
   const Transform& t = cfg.transform;
   const int rows = cfg.profile.rows, cols = cfg.profile.cols;
-  if (t.factor < 1 || rows % t.factor != 0)
-    throw UsageError("upsampling factor " + std::to_string(t.factor) + " does not divide the " + std::to_string(rows) + " rows");
+  check_factor(rows, t.factor);
   Layout layout = cfg.layout == Layout::Auto ? detect_layout(cfg.root) : cfg.layout;
   Listed high = list_at(cfg.root, layout, split, rows, cols);
 

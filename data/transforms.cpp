@@ -8,10 +8,21 @@
 
 namespace tulip {
 
+int upsampling_factor(int low_rows, int low_cols, int high_rows, int high_cols) {
+  auto shape = [](int r, int c) { return std::to_string(r) + " x " + std::to_string(c); };
+  if (low_rows < 1 || low_cols < 1 || low_cols != high_cols || high_rows % low_rows != 0)
+    throw UsageError("cannot upsample " + shape(low_rows, low_cols) + " to " + shape(high_rows, high_cols) +
+                     ": the widths must match and the low-res rows must divide the high-res rows");
+  return high_rows / low_rows;
+}
+
+void check_factor(int rows, int factor) {
+  if (factor < 1 || rows % factor != 0)
+    throw UsageError("upsampling factor " + std::to_string(factor) + " does not divide the " + std::to_string(rows) + " rows");
+}
+
 Transform reference_transform(const SensorProfile& profile, int factor, bool log) {
-  if (factor < 1 || profile.rows % factor != 0)
-    throw UsageError("upsampling factor " + std::to_string(factor) + " does not divide the " +
-                     std::to_string(profile.rows) + " rows of profile " + profile.name);
+  check_factor(profile.rows, factor);
   Transform t;
   t.max_range = profile.max_range;
   t.factor = factor;
@@ -37,9 +48,7 @@ void to_network(Image& image, const Transform& t) {
 }
 
 Image keep_rows(const Image& image, int factor) {
-  if (factor < 1 || image.rows % factor != 0)
-    throw UsageError("cannot keep every " + std::to_string(factor) + "th row of " +
-                     std::to_string(image.rows) + " rows");
+  check_factor(image.rows, factor);
   Image out(image.rows / factor, image.cols);
   for (int r = 0; r < out.rows; ++r)
     for (int c = 0; c < image.cols; ++c) out.data[size_t(r) * out.cols + c] = image.at(r * factor, c);

@@ -41,6 +41,13 @@ struct Transform {
   int crop_width = 0;      // >0: keep this many columns (random in training, centred otherwise)
 };
 
+// f of `--low h w --high H W`: H / h; UsageError unless w == W and h divides H
+// (only the vertical resolution grows).
+int upsampling_factor(int low_rows, int low_cols, int high_rows, int high_cols);
+
+// UsageError unless factor >= 1 divides rows.
+void check_factor(int rows, int factor);
+
 // The reference's chain for a (high-res) profile, see the table above.
 Transform reference_transform(const SensorProfile& profile, int factor, bool log = true);
 

@@ -129,3 +129,12 @@ TEST(Transforms, EvalWindowIsCentredWithoutRoll) {
   EXPECT_EQ(w.offset, 384);
   EXPECT_EQ(w.width, 256);
 }
+
+TEST(Transforms, UpsamplingFactor) {
+  EXPECT_EQ(upsampling_factor(16, 1024, 64, 1024), 4);
+  EXPECT_EQ(upsampling_factor(32, 2048, 128, 2048), 4);
+  EXPECT_EQ(upsampling_factor(64, 1024, 64, 1024), 1);
+  EXPECT_THROW(upsampling_factor(16, 512, 64, 1024), UsageError);
+  EXPECT_THROW(upsampling_factor(24, 1024, 64, 1024), UsageError);
+  EXPECT_THROW(upsampling_factor(0, 1024, 64, 1024), UsageError);
+}
