@@ -1,0 +1,49 @@
+// The simulated sensor: one ray per pixel of a profile's range image along
+// lidar's beam_ray, cast into a Scene, with the effects of a real scanner.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+#include "lidar/point_cloud.h"
+#include "lidar/profile.h"
+#include "lidar/projection.h"
+#include "sim/scene.h"
+
+namespace tulip {
+
+// Every effect has an off switch (0 / false); noise_free() turns all off.
+struct SimConfig {
+  float max_range = 0.f;          // m; 0 = the profile's max_range. Farther surfaces give no return
+  float min_range = 1.f;          // m; nearer returns are lost (blind zone)
+  float range_noise_m = 0.02f;    // Gaussian range noise, sigma (m)
+  float dropout_random = 0.01f;   // chance any beam is lost
+  float dropout_grazing = 0.7f;   // chance a beam is lost at fully grazing incidence...
+  float grazing_cos = 0.12f;      // ...falling linearly to 0 at this |cos(incidence)|
+  bool material_dropout = true;   // glass and dark paint lose beams (material table)
+  float intensity_noise = 0.03f;  // Gaussian noise on intensity (0..1 scale)
+  float pitch_roll_jitter_deg = 0.3f;  // per-scan sensor tilt jitter, sigma
+  int threads = 0;                // 0 = hardware concurrency
+
+  static SimConfig noise_free();  // CARLA-like: exact ranges, no dropouts, no jitter
+};
+
+// Per-pixel rays of a profile, computed once (beam_ray is not free).
+struct RayTable {
+  SensorProfile profile;
+  std::vector<BeamRay> rays;  // rows*cols, row-major
+};
+RayTable make_ray_table(const SensorProfile& profile);
+
+// The range image (metres, 0 = no return) and intensity of one scan. Same
+// scene, config and seed give the same bytes, whatever the thread count.
+RangeImage simulate_scan(const Scene& scene, const RayTable& beams, const SimConfig& config, uint64_t seed);
+RangeImage simulate_scan(const Scene& scene, const SensorProfile& profile, const SimConfig& config, uint64_t seed);
+
+// The returned points of a scan in the sensor frame: lidar's unproject, less
+// the empty pixels, except for index-ordered (Ouster) profiles, whose files
+// keep every pixel in the sensor's staggered order (zeros at the origin).
+// Note kitti: project() of these points puts each one column to the right,
+// the reference's j+1 quirk (see tests/lidar).
+PointCloud scan_points(const RangeImage& image, const SensorProfile& profile);
+
+}  // namespace tulip
