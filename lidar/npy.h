@@ -3,6 +3,7 @@
 // float32 buffer; writing produces v1 '<f4' C-order files NumPy opens.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,10 @@ struct NpyArray {
 // Throws DataError "<path>: <problem>" on bad magic, header, dtype, size.
 NpyArray read_npy(const std::string& path);
 NpyArray parse_npy(const std::string& bytes, const std::string& name_for_errors);
+
+// IEEE half precision <-> float (float_to_half rounds to nearest even).
+float half_to_float(uint16_t h);
+uint16_t float_to_half(float f);
 
 // Atomic write (temporary + rename).
 void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape);

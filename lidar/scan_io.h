@@ -28,7 +28,8 @@ bool is_range_image_file(const std::string& path);
 // image), .rimg (CARLA). `normalized`: values are range/max_range (as the
 // network's files) and get multiplied by profile.max_range.
 RangeImage read_range_image(const std::string& path, bool normalized = false, float max_range = 1.f);
-// H x W x 2 float32 (range, intensity), the reference dataset layout.
+// .npy: H x W x 2 float32 (range, intensity), the reference dataset layout;
+// .rimg: CARLA's float16 layout (range only).
 void write_range_image(const std::string& path, const RangeImage& image);
 
 }  // namespace tulip
