@@ -25,10 +25,4 @@ inline uint64_t below(uint64_t r, uint64_t n) {
   return uint64_t((unsigned __int128)r * n >> 64);
 }
 
-// Sequential generator for longer streams (the epoch permutation).
-struct SplitMix64 {
-  uint64_t state;
-  uint64_t next() { return mix64(state++); }
-};
-
 }  // namespace tulip

@@ -1,19 +1,21 @@
 #include "data/sampler.h"
 
 #include <numeric>
+#include <random>
 #include <string>
 #include <utility>
 
-#include "data/random.h"
 #include "util/error.h"
 
 namespace tulip {
 
+// torch's CPU generator is the standard mt19937 seeded with the low 32 bits,
+// and randperm swaps r[i] with r[i + random() % (n - i)] (for n < 2^32 / 20).
 std::vector<size_t> epoch_permutation(size_t n, uint64_t seed, uint64_t epoch) {
   std::vector<size_t> p(n);
   std::iota(p.begin(), p.end(), size_t(0));
-  SplitMix64 rng{hash_key(seed, epoch, 0, 0)};
-  for (size_t i = n; i > 1; --i) std::swap(p[i - 1], p[below(rng.next(), i)]);
+  std::mt19937 rng{uint32_t(seed + epoch)};
+  for (size_t i = 0; i + 1 < n; ++i) std::swap(p[i], p[i + rng() % (n - i)]);
   return p;
 }
 

@@ -1,6 +1,6 @@
 // Which samples a rank sees in an epoch, with torch's DistributedSampler
-// semantics (drop_last=False): the epoch's order (a permutation seeded by
-// (seed, epoch) when shuffling, else 0..n-1) is padded by repeating its head
+// semantics (drop_last=False): the epoch's order (torch's permutation for
+// seed + epoch when shuffling, else 0..n-1) is padded by repeating its head
 // to a multiple of `world`, and rank r takes positions r, r + world, ...
 // Every rank therefore gets ceil(n / world) indices.
 #pragma once
@@ -10,7 +10,9 @@
 
 namespace tulip {
 
-// Permutation of 0..n-1, a pure function of (n, seed, epoch) (Fisher-Yates).
+// Permutation of 0..n-1 for an epoch: exactly torch.randperm(n) with a
+// generator seeded by seed + epoch, as DistributedSampler draws it (so seed 0
+// gives the reference's order; note (seed, epoch + 1) == (seed + 1, epoch)).
 std::vector<size_t> epoch_permutation(size_t n, uint64_t seed, uint64_t epoch);
 
 struct ShardOptions {

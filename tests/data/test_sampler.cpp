@@ -24,6 +24,16 @@ TEST(Sampler, PermutationIsSeededPerEpoch) {
   EXPECT_TRUE(epoch_permutation(0, 5, 0).empty());
 }
 
+TEST(Sampler, PermutationIsTorchRandperm) {
+  // torch.randperm(n, generator=torch.Generator().manual_seed(s)), recorded with LibTorch.
+  EXPECT_EQ(epoch_permutation(10, 0, 0), (std::vector<size_t>{4, 1, 7, 5, 3, 9, 0, 8, 6, 2}));
+  EXPECT_EQ(epoch_permutation(5, 0, 1), (std::vector<size_t>{0, 4, 2, 3, 1}));  // seed + epoch = 1
+  auto p = epoch_permutation(37, 5, 2);                                         // seed + epoch = 7
+  EXPECT_EQ(std::vector<size_t>(p.begin(), p.begin() + 10), (std::vector<size_t>{18, 5, 8, 29, 17, 24, 23, 36, 32, 26}));
+  auto q = epoch_permutation(1000, 12345, 0);
+  EXPECT_EQ(std::vector<size_t>(q.begin(), q.begin() + 10), (std::vector<size_t>{690, 394, 777, 772, 676, 857, 14, 924, 621, 358}));
+}
+
 TEST(Sampler, UnshuffledPadsLikeDistributedSampler) {
   // torch: indices [0..4] padded with the head to 6 -> [0,1,2,3,4,0]; rank r takes r::2.
   ShardOptions o;
