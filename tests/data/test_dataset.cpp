@@ -267,3 +267,29 @@ TEST(Dataset, CarlaErrors) {
   std::string m3 = message_of([&] { list_split(cfg, Split::Val); });
   EXPECT_EQ(m3, (d.path() / "Town07" / "32_2048").string() + ": no .rimg files");
 }
+
+TEST(Dataset, KittiFixtureFile) {
+  // The reference's own 64 x 1024 x 2 (range, intensity) file, through the kitti chain.
+  const std::string src = std::string(TULIP_FIXTURES) + "/projection/kitti_scan_range_intensity_64x1024x2.npy";
+  NpyArray raw = read_npy(src);
+  ASSERT_EQ(raw.shape, (std::vector<size_t>{64, 1024, 2}));
+  TempDir d;
+  fs::create_directories(d.path() / "val");
+  fs::copy_file(src, d.path() / "val" / "00000000.npy");
+  Dataset ds(data_config(d.str(), builtin_profile("kitti"), 4), Split::Val);
+  Sample s = ds.eval_sample(0);
+  ASSERT_EQ(s.input.rows, 16);
+  ASSERT_EQ(s.target.rows, 64);
+  ASSERT_EQ(s.target.cols, 1024);
+  size_t nonzero = 0;
+  for (int r = 0; r < 64; ++r)
+    for (int c = 0; c < 1024; ++c) {
+      const float metres = raw.data[(size_t(r) * 1024 + c) * 2];
+      EXPECT_EQ(s.target.at(r, c), std::log1p(metres * (1.f / 80.f)));
+      if (r % 4 == 0) {
+        EXPECT_EQ(s.input.at(r / 4, c), s.target.at(r, c));
+      }
+      nonzero += metres > 0;
+    }
+  EXPECT_GT(nonzero, 10000u);
+}
