@@ -84,7 +84,7 @@ struct Scene {
 enum class SceneStyle { Any, Dense, Suburban, Open };
 
 struct SceneConfig {
-  SceneStyle style = SceneStyle::Any;  // Any: drawn per scene (dense 35%, suburban 40%, open 25%)
+  SceneStyle style = SceneStyle::Any;  // Any: drawn per scene (dense 25%, suburban 45%, open 30%)
   float sensor_height = 1.73f;         // above the road under the ego vehicle
   float extent = 110.f;                // objects are placed out to this distance (beyond max range)
   float slope_max = 0.03f;             // ground grade, rise over run

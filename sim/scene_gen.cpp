@@ -45,7 +45,7 @@ struct Builder {
   }
 
   void vehicle(float x, float y, float yaw) {
-    if (near_ego(x, y, 4.f)) return;
+    if (near_ego(x, y, 8.f)) return;  // the longest truck's half length + the ego's
     float z = ground(x, y), paint = rng.uniform(0.06f, 0.75f);
     float r = rng.uniform();
     if (r < 0.75f) {  // cars: body + cabin + wheels, a few sizes
@@ -76,7 +76,7 @@ struct Builder {
   }
 
   void pedestrian(float x, float y) {
-    if (near_ego(x, y, 2.f)) return;
+    if (near_ego(x, y, 3.f)) return;
     float z = ground(x, y), h = rng.uniform(1.5f, 1.9f), r = rng.uniform(0.17f, 0.24f);
     Prim body = make_cylinder(x, y, z, z + h - 0.25f, r, Material::Person);
     body.reflectivity = rng.uniform(0.1f, 0.6f);
@@ -85,7 +85,7 @@ struct Builder {
   }
 
   void cyclist(float x, float y, float yaw) {
-    if (near_ego(x, y, 3.f)) return;
+    if (near_ego(x, y, 4.f)) return;
     float z = ground(x, y);
     add_local_box(x, y, yaw, 0, 0, z, z + 1.f, 0.85f, 0.05f, Material::Metal, 0.4f, 0.5f);
     Prim rider = make_cylinder(x, y, z + 0.8f, z + 1.55f, 0.2f, Material::Person);
@@ -95,7 +95,7 @@ struct Builder {
   }
 
   void tree(float x, float y, float scale) {
-    if (near_ego(x, y, 2.f)) return;
+    if (near_ego(x, y, 3.f + 3.5f * scale)) return;  // crowns reach 3.5 m
     float z = ground(x, y), trunk = rng.uniform(1.8f, 3.5f) * scale, r = rng.uniform(0.1f, 0.3f) * scale;
     add(make_cylinder(x, y, z - 0.2f, z + trunk + 0.5f, r, Material::Bark));
     float rx = rng.uniform(1.3f, 3.5f) * scale, rz = rng.uniform(1.3f, 3.f) * scale;
@@ -106,14 +106,14 @@ struct Builder {
   }
 
   void bush(float x, float y) {
-    if (near_ego(x, y, 2.f)) return;
+    if (near_ego(x, y, 4.f)) return;
     float r = rng.uniform(0.4f, 1.4f);
     add(make_ellipsoid(x, y, ground(x, y) + 0.6f * r, r, r * rng.uniform(0.7f, 1.3f), 0.8f * r, Material::Foliage,
                        rng.uniform(0.1f, 0.35f)));
   }
 
   void pole(float x, float y, float side) {
-    if (near_ego(x, y, 2.f)) return;
+    if (near_ego(x, y, 3.f)) return;
     float z = ground(x, y);
     if (rng.chance(0.6f)) {  // street lamp with an arm over the road
       float h = rng.uniform(6.f, 9.f);
@@ -177,7 +177,7 @@ Street draw_street(Rng& rng, const SceneConfig& cfg) {
   st.style = cfg.style;
   if (st.style == SceneStyle::Any) {
     float u = rng.uniform();
-    st.style = u < 0.35f ? SceneStyle::Dense : u < 0.75f ? SceneStyle::Suburban : SceneStyle::Open;
+    st.style = u < 0.25f ? SceneStyle::Dense : u < 0.7f ? SceneStyle::Suburban : SceneStyle::Open;
   }
   st.extent = cfg.extent;
   switch (st.style) {
@@ -237,7 +237,7 @@ void draw_buildings(Builder& b) {
       if (!blocked) {
         b.building(x, x1, side, setback, height, rng.chance(0.85f));
         if (st.style == SceneStyle::Suburban && rng.chance(0.6f)) b.boundary(x - gap / 2, x1 + gap / 2, side, curb + 0.4f);
-        if (st.style != SceneStyle::Open && rng.chance(0.4f))  // taller row behind
+        if (rng.chance(st.style == SceneStyle::Dense ? 0.4f : st.style == SceneStyle::Suburban ? 0.15f : 0.f))  // a row behind
           b.building(x, x1, side, setback + rng.uniform(18.f, 35.f), height + rng.uniform(0.f, 20.f), rng.chance(0.5f));
         if (st.style == SceneStyle::Suburban)
           for (int k = rng.integer(0, 3); k > 0; --k)

@@ -11,7 +11,7 @@
 namespace tulip {
 namespace {
 
-enum Salt : uint64_t { kRay = 1, kNoise, kDrop, kGraze, kMaterial, kIntensity, kPitch, kRoll };
+enum Salt : uint64_t { kRay = 1, kNoise, kDrop, kGraze, kMaterial, kIntensity, kPitch, kRoll, kWeak };
 
 struct Pose {
   float R[3][3];
@@ -63,6 +63,10 @@ void scan_rows(const Scene& scene, const RayTable& beams, const SimConfig& c, ui
     if (c.dropout_grazing > 0.f && c.grazing_cos > 0.f && cos_inc < c.grazing_cos &&
         unit_float(hash3(seed, i, kGraze)) < c.dropout_grazing * (1.f - cos_inc / c.grazing_cos))
       continue;
+    if (c.weak_return > 0.f) {  // dark, far, oblique surfaces send too little light back
+      float power = hit.reflectivity * cos_inc * (2500.f / (r * r));
+      if (unit_float(hash3(seed, i, kWeak)) < std::exp(-power / c.weak_return)) continue;
+    }
     const MaterialInfo& m = material_info(hit.material);
     if (c.material_dropout && m.dropout > 0.f && unit_float(hash3(seed, i, kMaterial)) < m.dropout) continue;
     // Lambertian with a floor (surface roughness); retro-reflectors ignore the angle.
@@ -81,6 +85,7 @@ SimConfig SimConfig::noise_free() {
   c.range_noise_m = 0.f;
   c.dropout_random = 0.f;
   c.dropout_grazing = 0.f;
+  c.weak_return = 0.f;
   c.material_dropout = false;
   c.intensity_noise = 0.f;
   c.pitch_roll_jitter_deg = 0.f;

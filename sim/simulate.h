@@ -16,9 +16,10 @@ struct SimConfig {
   float max_range = 0.f;          // m; 0 = the profile's max_range. Farther surfaces give no return
   float min_range = 1.f;          // m; nearer returns are lost (blind zone)
   float range_noise_m = 0.02f;    // Gaussian range noise, sigma (m)
-  float dropout_random = 0.01f;   // chance any beam is lost
+  float dropout_random = 0.02f;   // chance any beam is lost
   float dropout_grazing = 0.7f;   // chance a beam is lost at fully grazing incidence...
-  float grazing_cos = 0.12f;      // ...falling linearly to 0 at this |cos(incidence)|
+  float grazing_cos = 0.05f;      // ...falling linearly to 0 at this |cos(incidence)|
+  float weak_return = 0.002f;     // echo power (albedo * cos * (50 m / r)^2) at which 1/e of beams still return
   bool material_dropout = true;   // glass and dark paint lose beams (material table)
   float intensity_noise = 0.03f;  // Gaussian noise on intensity (0..1 scale)
   float pitch_roll_jitter_deg = 0.3f;  // per-scan sensor tilt jitter, sigma

@@ -1,0 +1,183 @@
+#include "sim/dataset.h"
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <filesystem>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "lidar/scan_io.h"
+#include "sim/rng.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+#include "util/png.h"
+
+namespace fs = std::filesystem;
+
+namespace tulip {
+namespace {
+
+// Runs job(i) for i in [0, n) on `threads` workers, reporting progress from
+// the calling thread; the first exception stops the rest and is rethrown.
+void parallel_scans(int n, int threads, const std::function<void(int)>& job, const ProgressFn& progress) {
+  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
+  threads = std::max(1, std::min(threads, n));
+  std::atomic<int> next{0}, done{0};
+  std::exception_ptr error;
+  std::mutex mu;
+  auto worker = [&] {
+    for (int i; (i = next++) < n;) {
+      try {
+        job(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error) error = std::current_exception();
+        next = n;
+      }
+      ++done;
+    }
+  };
+  auto t0 = std::chrono::steady_clock::now();
+  auto report = [&] {
+    if (!progress) return;
+    DatasetProgress p;
+    p.done = done, p.total = n;
+    p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    p.scans_per_s = p.seconds > 0 ? p.done / p.seconds : 0;
+    progress(p);
+  };
+  std::vector<std::thread> pool;
+  for (int k = 0; k < threads; ++k) pool.emplace_back(worker);
+  while (done < n && !error) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    report();
+  }
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+  report();
+}
+
+std::string style_name(SceneStyle s) {
+  static const char* names[] = {"any", "dense", "suburban", "open"};
+  return names[int(s)];
+}
+
+void check_spec(const DatasetSpec& s) {
+  if (s.out_dir.empty()) throw UsageError("--out: an output folder is required");
+  if (s.train < 0 || s.val < 0) throw UsageError("--train/--val: scan counts must be >= 0");
+  if (s.train + s.val == 0) throw UsageError("--train/--val: nothing to simulate (both are 0)");
+  if (s.previews < 0) throw UsageError("--preview: must be >= 0");
+  if (s.format != "npy" && s.format != "bin" && s.format != "pcd" && s.format != "ply")
+    throw UsageError("--format: '" + s.format + "' is not one of npy, bin, pcd, ply");
+  if (s.sim.range_noise_m < 0 || s.sim.dropout_random < 0 || s.sim.dropout_random > 1 || s.sim.dropout_grazing < 0 ||
+      s.sim.dropout_grazing > 1)
+    throw UsageError("simulation: noise and dropout parameters must be >= 0 (dropouts <= 1)");
+}
+
+nlohmann::json describe(const DatasetSpec& s) {
+  const SensorProfile& p = s.profile;
+  const SimConfig& c = s.sim;
+  nlohmann::json j;
+  j["generator"] = std::string("tulip simulate ") + TULIP_VERSION;
+  j["profile"] = {{"name", p.name}, {"rows", p.rows}, {"cols", p.cols}, {"max_range", p.max_range},
+                  {"min_range", p.min_range}};
+  j["layout"] = {{"train", "train/%08d." + s.format}, {"val", "val/%08d." + s.format},
+                 {"content", s.format == "npy" ? "H x W x 2 float32: range (m, 0 = no return), intensity"
+                                               : "points in the sensor frame: x y z intensity"}};
+  j["train"] = s.train;
+  j["val"] = s.val;
+  j["seed"] = s.seed;
+  j["scene_seeds"] = "train i: mix(seed) + 2i, val i: mix(seed) + 2i + 1 (disjoint)";
+  j["sim"] = {{"max_range", c.max_range > 0 ? c.max_range : p.max_range},
+              {"min_range", c.min_range},
+              {"range_noise_m", c.range_noise_m},
+              {"dropout_random", c.dropout_random},
+              {"dropout_grazing", c.dropout_grazing},
+              {"grazing_cos", c.grazing_cos},
+              {"weak_return", c.weak_return},
+              {"material_dropout", c.material_dropout},
+              {"intensity_noise", c.intensity_noise},
+              {"pitch_roll_jitter_deg", c.pitch_roll_jitter_deg},
+              {"noise_free", c.range_noise_m == 0 && c.dropout_random == 0 && c.dropout_grazing == 0 &&
+                                 c.weak_return == 0 && !c.material_dropout && c.intensity_noise == 0}};
+  j["scene"] = {{"style", style_name(s.scene.style)}, {"sensor_height", s.scene.sensor_height},
+                {"extent", s.scene.extent},           {"slope_max", s.scene.slope_max},
+                {"roughness", s.scene.roughness},     {"density", s.scene.density}};
+  return j;
+}
+
+void prepare_out_dir(const DatasetSpec& s) {
+  const fs::path root(s.out_dir);
+  std::error_code ec;
+  if (fs::exists(root, ec) && !fs::is_directory(root, ec)) throw file_error(s.out_dir, "exists and is not a folder");
+  if (fs::exists(root, ec) && !fs::is_empty(root, ec)) {
+    if (!s.overwrite) throw UsageError(s.out_dir + ": folder is not empty (pass --force to replace its dataset)");
+    for (const char* sub : {"train", "val", "previews", "dataset.json"}) fs::remove_all(root / sub, ec);
+  }
+  for (const char* sub : {"train", "val"}) {
+    fs::create_directories(root / sub, ec);
+    if (ec) throw file_error((root / sub).string(), "cannot create folder: " + ec.message());
+  }
+  if (s.previews > 0) {
+    fs::create_directories(root / "previews", ec);
+    if (ec) throw file_error((root / "previews").string(), "cannot create folder: " + ec.message());
+  }
+}
+
+}  // namespace
+
+uint64_t scan_seed(uint64_t base, Split split, int index) {
+  return mix64(base) + 2 * uint64_t(index) + (split == Split::Val ? 1 : 0);
+}
+
+RangeImage simulate_sample(const RayTable& rays, const SceneConfig& scene, const SimConfig& sim, uint64_t seed) {
+  SimConfig one = sim;
+  one.threads = 1;
+  return simulate_scan(make_scene(seed, scene), rays, one, seed);
+}
+
+std::vector<RangeImage> simulate_split(const DatasetSpec& spec, Split split, const ProgressFn& progress) {
+  const int n = split == Split::Train ? spec.train : spec.val;
+  if (n < 0) throw UsageError("scan count must be >= 0");
+  std::vector<RangeImage> out(size_t(std::max(n, 0)));
+  if (n == 0) return out;
+  const RayTable rays = make_ray_table(spec.profile);
+  parallel_scans(
+      n, spec.threads,
+      [&](int i) { out[size_t(i)] = simulate_sample(rays, spec.scene, spec.sim, scan_seed(spec.seed, split, i)); },
+      progress);
+  return out;
+}
+
+void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
+  check_spec(spec);
+  prepare_out_dir(spec);
+  const RayTable rays = make_ray_table(spec.profile);
+  const fs::path root(spec.out_dir);
+  const int total = spec.train + spec.val;
+  const bool row0_bottom = spec.profile.model == BeamModel::Kitti || spec.profile.model == BeamModel::Carla;
+  parallel_scans(
+      total, spec.threads,
+      [&](int k) {
+        const Split split = k < spec.train ? Split::Train : Split::Val;
+        const int i = split == Split::Train ? k : k - spec.train;
+        const RangeImage img = simulate_sample(rays, spec.scene, spec.sim, scan_seed(spec.seed, split, i));
+        char name[32];
+        std::snprintf(name, sizeof name, "%08d.", i);
+        const fs::path file = root / (split == Split::Train ? "train" : "val") / (name + spec.format);
+        if (spec.format == "npy") write_range_image(file.string(), img);
+        else write_scan(file.string(), scan_points(img, spec.profile));
+        if (k < spec.previews) {
+          std::snprintf(name, sizeof name, "_%08d.png", i);
+          write_range_png((root / "previews" / ((split == Split::Train ? "train" : "val") + std::string(name))).string(),
+                          img.range, img.rows, img.cols, spec.profile.max_range, row0_bottom);
+        }
+      },
+      progress);
+  write_atomic((root / "dataset.json").string(), describe(spec).dump(2) + "\n");
+}
+
+}  // namespace tulip

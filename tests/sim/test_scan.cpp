@@ -1,0 +1,160 @@
+// Procedural scans: determinism, agreement with lidar's projection, and the
+// statistics a real street scan has.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "eval/baselines.h"
+#include "lidar/npy.h"
+#include "lidar/profile.h"
+#include "lidar/projection.h"
+#include "sim/simulate.h"
+
+using namespace tulip;
+
+namespace {
+
+RangeImage scan(const SensorProfile& p, uint64_t seed, const SimConfig& c = {}) {
+  return simulate_scan(make_scene(seed, default_scene_config(p)), make_ray_table(p), c, seed);
+}
+
+// project() of the returned points gives the simulated image back. kitti:
+// the reference's j+1 puts a pixel's point one column to the right, or across
+// the bin edge beside it (see tests/lidar), so there every projected pixel
+// must hold the range of its left neighbour, itself or the one two left.
+void expect_projection_consistent(const SensorProfile& p) {
+  const RangeImage img = scan(p, 11);
+  const RangeImage back = project(scan_points(img, p), p);
+  const bool kitti = p.model == BeamModel::Kitti;
+  size_t valid = 0, wrong = 0, from_left = 0;
+  for (int v = 0; v < p.rows; ++v)
+    for (int u = 0; u < p.cols; ++u) {
+      float got = back.at(v, u), want = img.at(v, u);
+      auto same = [&](float a, float b) { return b > 0.f && std::fabs(a - b) <= 1e-4f * b; };
+      if (!kitti) {
+        if (want <= 0.f) continue;
+        ++valid;
+        wrong += !same(got, want);
+        continue;
+      }
+      if (got <= 0.f) continue;
+      ++valid;
+      auto left = [&](int du) { return img.at(v, (u + p.cols - du) % p.cols); };
+      if (same(got, left(1))) ++from_left;
+      else if (!same(got, left(0)) && !same(got, left(2))) ++wrong;
+    }
+  EXPECT_GT(valid, img.size() / 3) << p.name;
+  EXPECT_EQ(wrong, 0u) << p.name;
+  if (kitti) {
+    EXPECT_GT(from_left, valid / 2);
+  }
+}
+
+struct Stats {
+  double valid = 0, lowest_rows_valid = 0, top_rows_valid = 0, p10 = 0, p50 = 0, p90 = 0;
+};
+
+Stats stats_of(const RangeImage& img, bool row0_lowest) {
+  Stats s;
+  std::vector<float> r;
+  size_t low = 0, top = 0;
+  int n_rows = img.rows / 8;
+  for (int v = 0; v < img.rows; ++v)
+    for (int u = 0; u < img.cols; ++u) {
+      float x = img.at(v, u);
+      if (x <= 0.f) continue;
+      r.push_back(x);
+      int from_bottom = row0_lowest ? v : img.rows - 1 - v;
+      low += from_bottom < n_rows, top += from_bottom >= img.rows - n_rows;
+    }
+  s.valid = double(r.size()) / img.size();
+  s.lowest_rows_valid = double(low) / (size_t(n_rows) * img.cols);
+  s.top_rows_valid = double(top) / (size_t(n_rows) * img.cols);
+  std::sort(r.begin(), r.end());
+  if (!r.empty()) s.p10 = r[r.size() / 10], s.p50 = r[r.size() / 2], s.p90 = r[r.size() * 9 / 10];
+  return s;
+}
+
+}  // namespace
+
+TEST(SimScan, SameSeedSameBytes) {
+  const SensorProfile p = builtin_profile("kitti");
+  SimConfig one = {}, many = {};
+  one.threads = 1, many.threads = 3;
+  const Scene s = make_scene(42, default_scene_config(p));
+  const RayTable rays = make_ray_table(p);
+  RangeImage a = simulate_scan(s, rays, one, 42), b = simulate_scan(s, rays, many, 42);
+  RangeImage c = simulate_scan(make_scene(42, default_scene_config(p)), rays, one, 42);
+  EXPECT_EQ(std::memcmp(a.range.data(), b.range.data(), a.size() * 4), 0);
+  EXPECT_EQ(std::memcmp(a.intensity.data(), b.intensity.data(), a.size() * 4), 0);
+  EXPECT_EQ(std::memcmp(a.range.data(), c.range.data(), a.size() * 4), 0);
+  RangeImage d = simulate_scan(make_scene(43, default_scene_config(p)), rays, one, 43);
+  EXPECT_NE(std::memcmp(a.range.data(), d.range.data(), a.size() * 4), 0);
+}
+
+TEST(SimScan, ProjectOfReturnedPointsGivesTheImageKitti) { expect_projection_consistent(builtin_profile("kitti")); }
+TEST(SimScan, ProjectOfReturnedPointsGivesTheImageDurlar) { expect_projection_consistent(builtin_profile("durlar")); }
+TEST(SimScan, ProjectOfReturnedPointsGivesTheImageCarla) {
+  expect_projection_consistent(builtin_profile("carla", 64, 1024));
+}
+
+TEST(SimScan, StatisticsOfARealStreetScan) {
+  const SensorProfile p = builtin_profile("kitti");
+  // A real KITTI frame (the metrics fixture's ground truth, normalized by 80 m).
+  NpyArray gt = read_npy(std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/gt_64x1024.npy");
+  RangeImage real(p.rows, p.cols);
+  for (size_t i = 0; i < real.size(); ++i) real.range[i] = gt.data[i] * p.max_range;
+  const Stats r = stats_of(real, true);
+  std::printf("real : valid %.3f lowest rows %.3f top rows %.3f p10 %.1f p50 %.1f p90 %.1f\n", r.valid,
+              r.lowest_rows_valid, r.top_rows_valid, r.p10, r.p50, r.p90);
+  Stats mean;
+  const int n = 12;
+  for (int k = 0; k < n; ++k) {
+    Stats s = stats_of(scan(p, 100 + k), true);
+    std::printf("seed %d: valid %.3f lowest rows %.3f top rows %.3f p10 %.1f p50 %.1f p90 %.1f\n", 100 + k, s.valid,
+                s.lowest_rows_valid, s.top_rows_valid, s.p10, s.p50, s.p90);
+    EXPECT_GT(s.lowest_rows_valid, 0.9) << "ground rings on the lowest beams, seed " << 100 + k;
+    EXPECT_GT(s.p90, 2.0 * s.p10) << "ranges spread out, seed " << 100 + k;
+    mean.valid += s.valid / n, mean.lowest_rows_valid += s.lowest_rows_valid / n;
+    mean.top_rows_valid += s.top_rows_valid / n, mean.p10 += s.p10 / n, mean.p50 += s.p50 / n, mean.p90 += s.p90 / n;
+  }
+  EXPECT_NEAR(mean.valid, r.valid, 0.1);  // real 0.88
+  EXPECT_GT(mean.lowest_rows_valid, mean.top_rows_valid + 0.1);  // the upper beams see sky
+  EXPECT_NEAR(mean.p10, r.p10, 0.3 * r.p10);  // the near ground rings
+  EXPECT_NEAR(mean.p50, r.p50, 0.4 * r.p50);
+  EXPECT_NEAR(mean.p90, r.p90, 0.5 * r.p90);
+}
+
+namespace {
+// Mean |bilinear(rows 0, 4, 8, ...) - truth| over all pixels, in metres.
+double bilinear_mae(const std::vector<float>& truth, int rows, int cols) {
+  std::vector<float> low;
+  for (int v = 0; v < rows; v += 4) low.insert(low.end(), truth.begin() + size_t(v) * cols, truth.begin() + size_t(v + 1) * cols);
+  const std::vector<float> up = upsample_rows(low, rows / 4, cols, 4, Interp::Bilinear);
+  double sum = 0;
+  for (size_t i = 0; i < truth.size(); ++i) sum += std::fabs(double(up[i]) - truth[i]);
+  return sum / double(truth.size());
+}
+}  // namespace
+
+TEST(SimScan, SixteenBeamsUnderBilinearAreMarkedlyWorseThanTheTruth) {
+  const SensorProfile p = builtin_profile("kitti");
+  const RayTable rays = make_ray_table(p);
+  double sim = 0;
+  const int n = 8;
+  for (int k = 0; k < n; ++k)
+    sim += bilinear_mae(simulate_scan(make_scene(200 + k, default_scene_config(p)), rays, SimConfig{}, 200 + k).range,
+                        p.rows, p.cols) / n;
+  // The same on the real KITTI frame of the metrics fixture (normalized by 80 m).
+  NpyArray real = read_npy(std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/gt_64x1024.npy");
+  ASSERT_EQ(real.size(), size_t(p.rows) * p.cols);
+  for (float& x : real.data) x *= p.max_range;
+  const double real_mae = bilinear_mae(real.data, p.rows, p.cols);
+  std::printf("bilinear 16->64 MAE: simulated %.3f m, real KITTI frame %.3f m (paper, KITTI val: 2.089 m)\n", sim,
+              real_mae);
+  EXPECT_GT(sim, 0.5);          // metres: far above the 2 cm range noise, something to learn
+  EXPECT_GT(sim, real_mae / 3);  // and in the same league as a real frame
+  EXPECT_LT(sim, real_mae * 3);
+}
