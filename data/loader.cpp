@@ -57,13 +57,13 @@ void Loader::stop() {
   threads_.clear();
 }
 
-void Loader::start(uint64_t epoch) {
+void Loader::start(uint64_t epoch, size_t first_batch) {
   stop();
   epoch_ = epoch;
   order_ = indices(epoch);
   batches_ = batches();
   stopping_ = false;
-  claimed_ = consumed_ = 0;
+  claimed_ = consumed_ = std::min(first_batch, batches_);
   ready_.clear();
   failed_.clear();
   for (int i = 0; i < opt_.workers; ++i) threads_.emplace_back([this] { work(); });

@@ -54,8 +54,11 @@ class Loader {
   std::vector<size_t> indices(uint64_t epoch) const;
 
   // Begins an epoch (stopping any unfinished one) and starts prefetching.
-  void start(uint64_t epoch);
-  // The next batch of the epoch; false when the epoch is over. A loading
+  // `first_batch` > 0 skips that many batches without loading them (resuming
+  // mid-epoch gives exactly the batches an uninterrupted run would see).
+  void start(uint64_t epoch, size_t first_batch = 0);
+  // The next batch of the epoch; false when the epoch is over (or before the
+  // first start). A loading
   // error (e.g. a bad file) is rethrown here, at the batch it belongs to.
   bool next(Batch& out);
 

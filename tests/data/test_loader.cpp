@@ -126,6 +126,28 @@ TEST(Loader, OrderPerSeedAndEpoch) {
   for (size_t i = 0; i < p.size(); ++i) EXPECT_EQ(p[i], i);
 }
 
+TEST(Loader, ResumeMidEpoch) {
+  TempDir d;
+  write_frames(d.path(), 11);
+  Dataset ds(augmented(d), Split::Train);
+  LoaderOptions o;
+  o.batch = 3;
+  o.seed = 2;
+  Loader l(ds, o);
+  auto whole = epoch(l, 5);
+  ASSERT_EQ(whole.size(), 4u);
+  l.start(5, 2);
+  Batch b;
+  for (size_t k = 2; k < 4; ++k) {
+    ASSERT_TRUE(l.next(b));
+    EXPECT_EQ(b.indices, whole[k].indices);
+    EXPECT_EQ(b.target, whole[k].target);
+  }
+  EXPECT_FALSE(l.next(b));
+  l.start(5, 9);  // past the end: an empty epoch
+  EXPECT_FALSE(l.next(b));
+}
+
 TEST(Loader, DropLast) {
   TempDir d;
   write_frames(d.path(), 10);
