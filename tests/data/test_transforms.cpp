@@ -35,6 +35,17 @@ TEST(Transforms, ReferenceChainPerProfile) {
   EXPECT_EQ(c.max_range, 80.f);
   EXPECT_EQ(c.keep_min, 2.f / 80.f);
 
+  SensorProfile custom;  // a custom profile filters to its own valid interval
+  custom.model = BeamModel::Uniform;
+  custom.rows = 32;
+  custom.max_range = 100.f;
+  custom.valid_min = 0.01f;
+  Transform u = reference_transform(custom, 2);
+  EXPECT_TRUE(u.filter);
+  EXPECT_EQ(u.max_range, 100.f);
+  EXPECT_EQ(u.keep_min, 0.01f);
+  EXPECT_EQ(u.keep_max, 1.f);
+
   EXPECT_THROW(reference_transform(builtin_profile("kitti"), 3), UsageError);
 }
 
