@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <tuple>
 #include <nanoflann.hpp>
 
 #include "util/error.h"
@@ -23,26 +24,61 @@ struct Cloud {
 
 using Tree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, Cloud>, Cloud, 3, uint32_t>;
 
-// Distinct points of a cloud plus, for each input point, the index of its copy.
-struct Unique {
-  std::vector<float> xyz;
-  std::vector<uint32_t> of_point;
-};
-
-Unique unique_points(const float* p, size_t n) {
-  std::vector<uint32_t> order(n);
-  for (size_t i = 0; i < n; ++i) order[i] = uint32_t(i);
-  auto key = [p](uint32_t i) { return std::make_tuple(p[3 * i], p[3 * i + 1], p[3 * i + 2]); };
-  std::sort(order.begin(), order.end(), [&](uint32_t a, uint32_t b) { return key(a) < key(b); });
-  Unique u;
-  u.of_point.resize(n);
-  for (size_t k = 0; k < n; ++k) {
-    const uint32_t i = order[k];
-    if (k == 0 || key(i) != key(order[k - 1])) u.xyz.insert(u.xyz.end(), p + 3 * i, p + 3 * i + 3);
-    u.of_point[i] = uint32_t(u.xyz.size() / 3 - 1);
-  }
-  return u;
+// Distinct points of a cloud: range-image clouds hold thousands of copies of
+// the origin, and a query there would visit every copy. -0 is folded into +0.
+std::vector<float> unique_points(const float* p, size_t n) {
+  struct Rec {
+    uint32_t x, y, z;
+    bool operator<(const Rec& o) const { return std::tie(x, y, z) < std::tie(o.x, o.y, o.z); }
+    bool operator==(const Rec& o) const { return x == o.x && y == o.y && z == o.z; }
+  };
+  auto bits = [](float v) {
+    v += 0.f;
+    uint32_t u;
+    std::memcpy(&u, &v, 4);
+    return u;
+  };
+  static_assert(sizeof(Rec) == 3 * sizeof(float));
+  std::vector<Rec> recs(n);
+  for (size_t i = 0; i < n; ++i) recs[i] = {bits(p[3 * i]), bits(p[3 * i + 1]), bits(p[3 * i + 2])};
+  std::sort(recs.begin(), recs.end());
+  recs.erase(std::unique(recs.begin(), recs.end()), recs.end());
+  std::vector<float> out(3 * recs.size());
+  std::memcpy(out.data(), recs.data(), out.size() * sizeof(float));  // Rec is three packed 32-bit words
+  return out;
 }
+
+// A KD-tree over the distinct points of one cloud.
+class Index {
+ public:
+  Index(const float* xyz, size_t n)
+      : points_(unique_points(xyz, n)), cloud_{points_.data(), points_.size() / 3},
+        tree_(3, cloud_, nanoflann::KDTreeSingleIndexAdaptorParams(32)) {
+    tree_.buildIndex();
+  }
+  // Consecutive queries of a range-image cloud are neighbours: the previous
+  // answer, as a starting bound, lets the search prune most of the tree.
+  // Exact: the bound is a real point's distance, so nothing closer is missed.
+  std::vector<float> query(const float* q, size_t nq) const {
+    std::vector<float> out(nq);
+    uint32_t prev = 0;
+    for (size_t i = 0; i < nq; ++i) {
+      const float* p = q + 3 * i;
+      const float* s = points_.data() + 3 * size_t(prev);
+      const float dx = p[0] - s[0], dy = p[1] - s[1], dz = p[2] - s[2];
+      nanoflann::KNNResultSet<float, uint32_t> rs(1);
+      rs.init(&prev, &out[i]);
+      rs.addPoint(dx * dx + dy * dy + dz * dz, prev);
+      tree_.findNeighbors(rs, p, nanoflann::SearchParams(32, 0.f, false));
+    }
+    return out;
+  }
+
+ private:
+  std::vector<float> points_;
+  Cloud cloud_;
+  Tree tree_;
+};
 
 void check_finite(const float* p, size_t n, const char* what) {
   for (size_t i = 0; i < 3 * n; ++i)
@@ -55,24 +91,7 @@ std::vector<float> nearest_sq_dist(const float* query, size_t nq, const float* r
   if (nr == 0) throw UsageError("nearest neighbours: empty reference cloud");
   check_finite(query, nq, "query cloud");
   check_finite(ref, nr, "reference cloud");
-  const Unique r = unique_points(ref, nr);
-  const Unique q = unique_points(query, nq);
-  Cloud cloud{r.xyz.data(), r.xyz.size() / 3};
-  Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(16));
-  tree.buildIndex();
-  const size_t nu = q.xyz.size() / 3;
-  std::vector<float> per_unique(nu);
-  for (size_t i = 0; i < nu; ++i) {
-    uint32_t idx;
-    float d;
-    nanoflann::KNNResultSet<float, uint32_t> rs(1);
-    rs.init(&idx, &d);
-    tree.findNeighbors(rs, q.xyz.data() + 3 * i, nanoflann::SearchParams(32, 0.f, false));
-    per_unique[i] = d;
-  }
-  std::vector<float> out(nq);
-  for (size_t i = 0; i < nq; ++i) out[i] = per_unique[q.of_point[i]];
-  return out;
+  return Index(ref, nr).query(query, nq);
 }
 
 std::vector<float> nearest_sq_dist_brute(const float* query, size_t nq, const float* ref, size_t nr) {
@@ -90,7 +109,10 @@ std::vector<float> nearest_sq_dist_brute(const float* query, size_t nq, const fl
 Chamfer chamfer(const float* gt, size_t ng, const float* pred, size_t np) {
   if (ng == 0 || np == 0) throw UsageError("chamfer distance: empty cloud");
   Chamfer c;
-  for (const auto& d : {nearest_sq_dist(gt, ng, pred, np), nearest_sq_dist(pred, np, gt, ng)}) {
+  check_finite(gt, ng, "ground-truth cloud");
+  check_finite(pred, np, "predicted cloud");
+  const Index to_gt(gt, ng), to_pred(pred, np);
+  for (const auto& d : {to_pred.query(gt, ng), to_gt.query(pred, np)}) {
     double sq = 0, plain = 0;
     for (float v : d) {
       sq += v;

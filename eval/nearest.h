@@ -7,9 +7,9 @@ namespace tulip {
 
 // For each of the `nq` query points (xyz triplets), the squared distance
 // (float32, as the reference) to the closest of the `nr` reference points.
-// `nr` must be > 0. Identical points are merged first: clouds from range
-// images hold thousands of copies of the origin, which would otherwise make
-// every origin query scan all of them.
+// `nr` must be > 0. Identical reference points are merged first: clouds from
+// range images hold thousands of copies of the origin, which would otherwise
+// make every query near it visit all of them.
 std::vector<float> nearest_sq_dist(const float* query, size_t nq, const float* ref, size_t nr);
 
 // The same by exhaustive search: the test oracle.
