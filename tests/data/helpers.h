@@ -2,6 +2,8 @@
 #pragma once
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -13,15 +15,15 @@ namespace tulip_test {
 
 namespace fs = std::filesystem;
 
-// A fresh folder, removed afterwards; named after the test (and a counter, so
-// one test can hold several).
+// A fresh folder, removed afterwards; named after the test, the process (runs
+// from several build folders may overlap) and a counter (a test may hold several).
 class TempDir {
  public:
   TempDir() {
     static int count = 0;
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
     path_ = fs::temp_directory_path() / (std::string("tulip_data_") + info->test_suite_name() + "_" + info->name() +
-                                         "_" + std::to_string(count++));
+                                         "_" + std::to_string(getpid()) + "_" + std::to_string(count++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
