@@ -1,0 +1,58 @@
+// tulip forward: the raw network in eval mode on a B x C x H x W .npy array.
+#include <iostream>
+
+#include "apps/tulip/command.h"
+#include "lidar/npy.h"
+#include "model/checkpoint.h"
+#include "model/device.h"
+#include "util/error.h"
+
+namespace {
+
+struct Options {
+  std::string checkpoint, config, input, output, device = "cpu";
+  int64_t batch = 8;
+};
+
+int run(const Options& o) {
+  torch::Device device = tulip::parse_device(o.device);
+  if (o.batch < 1) throw tulip::UsageError("--batch must be >= 1");
+  tulip::TulipNet net = tulip::load_tulip(o.checkpoint, o.config, device);
+  const tulip::ModelConfig& cfg = net->config();
+  tulip::NpyArray in = tulip::read_npy(o.input);
+  std::vector<int64_t> want = {cfg.in_chans, cfg.img_size[0], cfg.img_size[1]};
+  if (in.shape.size() != 4 || std::vector<int64_t>(in.shape.begin() + 1, in.shape.end()) != want) {
+    std::string got;
+    for (auto d : in.shape) got += (got.empty() ? "" : " x ") + std::to_string(d);
+    throw tulip::file_error(o.input, "array is " + got + ", the network takes B x " + std::to_string(want[0]) + " x " +
+                                         std::to_string(want[1]) + " x " + std::to_string(want[2]) + " float32");
+  }
+  auto x = torch::from_blob(in.data.data(), {static_cast<int64_t>(in.shape[0]), want[0], want[1], want[2]},
+                            torch::kFloat32);
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> outs;
+  for (int64_t b = 0; b < x.size(0); b += o.batch)
+    outs.push_back(net->forward(x.slice(0, b, b + o.batch).to(device)).to(torch::kCPU));
+  auto y = (outs.empty() ? torch::empty({0, 1, cfg.target_img_size[0], cfg.target_img_size[1]}) : torch::cat(outs))
+               .contiguous();
+  std::vector<size_t> shape(y.sizes().begin(), y.sizes().end());
+  tulip::write_npy(o.output, y.data_ptr<float>(), shape);
+  std::cerr << "wrote " << o.output << " (" << shape[0] << " x 1 x " << shape[2] << " x " << shape[3] << ")\n";
+  return 0;
+}
+
+tulip::cli::Registrar reg(
+    {"forward", "Run the raw network (eval mode) on a B x 1 x H x W float32 .npy array",
+     [](CLI::App& app) -> std::function<int()> {
+       auto o = std::make_shared<Options>();
+       app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip)")->required();
+       app.add_option("--config", o->config,
+                      "model config JSON (keys of fixtures/parity/*/config.json); overrides the checkpoint's");
+       app.add_option("--input", o->input, "B x in_chans x H x W array, H x W = the model's img_size")->required();
+       app.add_option("--output", o->output, "B x 1 x Ht x Wt float32 output (written atomically)")->required();
+       app.add_option("--device", o->device, "cpu, cuda or cuda:N")->capture_default_str();
+       app.add_option("--batch", o->batch, "images per forward pass")->capture_default_str();
+       return [o] { return run(*o); };
+     }});
+
+}  // namespace

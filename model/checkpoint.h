@@ -1,0 +1,63 @@
+// torch.save-compatible checkpoint files: a zip archive `<name>/data.pkl`
+// (pickle protocol 2), `<name>/data/<key>` raw storages, `<name>/version`.
+// Reads the reference's {model, optimizer, epoch, scaler, args} files and
+// plain state-dict files; writes files Python's torch.load opens.
+#pragma once
+#include <torch/torch.h>
+
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "model/config.h"
+#include "model/pickle.h"
+#include "model/tulip.h"
+
+namespace tulip {
+
+// The unpickled root of a torch.save archive. DataError naming `path` for a
+// missing, corrupt, truncated or unsupported file.
+pickle::Value read_torch_archive(const std::string& path);
+// Parse an archive held in memory (`name` is used in messages).
+pickle::Value parse_torch_archive(const std::string& bytes, const std::string& name);
+// Atomic write (temporary + rename) of `root` as a torch.save archive.
+void write_torch_archive(const std::string& path, const pickle::Value& root);
+std::string encode_torch_archive(const pickle::Value& root, const std::string& archive_name = "archive");
+
+struct Checkpoint {
+  NamedTensors model;                 // state dict, reference names, file order
+  pickle::Value root;                 // everything else, as inert data
+  std::optional<ModelConfig> config;  // from 'tulip_config', else from 'args'
+  std::string config_source;          // "tulip_config", "args" or ""
+  pickle::Value get(const std::string& key) const { return root ? root->get(key) : nullptr; }
+};
+
+// Loads {model: state_dict, ...} or a bare state dict (a "module." prefix
+// on every key, as DistributedDataParallel writes, is dropped).
+Checkpoint read_checkpoint(const std::string& path);
+
+// The architecture in a reference `args` (argparse.Namespace or dict):
+// model_select names a preset when it is one; explicit keys (img_size /
+// img_size_low_res, target_img_size / img_size_high_res, patch_size,
+// window_size, embed_dim, depths, num_heads, flags...) override it.
+ModelConfig config_from_args(const pickle::Value& args, const std::string& source);
+
+// Copies `sd` into `net`. One DataError listing every missing, unexpected
+// and mis-shaped key (expected vs found shape) when they do not match.
+void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::string& source);
+
+// Builds the network of a checkpoint: `config_path` (a config.json) when not
+// empty, else the checkpoint's own config; eval mode, on `device`.
+TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device);
+
+// {'model': OrderedDict state dict, 'tulip_config': dict, **extra} with
+// extra e.g. {"optimizer", ...}, {"epoch", pickle::integer(n)}, {"args", ...}.
+void save_checkpoint(const std::string& path, const TulipNetImpl& net,
+                     const std::vector<std::pair<std::string, pickle::Value>>& extra = {});
+
+// State dict as an OrderedDict value tree, and back.
+pickle::Value state_dict_value(const NamedTensors& sd);
+NamedTensors state_dict_from_value(const pickle::Value& v, const std::string& source);
+
+}  // namespace tulip

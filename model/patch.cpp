@@ -1,0 +1,82 @@
+#include "model/patch.h"
+
+namespace tulip {
+
+namespace {
+torch::nn::LayerNorm layer_norm(int64_t dim, double eps) {
+  return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(eps));
+}
+}  // namespace
+
+torch::Tensor pixel_shuffle2d(const torch::Tensor& x, int64_t rh, int64_t rw) {
+  int64_t b = x.size(0), c = x.size(1) / (rh * rw), h = x.size(2), w = x.size(3);
+  return x.reshape({b, c, rh, rw, h, w}).permute({0, 1, 4, 2, 5, 3}).reshape({b, c, h * rh, w * rw});
+}
+
+torch::Tensor expand_rearrange(const torch::Tensor& x, int64_t rh, int64_t rw) {
+  int64_t b = x.size(0), h = x.size(1), w = x.size(2), c = x.size(3) / (rh * rw);
+  return x.reshape({b, h, w, rh, rw, c}).permute({0, 1, 3, 2, 4, 5}).reshape({b, h * rh, w * rw, c});
+}
+
+PatchEmbedImpl::PatchEmbedImpl(const ModelConfig& cfg) : pad_(cfg.circular_padding ? cfg.patch_size[1] / 2 : 0) {
+  auto [ph, pw] = cfg.patch_size;
+  int64_t kw = cfg.circular_padding ? 2 * pw : pw;
+  proj = register_module(
+      "proj", torch::nn::Conv2d(torch::nn::Conv2dOptions(cfg.in_chans, cfg.embed_dim, {ph, kw}).stride({ph, pw})));
+  norm = register_module("norm", layer_norm(cfg.embed_dim, cfg.layer_norm_eps));
+}
+
+torch::Tensor PatchEmbedImpl::forward(torch::Tensor x) {
+  if (pad_ > 0) {
+    int64_t w = x.size(3);
+    x = torch::cat({x.slice(3, w - pad_, w), x, x.slice(3, 0, pad_)}, 3);
+  }
+  return norm(proj(x).permute({0, 2, 3, 1}));
+}
+
+PatchMergingImpl::PatchMergingImpl(int64_t dim, double eps) {
+  norm = register_module("norm", layer_norm(4 * dim, eps));
+  reduction = register_module("reduction", torch::nn::Linear(torch::nn::LinearOptions(4 * dim, 2 * dim).bias(false)));
+}
+
+torch::Tensor PatchMergingImpl::forward(const torch::Tensor& x) {
+  using torch::indexing::Slice;
+  auto at = [&](int64_t r, int64_t c) { return x.index({Slice(), Slice(r, torch::indexing::None, 2), Slice(c, torch::indexing::None, 2)}); };
+  return reduction(norm(torch::cat({at(0, 0), at(1, 0), at(0, 1), at(1, 1)}, -1)));
+}
+
+PatchUpImpl::PatchUpImpl(int64_t dim, bool unmerging, double eps) {
+  if (unmerging) {
+    conv_ = register_module("expand", torch::nn::Conv2d(torch::nn::Conv2dOptions(dim, 2 * dim, 1)));
+  } else {
+    linear_ = register_module("expand", torch::nn::Linear(torch::nn::LinearOptions(dim, 2 * dim).bias(false)));
+    norm_ = register_module("norm", layer_norm(dim / 2, eps));
+  }
+}
+
+torch::Tensor PatchUpImpl::forward(const torch::Tensor& x) {
+  if (conv_) return pixel_shuffle2d(conv_(x.permute({0, 3, 1, 2})), 2, 2).permute({0, 2, 3, 1});
+  return norm_(expand_rearrange(linear_(x), 2, 2));
+}
+
+PixelShuffleHeadImpl::PixelShuffleHeadImpl(int64_t dim, Size2 factors) : r_(factors) {
+  conv_expand = register_module(
+      "conv_expand", torch::nn::Sequential(torch::nn::Conv2d(torch::nn::Conv2dOptions(dim, dim * r_[0] * r_[1], 1)),
+                                           torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(0.01))));
+}
+
+torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x) {
+  return pixel_shuffle2d(conv_expand->forward(x.permute({0, 3, 1, 2})), r_[0], r_[1]);
+}
+
+FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps) : r_(factors) {
+  expand = register_module("expand",
+                           torch::nn::Linear(torch::nn::LinearOptions(dim, dim * r_[0] * r_[1]).bias(false)));
+  norm = register_module("norm", layer_norm(dim, eps));
+}
+
+torch::Tensor FinalPatchExpandImpl::forward(const torch::Tensor& x) {
+  return norm(expand_rearrange(expand(x), r_[0], r_[1])).permute({0, 3, 1, 2});
+}
+
+}  // namespace tulip

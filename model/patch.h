@@ -1,0 +1,78 @@
+// Patch operations of SPEC §2.1, 2.2, 2.5, 2.7: embedding, merging (down),
+// unmerging/expanding (up), and the two output heads. Channels-last tensors.
+#pragma once
+#include <torch/torch.h>
+
+#include "model/config.h"
+
+namespace tulip {
+
+// Pixel shuffle with separate height and width factors on B x (C*rh*rw) x H x W;
+// equal to PixelShuffle(r) when rh == rw == r.
+torch::Tensor pixel_shuffle2d(const torch::Tensor& x, int64_t rh, int64_t rw);
+// Channels-last 'b h w (rh rw c) -> b (h rh) (w rw) c'.
+torch::Tensor expand_rearrange(const torch::Tensor& x, int64_t rh, int64_t rw);
+
+// B x in_chans x H x W -> B x H/ph x W/pw x C.
+class PatchEmbedImpl : public torch::nn::Module {
+ public:
+  explicit PatchEmbedImpl(const ModelConfig& cfg);
+  torch::Tensor forward(torch::Tensor x);
+  torch::nn::Conv2d proj{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+
+ private:
+  int64_t pad_;  // circular padding on each side of W (0 = none)
+};
+TORCH_MODULE(PatchEmbed);
+
+// B x H x W x d -> B x H/2 x W/2 x 2d.
+class PatchMergingImpl : public torch::nn::Module {
+ public:
+  PatchMergingImpl(int64_t dim, double eps);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::LayerNorm norm{nullptr};
+  torch::nn::Linear reduction{nullptr};
+};
+TORCH_MODULE(PatchMerging);
+
+// B x H x W x d -> B x 2H x 2W x d/2: patch unmerging (1x1 conv + pixel
+// shuffle) or, without it, Swin-Unet's patch expanding (linear + norm).
+class PatchUpImpl : public torch::nn::Module {
+ public:
+  PatchUpImpl(int64_t dim, bool unmerging, double eps);
+  torch::Tensor forward(const torch::Tensor& x);
+
+ private:
+  torch::nn::Conv2d conv_{nullptr};
+  torch::nn::Linear linear_{nullptr};
+  torch::nn::LayerNorm norm_{nullptr};
+};
+TORCH_MODULE(PatchUp);
+
+// Pixel-shuffle head: B x H x W x C -> B x C x rh*H x rw*W.
+class PixelShuffleHeadImpl : public torch::nn::Module {
+ public:
+  PixelShuffleHeadImpl(int64_t dim, Size2 factors);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Sequential conv_expand{nullptr};
+
+ private:
+  Size2 r_;
+};
+TORCH_MODULE(PixelShuffleHead);
+
+// Final patch expanding head (no pixel shuffle): same shapes.
+class FinalPatchExpandImpl : public torch::nn::Module {
+ public:
+  FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps);
+  torch::Tensor forward(const torch::Tensor& x);
+  torch::nn::Linear expand{nullptr};
+  torch::nn::LayerNorm norm{nullptr};
+
+ private:
+  Size2 r_;
+};
+TORCH_MODULE(FinalPatchExpand);
+
+}  // namespace tulip

@@ -1,0 +1,79 @@
+// The TULIP network (SPEC §2): a Swin U-Net over range images with row
+// patches, rectangular windows, patch unmerging and a pixel-shuffle head.
+// Submodule names give the reference's state-dict keys.
+#pragma once
+#include <torch/torch.h>
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "model/blocks.h"
+#include "model/config.h"
+#include "model/patch.h"
+
+namespace tulip {
+
+// One encoder stage (blocks + `downsample`) or decoder stage (blocks +
+// `upsample`); the last of each has no resampling.
+class StageImpl : public torch::nn::Module {
+ public:
+  enum class Resample { none, down, up };
+  StageImpl(const ModelConfig& cfg, int64_t level, const std::vector<double>& drop_path, Resample resample);
+  torch::Tensor forward(torch::Tensor x);
+  torch::nn::ModuleList blocks{nullptr};
+  PatchMerging downsample{nullptr};
+  PatchUp upsample{nullptr};
+};
+TORCH_MODULE(Stage);
+
+using NamedTensors = std::vector<std::pair<std::string, torch::Tensor>>;
+
+class TulipNetImpl : public torch::nn::Module {
+ public:
+  // Validates `cfg` (UsageError with the rule and nearest working sizes) and
+  // initializes weights per SPEC §2.9 from torch's global generator: call
+  // torch::manual_seed(seed) first (or use make_tulip) for a fixed init.
+  explicit TulipNetImpl(const ModelConfig& cfg);
+  // B x in_chans x H x W -> B x 1 x Ht x Wt (UsageError on a wrong shape).
+  torch::Tensor forward(torch::Tensor x);
+
+  // Monte-Carlo dropout: Dropout and DropPath sample even in eval mode.
+  void set_mc_dropout(bool on);
+  bool mc_dropout() const { return mc_; }
+
+  // Parameters then persistent buffers of each module, in the reference's
+  // state-dict order and names (no attn_mask).
+  NamedTensors state_dict() const;
+  int64_t parameter_count() const;
+  const ModelConfig& config() const { return cfg_; }
+
+  McDropout pos_drop{nullptr};
+  torch::nn::ModuleList layers{nullptr}, layers_up{nullptr}, skip_connection_layers{nullptr};
+  PatchUp first_patch_expanding{nullptr};
+  torch::nn::LayerNorm norm_up{nullptr};
+  PatchEmbed patch_embed{nullptr};
+  torch::nn::Conv2d decoder_pred{nullptr};
+  PixelShuffleHead ps_head{nullptr};
+  FinalPatchExpand final_patch_expanding{nullptr};
+
+ private:
+  ModelConfig cfg_;
+  bool mc_ = false;
+};
+TORCH_MODULE(TulipNet);
+
+// torch::manual_seed(seed), then construct: the same seed gives the same weights.
+TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed);
+
+// SPEC §2.9 init: Linear weights and bias tables truncated normal (std 0.02,
+// cut at ±2), Linear biases 0, LayerNorm 1/0, convolutions left at PyTorch's default.
+void init_weights(torch::nn::Module& net);
+void trunc_normal_(torch::Tensor t, double std, double lo = -2.0, double hi = 2.0);
+
+// mean |pred - target|.
+torch::Tensor mean_abs_error(const torch::Tensor& pred, const torch::Tensor& target);
+// mean |expm1(pred) - expm1(target)| with log_transform, else mean_abs_error.
+torch::Tensor pixel_loss(const torch::Tensor& pred, const torch::Tensor& target, bool log_transform);
+
+}  // namespace tulip

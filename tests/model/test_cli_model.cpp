@@ -1,0 +1,96 @@
+// `tulip forward` and `tulip info` as a user runs them (exit codes, output files).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+
+#include "lidar/npy.h"
+#include "util/atomic_file.h"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  std::string cmd = std::string(TULIP_BINARY) + " " + args + " 2>&1";
+  Result r{-1, ""};
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+std::string fx(const std::string& f) { return std::string(TULIP_FIXTURES) + "/parity/tulip_small/" + f; }
+std::string tmp(const std::string& name) {
+  return (fs::temp_directory_path() / ("tulip_cli_" + std::to_string(getpid()) + "_" + name)).string();
+}
+
+TEST(CliForward, MatchesReferenceOutput) {
+  std::string out = tmp("out.npy");
+  auto r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out);
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto got = tulip::read_npy(out), want = tulip::read_npy(fx("output.npy"));
+  ASSERT_EQ(got.shape, want.shape);
+  float diff = 0;
+  for (size_t i = 0; i < got.data.size(); ++i) diff = std::max(diff, std::abs(got.data[i] - want.data[i]));
+  EXPECT_LE(diff, 1e-4f);
+  fs::remove(out);
+}
+
+TEST(CliForward, BadInputsExitCodesAndNoOutput) {
+  std::string out = tmp("bad.npy");
+  fs::remove(out);
+  // wrong input shape: data error naming the file, no output
+  auto r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("output.npy") + " --output " + out);
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("output.npy"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(out));
+  // corrupt checkpoint
+  std::string bad = tmp("corrupt.pth");
+  tulip::write_atomic(bad, tulip::read_file(fx("checkpoint.pth")).substr(0, 5000));
+  r = run("forward --checkpoint " + bad + " --input " + fx("input.npy") + " --output " + out);
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(bad), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(out));
+  fs::remove(bad);
+  // usage errors
+  EXPECT_EQ(run("forward --input " + fx("input.npy") + " --output " + out).code, 2);
+  r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out +
+          " --device tpu");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(CliInfo, PresetAndCheckpoint) {
+  auto r = run("info --preset tulip_base --low 16 1024 --high 64 1024");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("parameters: 27,149,076"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("encoder 3"), std::string::npos);
+  EXPECT_NE(r.out.find("multiply-adds per image"), std::string::npos);
+  r = run("info --checkpoint " + fx("checkpoint.pth"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("parameters: 1,710,900"), std::string::npos) << r.out;
+  r = run("info --preset tulip_base --low 16 1000 --high 64 1000");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("992 or 1024"), std::string::npos) << r.out;
+  EXPECT_EQ(run("info --preset nope --low 16 1024 --high 64 1024").code, 2);
+  EXPECT_EQ(run("info").code, 2);
+  r = run("info --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("swin_unet"), std::string::npos);
+  EXPECT_NE(r.out.find("three stages"), std::string::npos);
+}
+
+}  // namespace
