@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <random>
 
 #include "apps/tulip/bench.h"
@@ -32,16 +33,24 @@ std::vector<float> synthetic_frame(const SensorProfile& p, unsigned seed) {
   return img;
 }
 
+struct Timing {
+  double wall_ms, cpu_ms;  // medians; cpu = this process's CPU time (single-threaded code: one core)
+};
+
+// CPU time is reported beside wall time because a loaded machine inflates the latter.
 template <class F>
-double median_ms(int repeat, F&& f) {
-  std::vector<double> ms;
+Timing median_ms(int repeat, F&& f) {
+  std::vector<double> wall, cpu;
   for (int i = 0; i < repeat; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
+    const std::clock_t c0 = std::clock();
     f();
-    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    cpu.push_back(1000.0 * double(std::clock() - c0) / CLOCKS_PER_SEC);
+    wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   }
-  std::sort(ms.begin(), ms.end());
-  return ms[ms.size() / 2];
+  std::sort(wall.begin(), wall.end());
+  std::sort(cpu.begin(), cpu.end());
+  return {wall[wall.size() / 2], cpu[cpu.size() / 2]};
 }
 
 int run(int repeat) {
@@ -54,14 +63,14 @@ int run(int repeat) {
   const std::vector<float> a = unproject_normalized(gt.data(), p), b = unproject_normalized(pred.data(), p);
   const size_t n = a.size() / 3;
   Chamfer c;
-  const double cd_ms = median_ms(repeat, [&] { c = chamfer(a.data(), n, b.data(), n); });
-  std::printf("metrics: chamfer distance of two %zu-point clouds (KD-tree, both directions): %.1f ms "
-              "(median of %d; CD %.4f m^2)\n", n, cd_ms, repeat, c.sq_m2);
+  const Timing cd = median_ms(repeat, [&] { c = chamfer(a.data(), n, b.data(), n); });
+  std::printf("metrics: chamfer distance of two %zu-point clouds (KD-tree, both directions): %.1f ms wall, "
+              "%.1f ms CPU (median of %d; CD %.4f m^2)\n", n, cd.wall_ms, cd.cpu_ms, repeat, c.sq_m2);
   for (Protocol proto : {Protocol::Official, Protocol::Valid}) {
     FrameMetrics m;
-    const double ms = median_ms(repeat, [&] { m = evaluate_frame(gt.data(), pred.data(), p, f, proto); });
-    std::printf("metrics: evaluate_frame %s, 64x1024 with 5 range bins: %.1f ms (median of %d; IoU %.4f)\n",
-                protocol_name(proto), ms, repeat, m.all.iou);
+    const Timing t = median_ms(repeat, [&] { m = evaluate_frame(gt.data(), pred.data(), p, f, proto); });
+    std::printf("metrics: evaluate_frame %s, 64x1024 with 5 range bins: %.1f ms wall, %.1f ms CPU "
+                "(median of %d; IoU %.4f)\n", protocol_name(proto), t.wall_ms, t.cpu_ms, repeat, m.all.iou);
   }
   return 0;
 }

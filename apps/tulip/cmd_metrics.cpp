@@ -28,6 +28,9 @@ SensorProfile profile_for(const Args& a, const NormImage& gt) {
     throw file_error(a.gt, std::to_string(gt.rows) + " x " + std::to_string(gt.cols) + " does not fit profile '" +
                                a.profile + "': " + e.what());
   }
+  if (p.row_stride != 1)
+    throw file_error(a.gt, std::to_string(gt.rows) + " x " + std::to_string(gt.cols) + " is a low-res input size of profile '" +
+                               a.profile + "'; metrics compare full-resolution images");
   if (p.rows != gt.rows || p.cols != gt.cols)
     throw file_error(a.gt, std::to_string(gt.rows) + " x " + std::to_string(gt.cols) + " does not fit profile '" +
                                a.profile + "' (" + std::to_string(p.rows) + " x " + std::to_string(p.cols) + ")");

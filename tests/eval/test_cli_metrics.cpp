@@ -1,0 +1,105 @@
+// `tulip metrics` end to end through the built binary.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "lidar/npy.h"
+#include "util/atomic_file.h"
+
+namespace fs = std::filesystem;
+using namespace tulip;
+
+namespace {
+const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/";
+
+struct Run {
+  int rc;
+  std::string out, err;
+};
+
+class CliMetrics : public ::testing::Test {
+ protected:
+  fs::path tmp;
+  void SetUp() override {
+    ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
+    tmp = fs::temp_directory_path() / ("tulip_cli_metrics_" + std::to_string(::getpid()));
+    fs::create_directories(tmp);
+  }
+  void TearDown() override { fs::remove_all(tmp); }
+  Run run(const std::string& args) {
+    const std::string out = (tmp / "stdout").string(), err = (tmp / "stderr").string();
+    const int status = std::system((std::string(TULIP_BINARY) + " metrics " + args + " >" + out + " 2>" + err).c_str());
+    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_file(out), read_file(err)};
+  }
+  std::string image(const std::string& name, int rows, int cols, float value) {
+    const std::string path = (tmp / name).string();
+    std::vector<float> v(size_t(rows) * cols, value);
+    write_npy(path, v.data(), {size_t(rows), size_t(cols)});
+    return path;
+  }
+};
+}  // namespace
+
+TEST_F(CliMetrics, FixtureFrameMatchesExpected) {
+  const std::string json = (tmp / "m.json").string();
+  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --json " + json);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("chamfer_sq_m2"), std::string::npos);
+  nlohmann::json got, want;
+  std::ifstream(json) >> got;
+  std::ifstream(kDir + "expected.json") >> want;
+  EXPECT_EQ(got["protocol"], "official");
+  for (const auto& [name, v] : want["metrics"].items())
+    EXPECT_NEAR(got["metrics"]["all"][name].get<double>(), v.get<double>(), 1e-4 * std::fabs(v.get<double>())) << name;
+  EXPECT_TRUE(got["metrics"]["bins"].contains("0-30m"));
+}
+
+TEST_F(CliMetrics, ValidProtocolRuns) {
+  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --protocol valid");
+  EXPECT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find("protocol valid"), std::string::npos);
+}
+
+TEST_F(CliMetrics, MismatchedShapesFailNamingTheFile) {
+  const std::string pred = image("pred32.npy", 32, 1024, 0.1f), json = (tmp / "m.json").string();
+  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + pred + " --profile kitti --json " + json);
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find(pred), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(json));
+}
+
+TEST_F(CliMetrics, ShapeNotFittingProfileFails) {
+  const std::string gt = image("gt.npy", 60, 1024, 0.1f), pred = image("pred.npy", 60, 1024, 0.1f);
+  const Run r = run("--gt " + gt + " --pred " + pred + " --profile kitti");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find("profile 'kitti'"), std::string::npos) << r.err;
+  const std::string low = image("low.npy", 16, 1024, 0.1f);  // kitti's low-res size is no ground truth
+  const Run l = run("--gt " + low + " --pred " + low + " --profile kitti");
+  EXPECT_EQ(l.rc, 1);
+  EXPECT_NE(l.err.find("low-res"), std::string::npos) << l.err;
+}
+
+TEST_F(CliMetrics, NaNInputFailsWithPosition) {
+  const std::string gt = (tmp / "gt.npy").string();
+  std::vector<float> v(64 * 1024, 0.2f);
+  v[3 * 1024 + 9] = NAN;
+  write_npy(gt, v.data(), {64, 1024});
+  const Run r = run("--gt " + gt + " --pred " + kDir + "pred_64x1024.npy --profile kitti");
+  EXPECT_EQ(r.rc, 1);
+  EXPECT_NE(r.err.find(gt), std::string::npos);
+  EXPECT_NE(r.err.find("row 3, column 9"), std::string::npos) << r.err;
+}
+
+TEST_F(CliMetrics, UsageErrorsExitTwo) {
+  const std::string gt = kDir + "gt_64x1024.npy", pred = kDir + "pred_64x1024.npy";
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --protocol strict").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --downsample 5").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile nosuch").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --profile kitti").rc, 2);  // --pred missing
+  EXPECT_EQ(run("--gt " + (tmp / "absent.npy").string() + " --pred " + pred + " --profile kitti").rc, 1);
+}
