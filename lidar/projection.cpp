@@ -174,18 +174,49 @@ bool finite(const Point& q) { return std::isfinite(q.x) && std::isfinite(q.y) &&
 // float64 and stored as float32 degrees, the bin arithmetic is float32; any
 // other mix moves points across column edges (checked on the fixture).
 // Returns the full-grid row (or -1) and sets col and range.
-inline int kitti_pixel(const Point& q, const SensorProfile& p, int& col, float& range) {
+inline int kitti_pixel_exact(const Point& q, const SensorProfile& p, int& col) {
   const int W = p.cols;
   const float res_y = static_cast<float>(26.8 / (p.full_rows - 1)), res_x = static_cast<float>(360.0 / W);
-  const double x = q.x, y = q.y, z = q.z, xy2 = x * x + y * y;
-  const float va = static_cast<float>(std::atan2(z, std::sqrt(xy2)) * 180.0 / kPi);
+  const double x = q.x, y = q.y, z = q.z;
+  const float va = static_cast<float>(std::atan2(z, std::sqrt(x * x + y * y)) * 180.0 / kPi);
   const float rowf = std::nearbyint((va + 24.8f) / res_y);  // half to even, as numpy.round
   const float ha = static_cast<float>(std::atan2(x, y) * 180.0 / kPi);
   col = -static_cast<int>(std::trunc((ha - 90.f) / res_x)) + W / 2;
   if (col >= W) col -= W;
-  range = static_cast<float>(std::sqrt(xy2 + z * z));
   if (!(rowf >= 0.f && rowf < float(p.full_rows)) || col < 0 || col >= W) return -1;
   return static_cast<int>(rowf);
+}
+
+// atan2 to ~1e-5 rad (odd minimax polynomial on [0, 1] + octant folding).
+inline float fast_atan2(float y, float x) {
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const float mx = std::max(ax, ay), mn = std::min(ax, ay);
+  const float t = mx > 0.f ? mn / mx : 0.f, t2 = t * t;
+  float r = t * (0.99997726f + t2 * (-0.33262347f + t2 * (0.19354346f + t2 * (-0.11643287f + t2 * (0.05265332f + t2 * -0.01172120f)))));
+  if (ay > ax) r = 1.57079637f - r;
+  if (x < 0.f) r = 3.14159274f - r;
+  return y < 0.f ? -r : r;
+}
+
+// The same bins from a fast approximate angle; points whose bin coordinate
+// lies within kEdge of a bin edge (a few percent) take the exact path, so the
+// result is always the exact rule's.
+inline int kitti_pixel(const Point& q, const SensorProfile& p, int& col, float& range) {
+  constexpr float kEdge = 0.02f;  // in bins; the approximation errs by < 1e-3 bins
+  const float xy2 = q.x * q.x + q.y * q.y;
+  range = std::sqrt(xy2 + q.z * q.z);
+  const int W = p.cols;
+  const float to_deg = 180.f / kPiF;
+  const float rowc = (fast_atan2(q.z, std::sqrt(xy2)) * to_deg + 24.8f) * (float(p.full_rows - 1) / 26.8f);
+  const float colc = (fast_atan2(q.x, q.y) * to_deg - 90.f) * (float(W) / 360.f);
+  const float rf = rowc - std::floor(rowc), cf = colc - std::floor(colc);
+  if (std::fabs(rf - 0.5f) < kEdge || cf < kEdge || cf > 1.f - kEdge || !(std::fabs(rowc) < 1e6f))
+    return kitti_pixel_exact(q, p, col);
+  const int row = int(std::floor(rowc + 0.5f));
+  col = -int(std::trunc(colc)) + W / 2;
+  if (col >= W) col -= W;
+  if (row < 0 || row >= p.full_rows || col < 0 || col >= W) return -1;
+  return row;
 }
 
 // Nearest beam by elevation and the column of that profile's unprojection.

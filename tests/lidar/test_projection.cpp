@@ -14,6 +14,7 @@ using namespace tulip;
 namespace {
 
 const std::string kDir = std::string(TULIP_FIXTURES) + "/projection/";
+constexpr double kPi = 3.14159265358979323846;
 
 // Max |ours - reference| over all points, same order.
 double max_point_error(const std::vector<float>& xyz, const NpyArray& ref) {
@@ -284,4 +285,43 @@ TEST(Projection, DurlarNeedsAFullStaggeredScan) {
 
 TEST(Projection, ImageShapeMustFitTheProfile) {
   EXPECT_THROW(unproject(RangeImage(32, 1024), builtin_profile("kitti")), DataError);
+}
+
+TEST(Projection, KittiFastPathAgreesWithTheLiteralRule) {
+  // The SPEC §1 rule written out literally (float64 angles stored as float32
+  // degrees, float32 bins), against project() on 400k random points
+  // concentrated on bin edges, where an approximation would slip.
+  const SensorProfile p = builtin_profile("kitti");
+  uint64_t s = 12345;
+  auto uni = [&] {
+    s = s * 6364136223846793005ull + 1442695040888963407ull;
+    return double(s >> 11) / double(1ull << 53);
+  };
+  PointCloud c;
+  for (int i = 0; i < 400000; ++i) {
+    const int row = int(uni() * 70) - 3, col = int(uni() * 1024);
+    const double jitter = (uni() - 0.5) * (i % 2 ? 1e-4 : 1.0);
+    const double v = (row + 0.5 + jitter) * 26.8 / 63 - 24.8, h = 90 - (col - 512 + jitter) * 360.0 / 1024;
+    const double r = 1 + uni() * 130, vr = v * kPi / 180, hr = h * kPi / 180;
+    c.points.push_back({float(std::sin(hr) * std::cos(vr) * r), float(std::cos(hr) * std::cos(vr) * r),
+                        float(std::sin(vr) * r), float(i)});
+  }
+  const RangeImage img = project(c, p);
+  RangeImage want(64, 1024);
+  for (const Point& q : c.points) {
+    const double x = q.x, y = q.y, z = q.z;
+    const float va = float(std::atan2(z, std::sqrt(x * x + y * y)) * 180.0 / kPi);
+    const float rowf = std::nearbyint((va + 24.8f) / float(26.8 / 63));
+    const float ha = float(std::atan2(x, y) * 180.0 / kPi);
+    int col = -int(std::trunc((ha - 90.f) / float(360.0 / 1024))) + 512;
+    if (col >= 1024) col -= 1024;
+    if (!(rowf >= 0 && rowf < 64) || col < 0 || col >= 1024) continue;
+    const size_t pix = size_t(rowf) * 1024 + col;
+    const float range = std::sqrt(q.x * q.x + q.y * q.y + q.z * q.z);
+    want.range[pix] = range > 120.f ? 0.f : range;
+    want.intensity[pix] = q.intensity;
+  }
+  size_t differ = 0;
+  for (size_t i = 0; i < img.size(); ++i) differ += img.intensity[i] != want.intensity[i] || img.range[i] != want.range[i];
+  EXPECT_EQ(differ, 0u);
 }

@@ -1,0 +1,138 @@
+// `tulip convert` and `tulip prepare` through the binary: exit codes,
+// messages, outputs (and none on failure).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include "lidar/npy.h"
+#include "lidar/projection.h"
+#include "lidar/scan_io.h"
+#include "tests/lidar/lidar_test_util.h"
+
+using namespace tulip;
+using tulip::testing::ScratchDir;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kDir = std::string(TULIP_FIXTURES) + "/projection/";
+
+struct CliRun {
+  int code;
+  std::string out;  // stdout + stderr
+};
+
+CliRun tulip_cli(const std::string& args) {
+  const std::string cmd = std::string(TULIP_BINARY) + " " + args + " 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  CliRun r{-1, ""};
+  if (!p) return r;
+  char buf[4096];
+  for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
+  const int st = ::pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+void expect_failure(const CliRun& r, int code, const std::string& names, const std::string& what) {
+  EXPECT_EQ(r.code, code) << r.out;
+  EXPECT_NE(r.out.find(names), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(what), std::string::npos) << r.out;
+}
+
+}  // namespace
+
+TEST(CliConvert, ScanFormatsRoundTrip) {
+  ScratchDir dir;
+  const std::string bin = kDir + "kitti_scan.bin";
+  ASSERT_EQ(tulip_cli("convert " + bin + " " + (dir / "a.pcd")).code, 0);
+  ASSERT_EQ(tulip_cli("convert " + (dir / "a.pcd") + " " + (dir / "a.ply") + " --ascii").code, 0);
+  ASSERT_EQ(tulip_cli("convert " + (dir / "a.ply") + " " + (dir / "a.npy")).code, 0);
+  const CliRun r = tulip_cli("convert " + (dir / "a.npy") + " " + (dir / "b.bin"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("120000 points"), std::string::npos) << r.out;
+  EXPECT_TRUE(read_file(dir / "b.bin") == read_file(bin));
+  EXPECT_EQ(read_npy(dir / "a.npy").shape, (std::vector<size_t>{120000, 4}));
+}
+
+TEST(CliConvert, ScanToRangeImageAndBack) {
+  ScratchDir dir;
+  const CliRun r = tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "img.npy") + " --profile kitti");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("120000 points"), std::string::npos) << r.out;
+  const NpyArray a = read_npy(dir / "img.npy"), ref = read_npy(kDir + "kitti_scan_range_intensity_64x1024x2.npy");
+  ASSERT_EQ(a.shape, ref.shape);
+  for (size_t i = 0; i < a.size(); ++i) ASSERT_NEAR(a.data[i], ref.data[i], 1e-5f);
+
+  ASSERT_EQ(tulip_cli("convert " + (dir / "img.npy") + " " + (dir / "pts.ply") + " --profile kitti").code, 0);
+  const PointCloud pts = read_scan(dir / "pts.ply");
+  const SensorProfile k = builtin_profile("kitti");
+  const PointCloud want = unproject(read_range_image(dir / "img.npy"), k);
+  ASSERT_EQ(pts.size(), 65536u);
+  for (size_t i = 0; i < pts.size(); i += 97) ASSERT_EQ(pts.points[i].x, want.points[i].x);
+
+  // A normalized 16-row image unprojects on the low-res beams of kitti.
+  ASSERT_EQ(tulip_cli("convert " + kDir + "carla_32x2048.rimg " + (dir / "c.npy")).code, 0);
+  EXPECT_EQ(read_npy(dir / "c.npy").shape, (std::vector<size_t>{32, 2048, 2}));
+  const CliRun n = tulip_cli("convert " + kDir + "kitti_image_64x1024.npy " + (dir / "n.bin") + " --profile kitti --normalized");
+  ASSERT_EQ(n.code, 0) << n.out;
+  EXPECT_EQ(read_scan(dir / "n.bin").size(), 65536u);
+}
+
+TEST(CliConvert, BadInputGivesExitCodeMessageAndNoOutput) {
+  ScratchDir dir;
+  tulip::testing::write_bytes(dir / "t.bin", std::string(20, '\0'));
+  expect_failure(tulip_cli("convert " + (dir / "t.bin") + " " + (dir / "o.pcd")), 1, dir / "t.bin", "multiple of 16");
+  expect_failure(tulip_cli("convert " + (dir / "none.bin") + " " + (dir / "o.pcd")), 1, dir / "none.bin", "cannot open");
+  expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "o.las")), 2, dir / "o.las", "unknown output format");
+  expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "o.npy") + " --profile hdl"), 2, "hdl",
+                 "unknown profile");
+  expect_failure(tulip_cli("convert " + kDir + "carla_image_32x2048.npy " + (dir / "o.ply") + " --profile kitti"), 1,
+                 "carla_image_32x2048.npy", "does not fit profile kitti");
+  expect_failure(tulip_cli("convert " + kDir + "carla_image_32x2048.npy " + (dir / "o.ply")), 2,
+                 "carla_image_32x2048.npy", "--profile is needed");
+  expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "o.npy") + " --profile durlar"), 1,
+                 "kitti_scan.bin", "needs 262144 points");
+  expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "no/dir/o.pcd")), 1, dir / "no/dir/o.pcd",
+                 "cannot open for writing");
+  EXPECT_EQ(tulip_cli("convert").code, 2);
+  EXPECT_EQ(dir.count(), 1u);  // only the input we made
+  const CliRun h = tulip_cli("convert --help");
+  EXPECT_EQ(h.code, 0);
+  EXPECT_NE(h.out.find("--profile"), std::string::npos);
+}
+
+TEST(CliPrepare, KittiAndDurlar) {
+  ScratchDir dir;
+  for (int d = 1; d <= 3; ++d) {
+    const fs::path data = fs::path(dir / "raw") / ("drive_" + std::to_string(d)) / "velodyne_points" / "data";
+    fs::create_directories(data);
+    for (int f = 0; f < 4; ++f) fs::create_symlink(kDir + "kitti_scan.bin", data / ("000000000" + std::to_string(f) + ".bin"));
+  }
+  const CliRun r = tulip_cli("prepare kitti --raw " + (dir / "raw") + " --out " + (dir / "ds") +
+                          " --num-train 5 --num-val 2 --seed 3 -j 2");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("frames/s"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(dir / "ds/train/00000004.npy"));
+  EXPECT_FALSE(fs::exists(dir / "ds/train/00000005.npy"));
+  EXPECT_TRUE(fs::exists(dir / "ds/val/00000001.npy"));
+  EXPECT_EQ(read_npy(dir / "ds/val/00000000.npy").shape, (std::vector<size_t>{64, 1024, 2}));
+  expect_failure(tulip_cli("prepare kitti --raw " + (dir / "raw") + " --out " + (dir / "ds")), 2, dir / "ds/train",
+                 "--force");
+  expect_failure(tulip_cli("prepare kitti --raw " + (dir / "nope") + " --out " + (dir / "ds2")), 1, dir / "nope",
+                 "does not exist");
+  EXPECT_FALSE(fs::exists(dir / "ds2/train"));
+  // DurLAR: a KITTI scan is not an Ouster frame -> error naming it, no dataset.
+  const fs::path data = fs::path(dir / "draw") / "DurLAR_20211209" / "ouster_points" / "data";
+  fs::create_directories(data);
+  fs::create_symlink(kDir + "kitti_scan.bin", data / "0000000000.bin");
+  fs::create_directories(fs::path(dir / "draw") / "DurLAR_20210716" / "ouster_points" / "data");
+  fs::create_symlink(kDir + "kitti_scan.bin", fs::path(dir / "draw") / "DurLAR_20210716/ouster_points/data/0.bin");
+  expect_failure(tulip_cli("prepare durlar --raw " + (dir / "draw") + " --out " + (dir / "dd")), 1, "0.bin",
+                 "needs 262144 points");
+  EXPECT_FALSE(fs::exists(dir / "dd/train"));
+  EXPECT_EQ(tulip_cli("prepare --help").code, 0);
+}
