@@ -121,7 +121,6 @@ Image read_checked(const std::string& path, int rows, int cols, const std::strin
 
 }  // namespace
 
-const char* split_name(Split s) { return s == Split::Train ? "train" : "val"; }
 
 DataConfig data_config(const std::string& root, const SensorProfile& profile, int factor, bool log) {
   DataConfig c;

@@ -10,6 +10,7 @@
 // high-res file, or, with a low-res root, the file of the same name there (same
 // layout, h x W images). Only the range channel is used.
 #pragma once
+#include "util/split.h"
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -19,10 +20,8 @@
 
 namespace tulip {
 
-enum class Split { Train, Val };
 enum class Layout { Auto, Reference, Carla };  // Auto: ROOT/train or ROOT/val -> reference, Town*/ -> carla
 
-const char* split_name(Split s);  // "train", "val"
 
 struct DataConfig {
   std::string root;        // high-res dataset

@@ -11,10 +11,10 @@
 #include "lidar/profile.h"
 #include "sim/scene.h"
 #include "sim/simulate.h"
+#include "util/split.h"
 
 namespace tulip {
 
-enum class Split { Train, Val };
 
 struct DatasetSpec {
   std::string out_dir;
