@@ -153,13 +153,27 @@ bool hit_ellipsoid(const Prim& p, const float o[3], const float d[3], uint64_t k
   return true;
 }
 
+// sin and cos to ~1e-3 (the ground waves are defined by this function; exact
+// trigonometry per Newton step was most of the ray casting time).
+inline void fast_sincos(float x, float& sn, float& cs) {
+  constexpr float kTwoPi = 6.2831853f, kInvTwoPi = 0.15915494f, kPi = 3.14159265f;
+  auto sine = [&](float a) {  // a in [-pi, pi]
+    float y = (4.f / kPi) * a - (4.f / (kPi * kPi)) * a * std::fabs(a);
+    return 0.225f * (y * std::fabs(y) - y) + y;
+  };
+  x -= kTwoPi * std::nearbyint(x * kInvTwoPi);
+  sn = sine(x);
+  float xc = x + 0.5f * kPi;
+  cs = sine(xc > kPi ? xc - kTwoPi : xc);
+}
+
 void ground_gradient(const Ground& g, float x, float y, float& h, float& gx, float& gy) {
   h = g.z0 + g.slope_x * x + g.slope_y * y, gx = g.slope_x, gy = g.slope_y;
   for (const auto& w : g.waves) {
-    float ph = w.kx * x + w.ky * y + w.phase;
-    h += w.amplitude * std::sin(ph);
-    float c = w.amplitude * std::cos(ph);
-    gx += c * w.kx, gy += c * w.ky;
+    float sn, cs;
+    fast_sincos(w.kx * x + w.ky * y + w.phase, sn, cs);
+    h += w.amplitude * sn;
+    gx += w.amplitude * cs * w.kx, gy += w.amplitude * cs * w.ky;
   }
 }
 
@@ -174,6 +188,7 @@ bool solve_surface(const Ground& g, const float o[3], const float d[3], float le
     float f = o[2] + t * d[2] - h - level, fp = d[2] - gx * d[0] - gy * d[1];
     if (fp > -1e-6f) break;
     t -= f / fp;
+    if (std::fabs(f) < 2e-4f) break;  // converged well below the range noise
   }
   return t > kEps;
 }

@@ -1,0 +1,60 @@
+// `tulip simulate` end to end through the binary (skipped when the CLI has
+// not been built, e.g. a test_sim-only build).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+namespace fs = std::filesystem;
+
+namespace {
+
+int run(const std::string& args) {
+  const std::string cmd = std::string(TULIP_BINARY) + " " + args + " >/dev/null 2>&1";
+  int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+fs::path fresh_dir(const std::string& name) {
+  fs::path d = fs::temp_directory_path() / ("tulip_cli_sim_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  return d;
+}
+
+}  // namespace
+
+TEST(SimCli, SimulateWritesADataset) {
+  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  const fs::path out = fresh_dir("ok");
+  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 2 --val 1 --seed 3 --preview 1 --quiet"), 0);
+  EXPECT_TRUE(fs::exists(out / "train/00000001.npy"));
+  EXPECT_TRUE(fs::exists(out / "val/00000000.npy"));
+  EXPECT_TRUE(fs::exists(out / "previews/train_00000000.png"));
+  EXPECT_TRUE(fs::exists(out / "dataset.json"));
+  // Not empty any more: refused (usage), then replaced with --force.
+  EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --quiet"), 2);
+  EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --format ply --noise-free --force --quiet"), 0);
+  EXPECT_TRUE(fs::exists(out / "train/00000000.ply"));
+  EXPECT_FALSE(fs::exists(out / "val/00000000.npy"));
+  fs::remove_all(out);
+}
+
+TEST(SimCli, BadArgumentsExitTwoAndWriteNothing) {
+  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  const fs::path out = fresh_dir("bad");
+  EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --format xyz"), 2);
+  EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --profile nosuch"), 2);
+  EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --style nowhere"), 2);
+  EXPECT_EQ(run("simulate --out " + out.string()), 2);  // nothing to simulate
+  EXPECT_EQ(run("simulate --train 1"), 2);              // --out is required
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(SimCli, UnwritableOutputIsADataError) {
+  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  const fs::path file = fresh_dir("file");
+  { std::FILE* f = std::fopen(file.c_str(), "w"); std::fputs("x", f); std::fclose(f); }
+  EXPECT_EQ(run("simulate --out " + file.string() + " --train 1"), 1);
+  fs::remove(file);
+}
