@@ -1,6 +1,10 @@
 // `tulip bench lidar`: projection / unprojection throughput (points/s) on a
 // 120k-point scan, one thread and all threads (independent scans per thread).
+#include <time.h>
+
 #include <atomic>
+#include <functional>
+#include <mutex>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -27,23 +31,38 @@ PointCloud synthetic_scan(size_t n) {
   return c;
 }
 
-// Runs `once` (returning points handled) on `threads` threads for ~`seconds`;
-// returns points per second over all threads.
+double thread_cpu_seconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
+struct Rate {
+  double wall = 0, per_cpu = 0;  // points per wall second (all threads), per CPU second of one thread
+};
+
+// Runs `once` (returning points handled) on `threads` threads for ~`seconds`.
+// The CPU-time figure is what one core sustains, whatever else the machine runs.
 template <class F>
-double throughput(int threads, double seconds, F once) {
+Rate throughput(int threads, double seconds, F once) {
   std::atomic<size_t> points{0};
+  std::mutex mu;
+  double cpu = 0;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
   std::vector<std::thread> pool;
   for (int t = 0; t < threads; ++t)
     pool.emplace_back([&] {
+      const double c0 = thread_cpu_seconds();
       size_t local = 0;
       do local += once();
       while (elapsed() < seconds);
       points += local;
+      std::lock_guard<std::mutex> lock(mu);
+      cpu += thread_cpu_seconds() - c0;
     });
   for (auto& t : pool) t.join();
-  return double(points) / elapsed();
+  return {double(points) / elapsed(), cpu > 0 ? double(points) / cpu : 0.0};
 }
 
 int run_bench(const std::string& scan_path, double seconds, int threads) {
@@ -68,12 +87,12 @@ int run_bench(const std::string& scan_path, double seconds, int threads) {
   std::printf("lidar: %zu-point scan%s, %d threads available\n", scan.size(),
               scan_path.empty() ? " (synthetic HDL-64E)" : "", threads);
   for (auto& c : cases) {
-    const double one = throughput(1, seconds, c.once);
-    const double all = threads > 1 ? throughput(threads, seconds, c.once) : one;
-    std::printf("  %-30s 1 thread %7.2f M points/s   %d threads %7.2f M points/s\n", c.name, one / 1e6, threads,
-                all / 1e6);
+    const Rate one = throughput(1, seconds, c.once);
+    const Rate all = threads > 1 ? throughput(threads, seconds, c.once) : one;
+    std::printf("  %-28s 1 thread %7.2f M/s (%7.2f M per CPU-s)   %d threads %7.2f M/s\n", c.name, one.wall / 1e6,
+                one.per_cpu / 1e6, threads, all.wall / 1e6);
   }
-  std::printf("  target: projection >= 20 M points/s per core\n");
+  std::printf("  target: projection >= 20 M points per CPU-second (one core)\n");
   return 0;
 }
 
