@@ -17,7 +17,7 @@ using namespace tulip;
 namespace {
 const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/";
 
-struct Run {
+struct CliResult {
   int rc;
   std::string out, err;
 };
@@ -31,7 +31,7 @@ class CliMetrics : public ::testing::Test {
     fs::create_directories(tmp);
   }
   void TearDown() override { fs::remove_all(tmp); }
-  Run run(const std::string& args) {
+  CliResult run(const std::string& args) {
     const std::string out = (tmp / "stdout").string(), err = (tmp / "stderr").string();
     const int status = std::system((std::string(TULIP_BINARY) + " metrics " + args + " >" + out + " 2>" + err).c_str());
     return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_file(out), read_file(err)};
@@ -47,7 +47,7 @@ class CliMetrics : public ::testing::Test {
 
 TEST_F(CliMetrics, FixtureFrameMatchesExpected) {
   const std::string json = (tmp / "m.json").string();
-  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --json " + json);
+  const CliResult r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --json " + json);
   ASSERT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("chamfer_sq_m2"), std::string::npos);
   nlohmann::json got, want;
@@ -60,14 +60,14 @@ TEST_F(CliMetrics, FixtureFrameMatchesExpected) {
 }
 
 TEST_F(CliMetrics, ValidProtocolRuns) {
-  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --protocol valid");
+  const CliResult r = run("--gt " + kDir + "gt_64x1024.npy --pred " + kDir + "pred_64x1024.npy --profile kitti --protocol valid");
   EXPECT_EQ(r.rc, 0) << r.err;
   EXPECT_NE(r.out.find("protocol valid"), std::string::npos);
 }
 
 TEST_F(CliMetrics, MismatchedShapesFailNamingTheFile) {
   const std::string pred = image("pred32.npy", 32, 1024, 0.1f), json = (tmp / "m.json").string();
-  const Run r = run("--gt " + kDir + "gt_64x1024.npy --pred " + pred + " --profile kitti --json " + json);
+  const CliResult r = run("--gt " + kDir + "gt_64x1024.npy --pred " + pred + " --profile kitti --json " + json);
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.err.find(pred), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(json));
@@ -75,11 +75,11 @@ TEST_F(CliMetrics, MismatchedShapesFailNamingTheFile) {
 
 TEST_F(CliMetrics, ShapeNotFittingProfileFails) {
   const std::string gt = image("gt.npy", 60, 1024, 0.1f), pred = image("pred.npy", 60, 1024, 0.1f);
-  const Run r = run("--gt " + gt + " --pred " + pred + " --profile kitti");
+  const CliResult r = run("--gt " + gt + " --pred " + pred + " --profile kitti");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.err.find("profile 'kitti'"), std::string::npos) << r.err;
   const std::string low = image("low.npy", 16, 1024, 0.1f);  // kitti's low-res size is no ground truth
-  const Run l = run("--gt " + low + " --pred " + low + " --profile kitti");
+  const CliResult l = run("--gt " + low + " --pred " + low + " --profile kitti");
   EXPECT_EQ(l.rc, 1);
   EXPECT_NE(l.err.find("low-res"), std::string::npos) << l.err;
 }
@@ -89,7 +89,7 @@ TEST_F(CliMetrics, NaNInputFailsWithPosition) {
   std::vector<float> v(64 * 1024, 0.2f);
   v[3 * 1024 + 9] = NAN;
   write_npy(gt, v.data(), {64, 1024});
-  const Run r = run("--gt " + gt + " --pred " + kDir + "pred_64x1024.npy --profile kitti");
+  const CliResult r = run("--gt " + gt + " --pred " + kDir + "pred_64x1024.npy --profile kitti");
   EXPECT_EQ(r.rc, 1);
   EXPECT_NE(r.err.find(gt), std::string::npos);
   EXPECT_NE(r.err.find("row 3, column 9"), std::string::npos) << r.err;
