@@ -1,0 +1,628 @@
+#include "infer/fast_tulip.h"
+
+#include <ATen/Parallel.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "util/error.h"
+
+namespace tulip {
+
+namespace {
+
+using torch::Tensor;
+using Index = std::vector<int64_t>;
+
+// ---------------------------------------------------------------- kernels
+
+// out[b*n_out + r] = in[b*n_in + g[r]] for rows of `c` floats.
+Tensor gather_rows(const Tensor& in, const Index& g, int64_t n_in) {
+  const int64_t c = in.size(1), rows = in.size(0), b = rows / n_in, n_out = static_cast<int64_t>(g.size());
+  auto out = torch::empty({b * n_out, c}, in.options());
+  const float* src = in.data_ptr<float>();
+  float* dst = out.data_ptr<float>();
+  const int64_t* gi = g.data();
+  at::parallel_for(0, b * n_out, 256, [&](int64_t lo, int64_t hi) {
+    for (int64_t r = lo; r < hi; ++r) {
+      const int64_t bb = r / n_out, rr = r % n_out;
+      std::memcpy(dst + r * c, src + (bb * n_in + gi[rr]) * c, sizeof(float) * c);
+    }
+  });
+  return out;
+}
+
+struct AttnArgs {
+  const float* qkv;    // (windows*N) x 3C
+  const float* bias;   // heads x N x N
+  const float* mask;   // nW x N x N or null
+  const float* drop;   // windows x heads x N x N keep mask (0/1) or null
+  float drop_scale;
+  float* out;          // (windows*N) x C
+  int64_t n, c, heads, hd, nw;
+};
+
+// Window attention for (window, head) units [lo, hi): softmax(q k^T + bias
+// + mask) v, q already scaled. Compiled for AVX2+FMA and a generic target.
+__attribute__((target_clones("arch=haswell", "default"))) void attention_units(const AttnArgs& a, int64_t lo,
+                                                                                  int64_t hi) {
+  const int64_t n = a.n, hd = a.hd, c3 = 3 * a.c;
+  std::vector<float> kt(static_cast<size_t>(hd * n)), logits(static_cast<size_t>(n * n)), acc(static_cast<size_t>(hd));
+  for (int64_t u = lo; u < hi; ++u) {
+    const int64_t w = u / a.heads, h = u % a.heads;
+    const float* base = a.qkv + w * n * c3;
+    const float* q = base + h * hd;
+    const float* k = base + a.c + h * hd;
+    const float* v = base + 2 * a.c + h * hd;
+    for (int64_t j = 0; j < n; ++j)
+      for (int64_t p = 0; p < hd; ++p) kt[p * n + j] = k[j * c3 + p];
+    const float* bias = a.bias + h * n * n;
+    const float* mask = a.mask ? a.mask + (w % a.nw) * n * n : nullptr;
+    for (int64_t i = 0; i < n; ++i) {
+      float* l = logits.data() + i * n;
+      for (int64_t j = 0; j < n; ++j) l[j] = bias[i * n + j];
+      if (mask)
+        for (int64_t j = 0; j < n; ++j) l[j] += mask[i * n + j];
+      const float* qi = q + i * c3;
+      for (int64_t p = 0; p < hd; ++p) {
+        const float qv = qi[p];
+        const float* kp = kt.data() + p * n;
+        for (int64_t j = 0; j < n; ++j) l[j] += qv * kp[j];
+      }
+      float m = l[0];
+      for (int64_t j = 1; j < n; ++j) m = std::max(m, l[j]);
+      float s = 0.f;
+      for (int64_t j = 0; j < n; ++j) {
+        l[j] = std::exp(l[j] - m);
+        s += l[j];
+      }
+      const float inv = 1.f / s;
+      for (int64_t j = 0; j < n; ++j) l[j] *= inv;
+      if (a.drop) {
+        const float* dm = a.drop + (u * n + i) * n;
+        for (int64_t j = 0; j < n; ++j) l[j] *= dm[j] * a.drop_scale;
+      }
+      for (int64_t p = 0; p < hd; ++p) acc[p] = 0.f;
+      for (int64_t j = 0; j < n; ++j) {
+        const float aj = l[j];
+        const float* vj = v + j * c3;
+        for (int64_t p = 0; p < hd; ++p) acc[p] += aj * vj[p];
+      }
+      float* o = a.out + (w * n + i) * a.c + h * hd;
+      for (int64_t p = 0; p < hd; ++p) o[p] = acc[p];
+    }
+  }
+}
+
+// Swin region of coordinate i on an axis cut at -window and -shift.
+int64_t region(int64_t i, int64_t len, int64_t window, int64_t shift) {
+  if (shift == 0) return 0;
+  return i < len - window ? 0 : (i < len - shift ? 1 : 2);
+}
+
+Index inverse(const Index& perm) {
+  Index pos(perm.size());
+  for (size_t r = 0; r < perm.size(); ++r) pos[static_cast<size_t>(perm[r])] = static_cast<int64_t>(r);
+  return pos;
+}
+
+// Rows of `want` (token ids) located in an order whose inverse is `pos`.
+Index compose(const Index& want, const Index& pos) {
+  Index g(want.size());
+  for (size_t r = 0; r < want.size(); ++r) g[r] = pos[static_cast<size_t>(want[r])];
+  return g;
+}
+
+// ---------------------------------------------------------------- plan
+
+struct FLevel {
+  int64_t h = 0, w = 0, l = 0, n = 0, nw = 0;
+  Size2 window{1, 1}, shift{0, 0};
+  Index perm[2], pos[2];  // window order without / with the cyclic shift
+  Tensor mask;            // nW x N x N (shifted blocks), float
+};
+
+struct FBlock {
+  int64_t dim = 0, heads = 0, hidden = 0;
+  bool shifted = false;
+  double drop_path = 0;
+  Tensor ln1_w, ln1_b, qkv_wt, qkv_b, bias, proj_wt, proj_b, ln2_w, ln2_b, fc1_wt, fc1_b, fc2_wt, fc2_b;
+};
+
+struct FStage {
+  int level = 0;
+  std::vector<FBlock> blocks;
+  int end_order = 0;  // order of the tokens after the last block
+  // Encoder: patch merging to level+1 (gather into merge order, LN, reduction).
+  Index merge_gather;
+  Tensor merge_ln_w, merge_ln_b, merge_wt;
+  // Decoder: skip linear split in two (x part, skip part).
+  Tensor skip_wt_x, skip_wt_s, skip_b;
+  // Up-sampling to level-1 (decoder, or first_patch_expanding for the bottleneck).
+  bool has_up = false;
+  Tensor up_wt, up_b, up_ln_w, up_ln_b;  // up_b (unmerging) or up_ln (expanding)
+  Index up_gather;                        // expanded rows -> P0 of level-1
+};
+
+}  // namespace
+
+struct FastTulip::Impl {
+  ModelConfig cfg;
+  bool ok = false;
+  std::vector<FLevel> levels;
+  std::vector<FStage> enc, dec;
+  // Patch embedding.
+  Index embed_index;  // (L0 * K) offsets into in_chans x H x W, rows in P0 of level 0
+  int64_t embed_k = 0;
+  Tensor embed_wt, embed_b, embed_ln_w, embed_ln_b;
+  // Head.
+  int64_t head_r = 1;
+  Tensor norm_up_w, norm_up_b, head_wt, head_b, head_ln_w, head_ln_b, pred_w;
+  Index out_pixel;  // (L0 * R) output pixel of each head row
+  double flops = 0;
+
+  void build(TulipNetImpl& net);
+  Tensor forward(const Tensor& x, bool mc);
+  void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
+};
+
+namespace {
+
+struct Weights {
+  std::map<std::string, Tensor> t;
+  const Tensor& at(const std::string& k) const {
+    auto it = t.find(k);
+    if (it == t.end()) throw DataError("fast inference: the network has no weight '" + k + "'");
+    return it->second;
+  }
+  bool has(const std::string& k) const { return t.count(k) > 0; }
+};
+
+Tensor transposed(const Tensor& w) { return w.t().contiguous(); }
+
+}  // namespace
+
+void FastTulip::Impl::build(TulipNetImpl& net) {
+  cfg = net.config();
+  Weights sd;
+  ok = true;
+  for (auto& [name, v] : net.state_dict()) {
+    if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && name.find("relative_position_index") == std::string::npos))
+      ok = false;
+    sd.t[name] = v.detach().to(torch::kCPU).contiguous();
+  }
+  if (!ok) return;
+  torch::NoGradGuard no_grad;
+  const int64_t stages = cfg.num_stages();
+  flops = 0;
+  auto gemm_flops = [&](int64_t m, int64_t k, int64_t n) { flops += 2.0 * double(m) * double(k) * double(n); };
+
+  // Levels: token grids, window orders, masks.
+  levels.resize(stages);
+  for (int64_t i = 0; i < stages; ++i) {
+    FLevel& lv = levels[i];
+    Size2 r = cfg.stage_resolution(i);
+    lv.h = r[0];
+    lv.w = r[1];
+    lv.l = lv.h * lv.w;
+    lv.window = cfg.stage_window(i);
+    lv.shift = cfg.stage_shift(i);
+    lv.n = lv.window[0] * lv.window[1];
+    lv.nw = lv.l / lv.n;
+    const int64_t mh = lv.window[0], mw = lv.window[1], wpr = lv.w / mw;
+    for (int s = 0; s < 2; ++s) {
+      const int64_t sh = s ? lv.shift[0] : 0, sw = s ? lv.shift[1] : 0;
+      Index& p = lv.perm[s];
+      p.resize(lv.l);
+      for (int64_t win = 0; win < lv.nw; ++win)
+        for (int64_t t = 0; t < lv.n; ++t) {
+          const int64_t y = (win / wpr) * mh + t / mw, x = (win % wpr) * mw + t % mw;
+          p[win * lv.n + t] = ((y + sh) % lv.h) * lv.w + (x + sw) % lv.w;
+        }
+      lv.pos[s] = inverse(p);
+    }
+    if (lv.shift[0] > 0 || lv.shift[1] > 0) {
+      lv.mask = torch::zeros({lv.nw, lv.n, lv.n});
+      float* m = lv.mask.data_ptr<float>();
+      std::vector<int64_t> reg(lv.n);
+      for (int64_t win = 0; win < lv.nw; ++win) {
+        for (int64_t t = 0; t < lv.n; ++t) {
+          const int64_t y = (win / wpr) * mh + t / mw, x = (win % wpr) * mw + t % mw;
+          reg[t] = region(y, lv.h, mh, lv.shift[0]) * 3 + region(x, lv.w, mw, lv.shift[1]);
+        }
+        for (int64_t a = 0; a < lv.n; ++a)
+          for (int64_t b = 0; b < lv.n; ++b) m[(win * lv.n + a) * lv.n + b] = reg[a] == reg[b] ? 0.f : -100.f;
+      }
+    }
+  }
+
+  // Drop path rates: linspace(0, rate, sum depths), sliced per stage.
+  int64_t total = 0;
+  for (auto d : cfg.depths) total += d;
+  std::vector<double> rates(total);
+  for (int64_t i = 0; i < total; ++i)
+    rates[i] = total == 1 ? 0.0 : cfg.drop_path_rate * double(i) / double(total - 1);
+  auto rate_of = [&](int64_t stage, int64_t k) {
+    int64_t start = 0;
+    for (int64_t i = 0; i < stage; ++i) start += cfg.depths[i];
+    return rates[start + k];
+  };
+
+  auto make_stage = [&](const std::string& prefix, int64_t level, int& order) {
+    FStage st;
+    st.level = static_cast<int>(level);
+    const FLevel& lv = levels[level];
+    const int64_t dim = cfg.stage_dim(level), heads = cfg.num_heads[level], hd = dim / heads;
+    const float scale = static_cast<float>(std::pow(double(hd), -0.5));
+    for (int64_t k = 0; k < cfg.depths[level]; ++k) {
+      const std::string p = prefix + "blocks." + std::to_string(k) + ".";
+      FBlock b;
+      b.dim = dim;
+      b.heads = heads;
+      b.hidden = cfg.mlp_hidden(dim);
+      b.shifted = k % 2 == 1 && (lv.shift[0] > 0 || lv.shift[1] > 0);
+      b.drop_path = rate_of(level, k);
+      b.ln1_w = sd.at(p + "norm1.weight");
+      b.ln1_b = sd.at(p + "norm1.bias");
+      Tensor wq = sd.at(p + "attn.qkv.weight").clone();  // 3C x C
+      wq.slice(0, 0, dim).mul_(scale);
+      b.qkv_wt = transposed(wq);
+      if (sd.has(p + "attn.qkv.bias")) {
+        b.qkv_b = sd.at(p + "attn.qkv.bias").clone();
+        b.qkv_b.slice(0, 0, dim).mul_(scale);
+      }
+      auto table = sd.at(p + "attn.relative_position_bias_table");  // E x heads
+      auto index = sd.at(p + "attn.relative_position_index").to(torch::kLong).view(-1);
+      b.bias = table.index_select(0, index).view({lv.n, lv.n, heads}).permute({2, 0, 1}).contiguous();
+      b.proj_wt = transposed(sd.at(p + "attn.proj.weight"));
+      b.proj_b = sd.at(p + "attn.proj.bias");
+      b.ln2_w = sd.at(p + "norm2.weight");
+      b.ln2_b = sd.at(p + "norm2.bias");
+      b.fc1_wt = transposed(sd.at(p + "mlp.fc1.weight"));
+      b.fc1_b = sd.at(p + "mlp.fc1.bias");
+      b.fc2_wt = transposed(sd.at(p + "mlp.fc2.weight"));
+      b.fc2_b = sd.at(p + "mlp.fc2.bias");
+      if (index.size(0) != lv.n * lv.n)
+        throw DataError("fast inference: " + p + "attn.relative_position_index does not match the window");
+      gemm_flops(lv.l, dim, 3 * dim);
+      gemm_flops(lv.l, dim, dim);
+      gemm_flops(lv.l, dim, b.hidden);
+      gemm_flops(lv.l, b.hidden, dim);
+      flops += 4.0 * double(lv.l) * double(lv.n) * double(dim);  // q k^T and a v
+      order = b.shifted ? 1 : 0;
+      st.blocks.push_back(std::move(b));
+    }
+    st.end_order = order;
+    return st;
+  };
+
+  // Up-sampling (patch unmerging or expanding) of `prefix` at `level` into level-1.
+  auto make_up = [&](FStage& st, const std::string& prefix, int64_t level) {
+    const FLevel& lv = levels[level];
+    const FLevel& lo = levels[level - 1];
+    const int64_t d = cfg.stage_dim(level), half = d / 2;
+    st.has_up = true;
+    if (cfg.patch_unmerging) {
+      // conv out channel c*4 + i*2 + j -> column (i*2 + j)*half + c
+      auto w = sd.at(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
+      st.up_wt = transposed(w);
+      st.up_b = sd.at(prefix + "expand.bias").view({half, 4}).t().reshape({2 * d}).contiguous();
+    } else {
+      st.up_wt = transposed(sd.at(prefix + "expand.weight"));  // columns already (i j c)
+      st.up_ln_w = sd.at(prefix + "norm.weight");
+      st.up_ln_b = sd.at(prefix + "norm.bias");
+    }
+    gemm_flops(lv.l, d, 2 * d);
+    const Index& cur = lv.pos[st.end_order];
+    const Index& want = lo.perm[0];
+    st.up_gather.resize(lo.l);
+    for (int64_t r = 0; r < lo.l; ++r) {
+      const int64_t id = want[r], y = id / lo.w, x = id % lo.w;
+      const int64_t parent = (y / 2) * lv.w + x / 2, sub = (y % 2) * 2 + x % 2;
+      st.up_gather[r] = cur[parent] * 4 + sub;
+    }
+  };
+
+  // Patch embedding as im2col + GEMM, rows in P0 of level 0.
+  {
+    const auto [ph, pw] = cfg.patch_size;
+    const int64_t pad = cfg.circular_padding ? pw / 2 : 0, kw = cfg.circular_padding ? 2 * pw : pw;
+    const int64_t H = cfg.img_size[0], W = cfg.img_size[1], cin = cfg.in_chans;
+    embed_k = cin * ph * kw;
+    const FLevel& l0 = levels[0];
+    embed_index.resize(l0.l * embed_k);
+    for (int64_t r = 0; r < l0.l; ++r) {
+      const int64_t id = l0.perm[0][r], ty = id / l0.w, tx = id % l0.w;
+      int64_t k = 0;
+      for (int64_t ci = 0; ci < cin; ++ci)
+        for (int64_t a = 0; a < ph; ++a)
+          for (int64_t b = 0; b < kw; ++b, ++k) {
+            const int64_t y = ty * ph + a, x = ((tx * pw + b - pad) % W + W) % W;
+            embed_index[r * embed_k + k] = (ci * H + y) * W + x;
+          }
+    }
+    embed_wt = transposed(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}));
+    embed_b = sd.at("patch_embed.proj.bias");
+    embed_ln_w = sd.at("patch_embed.norm.weight");
+    embed_ln_b = sd.at("patch_embed.norm.bias");
+    gemm_flops(l0.l, embed_k, cfg.embed_dim);
+  }
+
+  // Encoder.
+  enc.clear();
+  for (int64_t i = 0; i < stages; ++i) {
+    int order = 0;
+    FStage st = make_stage("layers." + std::to_string(i) + ".", i, order);
+    if (i + 1 < stages) {
+      const FLevel& lv = levels[i];
+      const FLevel& nx = levels[i + 1];
+      const int64_t d = cfg.stage_dim(i);
+      const std::string p = "layers." + std::to_string(i) + ".downsample.";
+      st.merge_ln_w = sd.at(p + "norm.weight");
+      st.merge_ln_b = sd.at(p + "norm.bias");
+      st.merge_wt = transposed(sd.at(p + "reduction.weight"));
+      gemm_flops(nx.l, 4 * d, 2 * d);
+      st.merge_gather.resize(nx.l * 4);
+      const Index& cur = lv.pos[st.end_order];
+      for (int64_t r = 0; r < nx.l; ++r) {
+        const int64_t id = nx.perm[0][r], y = id / nx.w, x = id % nx.w;
+        for (int64_t q = 0; q < 4; ++q) {
+          const int64_t rp = q % 2, cp = q / 2;
+          st.merge_gather[r * 4 + q] = cur[(2 * y + rp) * lv.w + 2 * x + cp];
+        }
+      }
+    } else {
+      make_up(st, "first_patch_expanding.", i);
+    }
+    enc.push_back(std::move(st));
+  }
+
+  // Decoder.
+  dec.clear();
+  for (int64_t j = 0; j + 1 < stages; ++j) {
+    const int64_t k = stages - 2 - j, d = cfg.stage_dim(k);
+    int order = 0;
+    FStage st = make_stage("layers_up." + std::to_string(j) + ".", k, order);
+    const auto& w = sd.at("skip_connection_layers." + std::to_string(j) + ".weight");  // d x 2d
+    st.skip_wt_x = transposed(w.slice(1, 0, d));
+    st.skip_wt_s = transposed(w.slice(1, d, 2 * d));
+    st.skip_b = sd.at("skip_connection_layers." + std::to_string(j) + ".bias");
+    gemm_flops(levels[k].l, 2 * d, d);
+    if (k > 0) make_up(st, "layers_up." + std::to_string(j) + ".upsample.", k);
+    dec.push_back(std::move(st));
+  }
+
+  // Head.
+  {
+    const Size2 r = cfg.head_factors();
+    const int64_t c = cfg.embed_dim, rr = r[0] * r[1];
+    head_r = rr;
+    norm_up_w = sd.at("norm_up.weight");
+    norm_up_b = sd.at("norm_up.bias");
+    pred_w = sd.at("decoder_pred.weight").reshape({c}).contiguous();
+    if (cfg.pixel_shuffle) {
+      // conv channel c*rr + s -> column s*C + c
+      auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
+      head_wt = transposed(w);
+      head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
+    } else {
+      head_wt = transposed(sd.at("final_patch_expanding.expand.weight"));
+      head_ln_w = sd.at("final_patch_expanding.norm.weight");
+      head_ln_b = sd.at("final_patch_expanding.norm.bias");
+    }
+    const FLevel& l0 = levels[0];
+    gemm_flops(l0.l, c, rr * c);
+    gemm_flops(l0.l * rr, c, 1);
+    const Index& cur = l0.perm[dec.back().end_order];
+    out_pixel.resize(l0.l * rr);
+    const int64_t wt = cfg.target_img_size[1];
+    for (int64_t row = 0; row < l0.l; ++row) {
+      const int64_t id = cur[row], y = id / l0.w, x = id % l0.w;
+      for (int64_t s = 0; s < rr; ++s)
+        out_pixel[row * rr + s] = (y * r[0] + s / r[1]) * wt + x * r[1] + s % r[1];
+    }
+  }
+}
+
+namespace {
+
+// Dropout that samples only in MC mode.
+Tensor mc_drop(const Tensor& x, double p, bool mc) {
+  if (!mc || p <= 0) return x;
+  return torch::dropout(x, p, /*train=*/true);
+}
+
+// Per-row scale of DropPath: rows of sample b get keep_b / (1 - p); undefined when inactive.
+Tensor drop_path_rows(double p, bool mc, int64_t batch, int64_t rows_per_sample) {
+  if (!mc || p <= 0) return {};
+  auto keep = torch::empty({batch, 1}).bernoulli_(1.0 - p).div_(1.0 - p);
+  return keep.expand({batch, rows_per_sample}).reshape({batch * rows_per_sample, 1});
+}
+
+void add_residual(Tensor& x, const Tensor& y, const Tensor& scale) {
+  if (scale.defined())
+    x.addcmul_(y, scale);
+  else
+    x.add_(y);
+}
+
+Tensor linear(const Tensor& x, const Tensor& wt, const Tensor& b) {
+  return b.defined() ? torch::addmm(b, x, wt) : torch::mm(x, wt);
+}
+
+}  // namespace
+
+void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc) {
+  const double eps = cfg.layer_norm_eps;
+  const int64_t rows = x.size(0), c = b.dim;
+  // Attention half.
+  auto y = torch::layer_norm(x, {c}, b.ln1_w, b.ln1_b, eps);
+  auto qkv = linear(y, b.qkv_wt, b.qkv_b);
+  auto att = torch::empty({rows, c}, x.options());
+  Tensor drop;
+  const int64_t units = (rows / lv.n) * b.heads;
+  if (mc && cfg.attn_drop_rate > 0)
+    drop = torch::empty({units, lv.n, lv.n}).bernoulli_(1.0 - cfg.attn_drop_rate);
+  AttnArgs a{qkv.data_ptr<float>(),
+             b.bias.data_ptr<float>(),
+             b.shifted ? lv.mask.data_ptr<float>() : nullptr,
+             drop.defined() ? drop.data_ptr<float>() : nullptr,
+             static_cast<float>(1.0 / (1.0 - cfg.attn_drop_rate)),
+             att.data_ptr<float>(),
+             lv.n,
+             c,
+             b.heads,
+             c / b.heads,
+             lv.nw};
+  at::parallel_for(0, units, 8, [&](int64_t lo, int64_t hi) { attention_units(a, lo, hi); });
+  y = mc_drop(torch::addmm(b.proj_b, att, b.proj_wt), cfg.drop_rate, mc);
+  add_residual(x, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
+  // MLP half.
+  y = torch::layer_norm(x, {c}, b.ln2_w, b.ln2_b, eps);
+  y = mc_drop(torch::gelu(torch::addmm(b.fc1_b, y, b.fc1_wt)), cfg.drop_rate, mc);
+  y = mc_drop(torch::addmm(b.fc2_b, y, b.fc2_wt), cfg.drop_rate, mc);
+  add_residual(x, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
+}
+
+Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
+  const int64_t batch = input.size(0), stages = cfg.num_stages();
+  const double eps = cfg.layer_norm_eps;
+  auto xin = input.contiguous();
+  const FLevel& l0 = levels[0];
+  const int64_t c0 = cfg.embed_dim;
+
+  // Patch embedding: im2col gather, GEMM, LayerNorm, dropout.
+  const int64_t per = xin.numel() / batch;
+  auto patches = torch::empty({batch * l0.l, embed_k});
+  {
+    const float* src = xin.data_ptr<float>();
+    float* dst = patches.data_ptr<float>();
+    const int64_t m = l0.l * embed_k;
+    const int64_t* idx = embed_index.data();
+    at::parallel_for(0, batch * m, 4096, [&](int64_t lo, int64_t hi) {
+      for (int64_t e = lo; e < hi; ++e) dst[e] = src[(e / m) * per + idx[e % m]];
+    });
+  }
+  auto x = torch::layer_norm(torch::addmm(embed_b, patches, embed_wt), {c0}, embed_ln_w, embed_ln_b, eps);
+  x = mc_drop(x, cfg.drop_rate, mc);
+
+  auto run_stage = [&](Tensor& t, const FStage& st) {
+    const FLevel& lv = levels[st.level];
+    int order = 0;
+    for (const FBlock& b : st.blocks) {
+      const int want = b.shifted ? 1 : 0;
+      if (want != order) t = gather_rows(t, compose(lv.perm[want], lv.pos[order]), lv.l);
+      order = want;
+      run_block(t, b, lv, batch, mc);
+    }
+  };
+
+  std::vector<Tensor> skips(stages);
+  for (int64_t i = 0; i < stages; ++i) {
+    const FStage& st = enc[i];
+    skips[i] = x.clone();
+    run_stage(x, st);
+    if (i + 1 < stages) {
+      const int64_t d = cfg.stage_dim(i);
+      x = gather_rows(x, st.merge_gather, levels[i].l).view({-1, 4 * d});
+      x = torch::mm(torch::layer_norm(x, {4 * d}, st.merge_ln_w, st.merge_ln_b, eps), st.merge_wt);
+    }
+  }
+  auto up = [&](const FStage& st) {
+    const int64_t d = cfg.stage_dim(st.level);
+    Tensor y = cfg.patch_unmerging ? torch::addmm(st.up_b, x, st.up_wt) : torch::mm(x, st.up_wt);
+    y = y.view({-1, d / 2});
+    if (!cfg.patch_unmerging) y = torch::layer_norm(y, {d / 2}, st.up_ln_w, st.up_ln_b, eps);
+    x = gather_rows(y, st.up_gather, levels[st.level].l * 4);
+  };
+  up(enc.back());
+  for (const FStage& st : dec) {
+    auto y = torch::addmm(st.skip_b, x, st.skip_wt_x);
+    y.addmm_(skips[st.level], st.skip_wt_s);
+    x = y;
+    run_stage(x, st);
+    if (st.has_up) up(st);
+  }
+
+  // Head in chunks of tokens: GEMM, LeakyReLU (or LayerNorm), decoder_pred dot, scatter.
+  x = torch::layer_norm(x, {c0}, norm_up_w, norm_up_b, eps);
+  const int64_t ht = cfg.target_img_size[0], wt = cfg.target_img_size[1], npix = ht * wt;
+  auto out = torch::empty({batch, 1, ht, wt});
+  float* op = out.data_ptr<float>();
+  const int64_t rows = x.size(0), chunk = 128, nchunks = (rows + chunk - 1) / chunk;
+  const int64_t rr = head_r;
+  at::parallel_for(0, nchunks, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t ch = lo; ch < hi; ++ch) {
+      const int64_t r0 = ch * chunk, r1 = std::min(rows, r0 + chunk);
+      auto xc = x.slice(0, r0, r1);
+      Tensor y;
+      if (cfg.pixel_shuffle) {
+        y = torch::addmm(head_b, xc, head_wt);
+        torch::leaky_relu_(y, 0.01);
+        y = y.view({-1, c0});
+      } else {
+        y = torch::layer_norm(torch::mm(xc, head_wt).view({-1, c0}), {c0}, head_ln_w, head_ln_b, eps);
+      }
+      auto v = torch::mv(y, pred_w);
+      const float* vp = v.data_ptr<float>();
+      for (int64_t row = r0; row < r1; ++row) {
+        const int64_t bb = row / l0.l, rl = row % l0.l;
+        float* ob = op + bb * npix;
+        const int64_t* px = out_pixel.data() + rl * rr;
+        const float* vr = vp + (row - r0) * rr;
+        for (int64_t s = 0; s < rr; ++s) ob[px[s]] = vr[s];
+      }
+    }
+  });
+  return out;
+}
+
+// ---------------------------------------------------------------- FastTulip
+
+FastTulip::FastTulip(TulipNet net) : net_(std::move(net)), impl_(std::make_unique<Impl>()) { refresh(); }
+FastTulip::~FastTulip() = default;
+FastTulip::FastTulip(FastTulip&&) noexcept = default;
+FastTulip& FastTulip::operator=(FastTulip&&) noexcept = default;
+
+void FastTulip::refresh() { impl_->build(*net_); }
+
+bool FastTulip::accelerated() const { return impl_->ok; }
+
+const ModelConfig& FastTulip::config() const { return net_->config(); }
+
+double FastTulip::flops_per_sample() const { return impl_->flops; }
+
+torch::Tensor FastTulip::forward_plain(const torch::Tensor& x) {
+  torch::NoGradGuard no_grad;
+  const bool before = net_->mc_dropout();
+  net_->set_mc_dropout(mc_);
+  torch::Tensor y;
+  try {
+    y = net_->forward(x);
+  } catch (...) {
+    net_->set_mc_dropout(before);
+    throw;
+  }
+  net_->set_mc_dropout(before);
+  return y;
+}
+
+torch::Tensor FastTulip::forward(const torch::Tensor& x) {
+  const ModelConfig& c = impl_->cfg;
+  if (!impl_->ok || !x.device().is_cpu() || x.scalar_type() != torch::kFloat) return forward_plain(x);
+  if (x.dim() != 4 || x.size(1) != c.in_chans || x.size(2) != c.img_size[0] || x.size(3) != c.img_size[1] ||
+      x.size(0) < 1) {
+    std::string s;
+    for (auto d : x.sizes()) s += (s.empty() ? "" : " x ") + std::to_string(d);
+    throw UsageError("network input must be B x " + std::to_string(c.in_chans) + " x " +
+                     std::to_string(c.img_size[0]) + " x " + std::to_string(c.img_size[1]) + ", got " + s);
+  }
+  c10::InferenceMode guard;
+  return impl_->forward(x, mc_);
+}
+
+}  // namespace tulip

@@ -1,0 +1,74 @@
+// FastTulip: the inference engine of a TulipNet (issue 7), built from the
+// network's state dict (the reference's names) and its ModelConfig only.
+//
+//   TulipNet net = load_tulip(ckpt, "", torch::kCPU);
+//   FastTulip fast(net);
+//   torch::Tensor y = fast.forward(x);   // B x in_chans x h x W -> B x 1 x Ht x Wt
+//   fast.set_mc(true);                   // Monte-Carlo dropout: Dropout and DropPath sample
+//
+// What it does differently from the module-by-module path (same function):
+// - tokens stay as a (B*L) x C matrix in the order the next window attention
+//   wants: window partition, cyclic shift, un-partition, roll back, the patch
+//   merging concat, the unmerging pixel shuffle and the skip concat are index
+//   maps computed once, applied as one row gather between blocks;
+// - the patch embedding is an im2col gather (circular padding folded into it)
+//   and one GEMM; the skip concat + linear is two GEMMs into one output;
+// - window attention is one fused kernel per (window, head) reading q, k, v
+//   straight out of the qkv GEMM (q scale folded into the weights), with the
+//   relative-position bias gathered once and the shift masks built once;
+// - the head is a GEMM over chunks of tokens followed by LeakyReLU and the
+//   folded decoder_pred dot product, written straight into the output image
+//   (no pixel-shuffle copy, the C x Ht x Wt intermediate never exists).
+//
+// The weights are a snapshot taken at construction (refresh() re-reads them).
+// Non-CPU or non-float32 networks fall back to the plain path (net->forward).
+#pragma once
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <memory>
+
+#include "model/config.h"
+#include "model/tulip.h"
+
+namespace tulip {
+
+class FastTulip {
+ public:
+  explicit FastTulip(TulipNet net);
+  ~FastTulip();
+  FastTulip(FastTulip&&) noexcept;
+  FastTulip& operator=(FastTulip&&) noexcept;
+
+  // B x in_chans x h x W (any device; CPU float32 takes the fast path) ->
+  // B x 1 x Ht x Wt on the input's device. No autograd. UsageError on a wrong shape.
+  torch::Tensor forward(const torch::Tensor& x);
+  // The plain module-by-module forward (the reference for tests), with the
+  // same MC setting; restores the net's own MC flag.
+  torch::Tensor forward_plain(const torch::Tensor& x);
+
+  // Monte-Carlo dropout: Dropout (drop_rate, attn_drop_rate) and DropPath
+  // (per sample of the batch) sample from torch's global generator.
+  void set_mc(bool on) { mc_ = on; }
+  bool mc() const { return mc_; }
+
+  // True when forward() runs the fast CPU path (false: plain fallback).
+  bool accelerated() const;
+  // Re-reads the weights from the net (after training or loading).
+  void refresh();
+
+  const ModelConfig& config() const;
+  TulipNet& net() { return net_; }
+
+  // Multiply-adds of one forward pass of one sample x 2 (GFLOP counting):
+  // the GEMMs and the attention products.
+  double flops_per_sample() const;
+
+ private:
+  struct Impl;
+  TulipNet net_{nullptr};
+  std::unique_ptr<Impl> impl_;
+  bool mc_ = false;
+};
+
+}  // namespace tulip
