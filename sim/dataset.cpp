@@ -167,12 +167,12 @@ void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
         const RangeImage img = simulate_sample(rays, spec.scene, spec.sim, scan_seed(spec.seed, split, i));
         char name[32];
         std::snprintf(name, sizeof name, "%08d.", i);
-        const fs::path file = root / (split == Split::Train ? "train" : "val") / (name + spec.format);
+        const fs::path file = root / split_name(split) / (name + spec.format);
         if (spec.format == "npy") write_range_image(file.string(), img);
         else write_scan(file.string(), scan_points(img, spec.profile));
         if (k < spec.previews) {
           std::snprintf(name, sizeof name, "_%08d.png", i);
-          write_range_png((root / "previews" / ((split == Split::Train ? "train" : "val") + std::string(name))).string(),
+          write_range_png((root / "previews" / (split_name(split) + std::string(name))).string(),
                           img.range, img.rows, img.cols, spec.profile.max_range, row0_bottom);
         }
       },

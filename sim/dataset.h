@@ -15,7 +15,6 @@
 
 namespace tulip {
 
-
 struct DatasetSpec {
   std::string out_dir;
   SensorProfile profile;
