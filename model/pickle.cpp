@@ -190,14 +190,14 @@ class Reader {
           push(floating(d));
           break;
         }
-        case 'X': push(string(std::string(take(le(4)), last_))); break;   // BINUNICODE
-        case 0x8c: push(string(std::string(take(u8()), last_))); break;   // SHORT_BINUNICODE
-        case 0x8d: push(string(std::string(take(len8()), last_))); break;  // BINUNICODE8
-        case 'T': push(bytes_value(take(le(4)))); break;                 // BINSTRING
-        case 'U': push(bytes_value(take(u8()))); break;                  // SHORT_BINSTRING
-        case 'B': push(bytes_value(take(le(4)))); break;                 // BINBYTES
-        case 'C': push(bytes_value(take(u8()))); break;                  // SHORT_BINBYTES
-        case 0x8e: push(bytes_value(take(len8()))); break;               // BINBYTES8
+        case 'X': push(string(chars(le(4)))); break;      // BINUNICODE
+        case 0x8c: push(string(chars(u8()))); break;      // SHORT_BINUNICODE
+        case 0x8d: push(string(chars(len8()))); break;    // BINUNICODE8
+        case 'T': push(bytes_value(chars(le(4)))); break; // BINSTRING
+        case 'U': push(bytes_value(chars(u8()))); break;  // SHORT_BINSTRING
+        case 'B': push(bytes_value(chars(le(4)))); break; // BINBYTES
+        case 'C': push(bytes_value(chars(u8()))); break;  // SHORT_BINBYTES
+        case 0x8e: push(bytes_value(chars(len8()))); break;  // BINBYTES8
         case ']': push(list()); break;
         case ')': push(tuple()); break;
         case '}': push(dict()); break;
@@ -306,8 +306,11 @@ class Reader {
     if (n > buf_.size() - pos_) fail("truncated (needs " + std::to_string(n) + " more bytes)");
     const char* p = buf_.data() + pos_;
     pos_ += static_cast<size_t>(n);
-    last_ = static_cast<size_t>(n);
     return p;
+  }
+  std::string chars(uint64_t n) {
+    const char* p = take(n);
+    return std::string(p, static_cast<size_t>(n));
   }
   uint64_t le(int n) {
     auto p = take(n);
@@ -353,9 +356,9 @@ class Reader {
     if (!v->is(Kind::integer) || v->i < 0) fail("bad memo index");
     return static_cast<size_t>(v->i);
   }
-  Value bytes_value(const char* p) {
+  Value bytes_value(std::string s) {
     auto v = make(Kind::bytes);
-    v->s.assign(p, last_);
+    v->s = std::move(s);
     return v;
   }
 
@@ -533,7 +536,7 @@ class Reader {
   const std::string& buf_;
   const StorageLoader& load_;
   const std::string& name_;
-  size_t pos_ = 0, op_pos_ = 0, last_ = 0;
+  size_t pos_ = 0, op_pos_ = 0;
   std::vector<Value> stack_;
   std::vector<size_t> marks_;
   std::unordered_map<size_t, Value> memo_;

@@ -6,7 +6,7 @@
 
 namespace tulip {
 
-StageImpl::StageImpl(const ModelConfig& cfg, int64_t level, const std::vector<double>& drop_path, Resample resample) {
+SwinStageImpl::SwinStageImpl(const ModelConfig& cfg, int64_t level, const std::vector<double>& drop_path, Resample resample) {
   blocks = register_module("blocks", make_blocks(cfg, level, drop_path));
   int64_t dim = cfg.stage_dim(level);
   if (resample == Resample::down) downsample = register_module("downsample", PatchMerging(dim, cfg.layer_norm_eps));
@@ -14,7 +14,7 @@ StageImpl::StageImpl(const ModelConfig& cfg, int64_t level, const std::vector<do
     upsample = register_module("upsample", PatchUp(dim, cfg.patch_unmerging, cfg.layer_norm_eps));
 }
 
-torch::Tensor StageImpl::forward(torch::Tensor x) {
+torch::Tensor SwinStageImpl::forward(torch::Tensor x) {
   for (auto& b : *blocks) x = b->as<SwinBlock>()->forward(x);
   if (downsample) x = downsample(x);
   if (upsample) x = upsample(x);
@@ -50,11 +50,11 @@ TulipNetImpl::TulipNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
   pos_drop = register_module("pos_drop", McDropout(cfg.drop_rate));
   layers = register_module("layers", torch::nn::ModuleList());
   for (int64_t i = 0; i < stages; ++i)
-    layers->push_back(Stage(cfg, i, slice(i), i + 1 < stages ? StageImpl::Resample::down : StageImpl::Resample::none));
+    layers->push_back(SwinStage(cfg, i, slice(i), i + 1 < stages ? SwinStageImpl::Resample::down : SwinStageImpl::Resample::none));
   layers_up = register_module("layers_up", torch::nn::ModuleList());
   for (int64_t j = 0; j + 1 < stages; ++j) {
     int64_t k = stages - 2 - j;
-    layers_up->push_back(Stage(cfg, k, slice(k), k > 0 ? StageImpl::Resample::up : StageImpl::Resample::none));
+    layers_up->push_back(SwinStage(cfg, k, slice(k), k > 0 ? SwinStageImpl::Resample::up : SwinStageImpl::Resample::none));
   }
   first_patch_expanding = register_module(
       "first_patch_expanding", PatchUp(cfg.stage_dim(stages - 1), cfg.patch_unmerging, cfg.layer_norm_eps));
@@ -85,14 +85,14 @@ torch::Tensor TulipNetImpl::forward(torch::Tensor x) {
   std::vector<torch::Tensor> skips;
   for (auto& layer : *layers) {
     skips.push_back(x);
-    x = layer->as<Stage>()->forward(x);
+    x = layer->as<SwinStage>()->forward(x);
   }
   x = first_patch_expanding(x);
   int64_t stages = cfg_.num_stages();
   for (int64_t j = 0; j + 1 < stages; ++j) {
     x = torch::cat({x, skips[stages - 2 - j]}, -1);
     x = skip_connection_layers[j]->as<torch::nn::Linear>()->forward(x);
-    x = layers_up[j]->as<Stage>()->forward(x);
+    x = layers_up[j]->as<SwinStage>()->forward(x);
   }
   x = norm_up(x);
   x = ps_head ? ps_head(x) : final_patch_expanding(x);
@@ -101,7 +101,7 @@ torch::Tensor TulipNetImpl::forward(torch::Tensor x) {
 
 void TulipNetImpl::set_mc_dropout(bool on) {
   mc_ = on;
-  for (auto& m : modules()) {
+  for (auto& m : modules(/*include_self=*/false)) {
     if (auto d = std::dynamic_pointer_cast<McDropoutImpl>(m)) d->set_mc(on);
     if (auto d = std::dynamic_pointer_cast<DropPathImpl>(m)) d->set_mc(on);
   }
@@ -109,12 +109,13 @@ void TulipNetImpl::set_mc_dropout(bool on) {
 
 NamedTensors TulipNetImpl::state_dict() const {
   NamedTensors out;
-  for (auto& item : named_modules()) {
-    std::string prefix = item.key().empty() ? "" : item.key() + ".";
-    for (auto& p : item.value()->named_parameters(false)) out.emplace_back(prefix + p.key(), p.value());
-    for (auto& b : item.value()->named_buffers(false))
+  auto add = [&](const std::string& prefix, const torch::nn::Module& m) {
+    for (auto& p : m.named_parameters(false)) out.emplace_back(prefix + p.key(), p.value());
+    for (auto& b : m.named_buffers(false))
       if (b.key() != kNonPersistentBuffer) out.emplace_back(prefix + b.key(), b.value());
-  }
+  };
+  add("", *this);
+  for (auto& item : named_modules(std::string(), /*include_self=*/false)) add(item.key() + ".", *item.value());
   return out;
 }
 
@@ -141,7 +142,8 @@ void trunc_normal_(torch::Tensor t, double std, double lo, double hi) {
 
 void init_weights(torch::nn::Module& net) {
   torch::NoGradGuard no_grad;
-  for (auto& m : net.modules()) {
+  // Not include_self: this runs inside the constructor, before a shared_ptr owns the net.
+  for (auto& m : net.modules(/*include_self=*/false)) {
     if (auto lin = std::dynamic_pointer_cast<torch::nn::LinearImpl>(m)) {
       trunc_normal_(lin->weight, 0.02);
       if (lin->bias.defined()) lin->bias.zero_();

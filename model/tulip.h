@@ -16,16 +16,16 @@ namespace tulip {
 
 // One encoder stage (blocks + `downsample`) or decoder stage (blocks +
 // `upsample`); the last of each has no resampling.
-class StageImpl : public torch::nn::Module {
+class SwinStageImpl : public torch::nn::Module {
  public:
   enum class Resample { none, down, up };
-  StageImpl(const ModelConfig& cfg, int64_t level, const std::vector<double>& drop_path, Resample resample);
+  SwinStageImpl(const ModelConfig& cfg, int64_t level, const std::vector<double>& drop_path, Resample resample);
   torch::Tensor forward(torch::Tensor x);
   torch::nn::ModuleList blocks{nullptr};
   PatchMerging downsample{nullptr};
   PatchUp upsample{nullptr};
 };
-TORCH_MODULE(Stage);
+TORCH_MODULE(SwinStage);
 
 using NamedTensors = std::vector<std::pair<std::string, torch::Tensor>>;
 

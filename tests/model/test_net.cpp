@@ -152,10 +152,10 @@ TEST(Init, DeterministicForSeedAndSpecDistribution) {
   EXPECT_TRUE(same);
   EXPECT_TRUE(differs);
   TulipNet net = make_tulip(preset("tulip_base", {16, 1024}, {64, 1024}), 1);
-  auto w = net->layers[3]->as<StageImpl>()->blocks[0]->as<SwinBlockImpl>()->mlp->fc1->weight;
+  auto w = net->layers[3]->as<SwinStageImpl>()->blocks[0]->as<SwinBlockImpl>()->mlp->fc1->weight;
   EXPECT_NEAR(w.std().item<double>(), 0.02, 0.002);
   EXPECT_LE(w.abs().max().item<double>(), 2.0);
-  EXPECT_EQ(net->layers[0]->as<StageImpl>()->blocks[0]->as<SwinBlockImpl>()->mlp->fc1->bias.abs().sum().item<double>(), 0.0);
+  EXPECT_EQ(net->layers[0]->as<SwinStageImpl>()->blocks[0]->as<SwinBlockImpl>()->mlp->fc1->bias.abs().sum().item<double>(), 0.0);
 }
 
 TEST(Loss, L1AndPixelLoss) {

@@ -39,9 +39,9 @@ TEST_P(Parity, StateDictNamesAndShapesMatchReference) {
     EXPECT_EQ(sd[i].second.sizes().vec(), want) << key;
     ++i;
   }
-  for (auto& b : net->named_buffers())
-    if (b.key().find("attn_mask") == std::string::npos)
-      EXPECT_TRUE(j["state_dict"].contains(b.key())) << b.key();
+  for (auto& b : net->named_buffers()) {
+    if (b.key().find("attn_mask") == std::string::npos) EXPECT_TRUE(j["state_dict"].contains(b.key())) << b.key();
+  }
 }
 
 TEST_P(Parity, ForwardMatchesReferenceOutputAndLoss) {
