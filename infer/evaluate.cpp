@@ -1,0 +1,215 @@
+#include "infer/evaluate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <sstream>
+
+#include "data/dataset.h"
+#include "eval/baselines.h"
+#include "lidar/scan_io.h"
+#include "util/error.h"
+
+namespace tulip {
+namespace {
+
+const std::vector<std::string> kBaselines = {"bilinear", "nearest", "bicubic"};
+
+// The high-res profile of the dataset's files (no checkpoint): sized by the first val file.
+SensorProfile data_profile(const EvalOptions& opt) {
+  DataConfig probe = data_config(opt.data, resolve_profile(opt.profile), 1);
+  probe.low_root = opt.low_data;
+  const std::vector<FileEntry> files = list_split(probe, Split::Val);
+  const RangeImage first = read_range_image(files.front().high);
+  try {
+    SensorProfile p = resolve_profile(opt.profile, first.rows, first.cols);
+    if (p.row_stride == 1) return p;
+  } catch (const UsageError& e) {
+    throw file_error(files.front().high, std::to_string(first.rows) + "x" + std::to_string(first.cols) +
+                                             " does not fit profile '" + opt.profile + "': " + e.what());
+  }
+  throw file_error(files.front().high, std::to_string(first.rows) + "x" + std::to_string(first.cols) +
+                                           " is not a full-resolution image of profile '" + opt.profile + "'");
+}
+
+struct PaperRow {
+  const char* set;
+  int rows, cols;
+  const char* method;
+  double mae, iou, cd;
+};
+// SPEC §7: the paper's 4x results (official protocol).
+const PaperRow kPaper[] = {
+    {"kitti", 64, 1024, "bilinear", 2.0892, 0.1063, 0.6000}, {"kitti", 64, 1024, "TULIP", 0.4185, 0.4174, 0.1207},
+    {"kitti", 64, 1024, "TULIP-L", 0.3708, 0.4329, 0.0992},  {"carla", 128, 2048, "bilinear", 1.8128, 0.1382, 0.7262},
+    {"carla", 128, 2048, "TULIP-L", 0.7539, 0.5301, 0.1001}, {"durlar", 128, 2048, "bilinear", 2.4384, 0.1266, 0.6346},
+    {"durlar", 128, 2048, "TULIP", 1.5432, 0.3562, 0.06484},
+};
+
+std::string pm(const Stat& s, int prec) {
+  char buf[64];
+  if (s.n == 0) return "n/a";
+  std::snprintf(buf, sizeof buf, "%.*f ± %.*f", prec, s.mean, prec, s.std);
+  return buf;
+}
+
+}  // namespace
+
+std::vector<std::string> eval_methods(const std::vector<std::string>& requested, bool have_checkpoint) {
+  std::vector<std::string> out;
+  if (requested.empty()) {
+    if (have_checkpoint) out.push_back("tulip");
+    out.insert(out.end(), kBaselines.begin(), kBaselines.end());
+    return out;
+  }
+  for (const std::string& m : requested) {
+    if (m == "tulip") {
+      if (!have_checkpoint) throw UsageError("--method tulip needs --checkpoint");
+    } else {
+      interp_from_name(m);  // UsageError naming the allowed values
+    }
+    if (std::find(out.begin(), out.end(), m) == out.end()) out.push_back(m);
+  }
+  return out;
+}
+
+EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress) {
+  if (opt.frames < 0) throw UsageError("--frames must be >= 0");
+  const bool have_model = !opt.model.checkpoint.empty();
+  EvalResult r;
+  r.protocol = opt.protocol;
+  r.methods = eval_methods(opt.methods, have_model);
+  const bool run_tulip = std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end();
+  std::unique_ptr<Upsampler> up;
+  if (run_tulip) {
+    UpsamplerOptions mo = opt.model;
+    mo.profile = opt.profile;
+    up = std::make_unique<Upsampler>(mo);
+    r.profile = up->high_profile();
+    r.factor = up->factor();
+    r.mc = mo.mc_passes > 0;
+    r.threshold = up->threshold();
+  } else {
+    r.profile = data_profile(opt);
+    r.factor = opt.factor;
+  }
+  DataConfig cfg = data_config(opt.data, r.profile, r.factor, up ? up->net()->config().log_transform : true);
+  cfg.low_root = opt.low_data;
+  const Dataset val(cfg, Split::Val);  // checks the first file's shape against the profile
+  const size_t n = opt.frames > 0 ? std::min(val.size(), size_t(opt.frames)) : val.size();
+  r.frames.assign(r.methods.size(), {});
+  const int batch = std::max(1, opt.batch);
+  const int low_rows = r.profile.rows / r.factor;
+  for (size_t first = 0; first < n; first += size_t(batch)) {
+    std::vector<Frame> frames;
+    std::vector<Image> inputs;
+    for (size_t i = first; i < std::min(n, first + size_t(batch)); ++i) {
+      frames.push_back(val.frame(i));
+      inputs.push_back(frames.back().input);
+    }
+    std::vector<Prediction> tulip_pred;
+    if (up) tulip_pred = up->predict(inputs, batch);
+    for (size_t k = 0; k < frames.size(); ++k) {
+      const Frame& f = frames[k];
+      const bool keep = r.samples.size() < size_t(std::max(0, opt.keep_samples));
+      if (keep) r.samples.push_back({f.name, f.high, f.low, {}});
+      for (size_t m = 0; m < r.methods.size(); ++m) {
+        const bool is_tulip = r.methods[m] == "tulip";
+        const std::vector<float> pred =
+            is_tulip ? tulip_pred[k].mean.data
+                     : upsample_rows(f.low.data, low_rows, f.low.cols, r.factor, interp_from_name(r.methods[m]));
+        const bool mc = is_tulip && r.mc;
+        r.frames[m].push_back(evaluate_frame(f.high.data.data(), pred.data(), r.profile, r.factor, r.protocol, mc));
+        if (keep) r.samples.back().pred.push_back(pred);
+      }
+      r.frame_names.push_back(f.name);
+    }
+    if (progress) progress(r.frame_names.size(), n);
+  }
+  for (const auto& per_frame : r.frames) r.summaries.push_back(summarize(per_frame));
+  return r;
+}
+
+std::string frames_jsonl(const EvalResult& r) {
+  std::string out;
+  for (size_t i = 0; i < r.frame_names.size(); ++i) {
+    nlohmann::json methods = nlohmann::json::object();
+    for (size_t m = 0; m < r.methods.size(); ++m) methods[r.methods[m]] = to_json(r.frames[m][i]);
+    out += nlohmann::json{{"frame", r.frame_names[i]}, {"index", i}, {"methods", methods}}.dump() + "\n";
+  }
+  return out;
+}
+
+nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
+  nlohmann::json methods = nlohmann::json::object();
+  for (size_t m = 0; m < r.methods.size(); ++m) methods[r.methods[m]] = to_json(r.summaries[m]);
+  nlohmann::json j = {{"data", opt.data},
+                      {"profile", r.profile.name},
+                      {"rows", r.profile.rows},
+                      {"cols", r.profile.cols},
+                      {"factor", r.factor},
+                      {"protocol", protocol_name(r.protocol)},
+                      {"frames", r.frame_names.size()},
+                      {"method_order", r.methods},
+                      {"methods", methods}};
+  if (!opt.model.checkpoint.empty()) {
+    j["checkpoint"] = opt.model.checkpoint;
+    j["mc_passes"] = opt.model.mc_passes;
+    if (r.mc) {
+      j["mc_batch"] = opt.model.mc_batch;
+      j["mc_threshold"] = r.threshold;
+    }
+  }
+  return j;
+}
+
+std::string comparison_table(const EvalResult& r) {
+  std::ostringstream os;
+  char line[512];
+  os << r.profile.name << " " << r.profile.rows / r.factor << "x" << r.profile.cols << " -> " << r.profile.rows << "x"
+     << r.profile.cols << ", " << r.frame_names.size() << " frames, protocol " << protocol_name(r.protocol)
+     << (r.mc ? ", tulip with MC dropout" : "") << "\n";
+  std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", "method", "MAE (m)", "IoU", "CD (m^2)",
+                "CD (m)", "F1");
+  os << line;
+  for (size_t m = 0; m < r.methods.size(); ++m) {
+    const auto& s = r.summaries[m].all;
+    std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", r.methods[m].c_str(),
+                  pm(find_stat(s, "mae_m"), 4).c_str(), pm(find_stat(s, "iou"), 4).c_str(),
+                  pm(find_stat(s, "chamfer_sq_m2"), 4).c_str(), pm(find_stat(s, "chamfer_m"), 4).c_str(),
+                  pm(find_stat(s, "f1"), 4).c_str());
+    os << line;
+  }
+  if (r.factor == 4 && r.protocol == Protocol::Official)
+    for (const PaperRow& p : kPaper)
+      if (r.profile.name == p.set && r.profile.rows == p.rows && r.profile.cols == p.cols) {
+        std::snprintf(line, sizeof line, "%-10s %-20.4f %-20.4f %-20.5g   (paper, %s)\n", p.method, p.mae, p.iou, p.cd,
+                      p.set);
+        os << line;
+      }
+  os << "\nper range bin (IoU / CD m^2, by ground-truth range):\n";
+  std::snprintf(line, sizeof line, "%-10s", "method");
+  os << line;
+  for (const auto& b : range_bins()) {
+    std::snprintf(line, sizeof line, " %-20s", b.name.c_str());
+    os << line;
+  }
+  os << "\n";
+  for (size_t m = 0; m < r.methods.size(); ++m) {
+    std::snprintf(line, sizeof line, "%-10s", r.methods[m].c_str());
+    os << line;
+    for (size_t b = 0; b < range_bins().size(); ++b) {
+      const auto& s = r.summaries[m].bins[b];
+      const Stat &iou = find_stat(s, "iou"), &cd = find_stat(s, "chamfer_sq_m2");
+      char cell[64] = "n/a";
+      if (iou.n) std::snprintf(cell, sizeof cell, "%.4f / %.4f", iou.mean, cd.mean);
+      std::snprintf(line, sizeof line, " %-20s", cell);
+      os << line;
+    }
+    os << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace tulip

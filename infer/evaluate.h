@@ -1,0 +1,67 @@
+// A whole validation split through TULIP and the classical baselines, every
+// method scored by the same routine (eval's evaluate_frame) on the same
+// frames: what `tulip eval` prints and writes.
+#pragma once
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "data/transforms.h"
+#include "eval/metrics.h"
+#include "eval/summary.h"
+#include "infer/upsampler.h"
+#include "lidar/profile.h"
+
+namespace tulip {
+
+struct EvalOptions {
+  std::string data;                  // dataset root (reference layout or CARLA tree)
+  std::string low_data;              // optional separate low-res root
+  std::string profile = "kitti";     // builtin name or profile .json
+  std::vector<std::string> methods;  // tulip, bilinear, nearest, bicubic; empty: all that can run
+  Protocol protocol = Protocol::Official;
+  int frames = 0;                    // first N validation frames, 0 = all
+  int factor = 4;                    // without a checkpoint (with one, the model's)
+  int batch = 8;                     // frames per network call (without MC)
+  int keep_samples = 0;              // keep images of the first K frames (reports)
+  UpsamplerOptions model;            // model.checkpoint empty: baselines only
+};
+
+// Images of one kept frame, normalized.
+struct EvalSample {
+  std::string name;
+  Image gt, low;
+  std::vector<std::vector<float>> pred;  // per method, as it came out (before clipping and row restoring)
+};
+
+struct EvalResult {
+  SensorProfile profile;  // high-res
+  int factor = 4;
+  Protocol protocol = Protocol::Official;
+  bool mc = false;
+  float threshold = 0.f;                         // λ used by tulip with MC
+  std::vector<std::string> methods;
+  std::vector<std::string> frame_names;
+  std::vector<std::vector<FrameMetrics>> frames;  // [method][frame]
+  std::vector<Summary> summaries;                 // [method]
+  std::vector<EvalSample> samples;
+};
+
+// The method list `requested` resolves to (UsageError for unknown names or
+// tulip without a checkpoint).
+std::vector<std::string> eval_methods(const std::vector<std::string>& requested, bool have_checkpoint);
+
+// Progress: frames done, frames in all.
+EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress = {});
+
+// One JSON line per frame: {"frame", "index", "methods": {m: metrics}}.
+std::string frames_jsonl(const EvalResult& r);
+// {"profile", "rows", "cols", "factor", "protocol", "frames", "mc", "methods": {m: summary}, ...}.
+nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt);
+// The paper-style table (MAE, IoU, CD, F1 as mean ± std per method; the
+// paper's own rows for its datasets at 4x), and IoU / CD per range bin.
+std::string comparison_table(const EvalResult& r);
+
+}  // namespace tulip

@@ -1,0 +1,206 @@
+#include "infer/upsampler.h"
+
+#include <cmath>
+#include <string>
+
+#include "eval/metrics.h"
+#include "infer/mc_dropout.h"
+#include "lidar/projection.h"
+#include "lidar/scan_io.h"
+#include "model/checkpoint.h"
+#include "model/device.h"
+#include "util/error.h"
+
+namespace tulip {
+namespace {
+
+std::string shape(int64_t r, int64_t c) { return std::to_string(r) + "x" + std::to_string(c); }
+
+// The first non-finite value of an image, as "row R, column C", or "".
+std::string first_non_finite(const std::vector<float>& v, int cols) {
+  for (size_t i = 0; i < v.size(); ++i)
+    if (!std::isfinite(v[i])) return "row " + std::to_string(i / cols) + ", column " + std::to_string(i % cols);
+  return "";
+}
+
+}  // namespace
+
+Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
+  if (opt_.checkpoint.empty()) throw UsageError("the upsampler needs a checkpoint");
+  device_ = parse_device(opt_.device);
+  net_ = load_tulip(opt_.checkpoint, opt_.config, device_);
+  const ModelConfig& cfg = net_->config();
+  const int64_t H = cfg.target_img_size[0], W = cfg.target_img_size[1];
+  const std::string sizes = "the model upsamples " + shape(cfg.img_size[0], cfg.img_size[1]) + " to " + shape(H, W);
+  try {
+    high_ = resolve_profile(opt_.profile, int(H), int(W));
+  } catch (const UsageError& e) {
+    throw file_error(opt_.checkpoint, sizes + ", which does not fit profile '" + opt_.profile + "': " + e.what());
+  }
+  if (high_.rows != H || high_.cols != W || high_.row_stride != 1)
+    throw file_error(opt_.checkpoint, sizes + ", but profile '" + opt_.profile + "' is " +
+                                          shape(high_.full_rows, high_.cols) + " at full resolution");
+  init();
+}
+
+Upsampler::Upsampler(TulipNet net, const SensorProfile& profile, const UpsamplerOptions& opt)
+    : opt_(opt), net_(std::move(net)), high_(profile) {
+  device_ = parse_device(opt_.device);
+  net_->to(device_);
+  net_->eval();
+  const ModelConfig& cfg = net_->config();
+  if (cfg.target_img_size[0] != high_.rows || cfg.target_img_size[1] != high_.cols)
+    throw UsageError("the model's output " + shape(cfg.target_img_size[0], cfg.target_img_size[1]) +
+                     " does not fit profile " + high_.name + " (" + shape(high_.rows, high_.cols) + ")");
+  init();
+}
+
+void Upsampler::init() {
+  const ModelConfig& cfg = net_->config();
+  const std::string where = opt_.checkpoint.empty() ? std::string("model") : opt_.checkpoint;
+  if (cfg.in_chans != 1)
+    throw file_error(where, "the model takes " + std::to_string(cfg.in_chans) + " input channels; only range (1) is supported");
+  try {
+    factor_ = upsampling_factor(int(cfg.img_size[0]), int(cfg.img_size[1]), high_.rows, high_.cols);
+  } catch (const UsageError& e) {
+    throw file_error(where, e.what());
+  }
+  low_ = high_.downsampled(factor_);
+  transform_ = reference_transform(high_, factor_, cfg.log_transform);
+  lambda_ = opt_.threshold >= 0.f ? opt_.threshold : high_.mc_threshold;
+  if (opt_.mc_passes < 0) throw UsageError("--mc must be >= 0, got " + std::to_string(opt_.mc_passes));
+  if (opt_.mc_batch < 1) throw UsageError("--mc-batch must be >= 1, got " + std::to_string(opt_.mc_batch));
+}
+
+RangeImage Upsampler::low_image(const PointCloud& scan, const std::string& source) const {
+  for (size_t i = 0; i < scan.size(); ++i) {
+    const Point& q = scan.points[i];
+    if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z))
+      throw file_error(source, "point " + std::to_string(i) + " of " + std::to_string(scan.size()) +
+                                   " has a non-finite coordinate");
+  }
+  return project(scan, low_);
+}
+
+RangeImage Upsampler::low_image(const RangeImage& image, const std::string& source) const {
+  if (image.cols != low_.cols || (image.rows != low_.rows && image.rows != high_.rows))
+    throw file_error(source, "range image is " + shape(image.rows, image.cols) + "; the model takes " +
+                                 shape(low_.rows, low_.cols) + " (or a full " + shape(high_.rows, high_.cols) +
+                                 " image, whose rows 0, " + std::to_string(factor_) + ", ... are used)");
+  std::string bad = first_non_finite(image.range, image.cols);
+  if (bad.empty() && !image.intensity.empty()) bad = first_non_finite(image.intensity, image.cols);
+  if (!bad.empty()) throw file_error(source, "non-finite value at " + bad);
+  if (image.rows == low_.rows) return image;
+  RangeImage low(low_.rows, low_.cols);
+  for (int r = 0; r < low.rows; ++r)
+    for (int c = 0; c < low.cols; ++c) {
+      const size_t src = size_t(r) * factor_ * image.cols + c, dst = size_t(r) * low.cols + c;
+      low.range[dst] = image.range[src];
+      low.intensity[dst] = image.intensity.empty() ? 0.f : image.intensity[src];
+    }
+  return low;
+}
+
+RangeImage Upsampler::read_input(const std::string& path) const {
+  if (is_range_image_file(path)) return low_image(read_range_image(path), path);
+  return low_image(read_scan(path), path);
+}
+
+std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {
+  if (batch < 1) throw UsageError("--batch must be >= 1, got " + std::to_string(batch));
+  const int h = low_.rows, W = low_.cols, H = high_.rows;
+  for (const Image& im : inputs)
+    if (im.rows != h || im.cols != W)
+      throw UsageError("network input is " + shape(im.rows, im.cols) + ", the model takes " + shape(h, W));
+  auto tensor_of = [&](size_t first, size_t n) {
+    auto t = torch::empty({int64_t(n), 1, h, W});
+    for (size_t i = 0; i < n; ++i)
+      std::copy(inputs[first + i].data.begin(), inputs[first + i].data.end(), t[int64_t(i)].data_ptr<float>());
+    return t.to(device_);
+  };
+  auto image_of = [&](const torch::Tensor& t) {
+    Image im(H, W);
+    auto c = t.to(torch::kCPU, torch::kFloat32).contiguous();
+    std::copy(c.data_ptr<float>(), c.data_ptr<float>() + im.size(), im.data.begin());
+    return im;
+  };
+  std::vector<Prediction> out;
+  out.reserve(inputs.size());
+  if (opt_.mc_passes == 0) {
+    net_->set_mc_dropout(false);
+    for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
+      const size_t n = std::min(inputs.size() - first, size_t(batch));
+      auto pred = to_normalized(run_network(net_, tensor_of(first, n)), net_->config().log_transform);
+      for (size_t i = 0; i < n; ++i) out.push_back({image_of(pred[int64_t(i)]), Image(), 0});
+    }
+    return out;
+  }
+  for (size_t i = 0; i < inputs.size(); ++i) {
+    McResult mc = mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
+    auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
+    Prediction p{image_of(kept), image_of(mc.sigma), 0};
+    p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());
+    out.push_back(std::move(p));
+  }
+  return out;
+}
+
+UpsampleResult Upsampler::finish(const RangeImage& low, const Prediction& p) const {
+  const bool mc = opt_.mc_passes > 0;
+  const size_t px = size_t(high_.rows) * high_.cols;
+  std::vector<float> clipped = clip_prediction(p.mean.data.data(), high_, mc);
+  UpsampleResult r;
+  r.uncertain = p.uncertain;
+  for (size_t i = 0; i < px; ++i) r.out_of_range += (clipped[i] == 0.f && p.mean.data[i] != 0.f);
+  // Metres, then the measured rows (range and intensity) put back exactly.
+  r.image = RangeImage(high_.rows, high_.cols);
+  for (size_t i = 0; i < px; ++i) r.image.range[i] = clipped[i] * high_.max_range;
+  RangeImage measured(high_.rows, high_.cols);
+  for (int row = 0; row < low.rows; ++row)
+    for (int c = 0; c < low.cols; ++c) {
+      const size_t src = size_t(row) * low.cols + c, dst = size_t(row) * factor_ * high_.cols + c;
+      measured.range[dst] = low.range[src];
+      measured.intensity[dst] = low.intensity.empty() ? 0.f : low.intensity[src];
+    }
+  restore_input_rows(r.image.range, measured.range.data(), high_, factor_);
+  restore_input_rows(r.image.intensity, measured.intensity.data(), high_, factor_);
+  if (mc) {
+    r.sigma = p.sigma.data;
+    for (float& s : r.sigma) s *= high_.max_range;
+  }
+  // The dense cloud: the returned pixels' points (unproject gives every pixel).
+  const PointCloud all = unproject(r.image, high_);
+  r.cloud.has_intensity = true;
+  for (int row = 0; row < high_.rows; ++row)
+    for (int c = 0; c < high_.cols; ++c)
+      if (r.image.at(row, c) > 0.f) r.cloud.points.push_back(all.points[point_index(high_, row, c)]);
+  return r;
+}
+
+std::vector<UpsampleResult> Upsampler::upsample(const std::vector<RangeImage>& lows, int batch) {
+  std::vector<Image> inputs;
+  inputs.reserve(lows.size());
+  for (const RangeImage& low : lows) {
+    if (low.rows != low_.rows || low.cols != low_.cols)
+      throw UsageError("upsample() takes " + shape(low_.rows, low_.cols) + " low-res images (see low_image), got " +
+                       shape(low.rows, low.cols));
+    Image im(low.rows, low.cols);
+    im.data = low.range;
+    normalize(im, transform_);
+    to_network(im, transform_);
+    inputs.push_back(std::move(im));
+  }
+  const std::vector<Prediction> preds = predict(inputs, batch);
+  std::vector<UpsampleResult> out;
+  out.reserve(lows.size());
+  for (size_t i = 0; i < lows.size(); ++i) out.push_back(finish(lows[i], preds[i]));
+  return out;
+}
+
+UpsampleResult Upsampler::upsample(const PointCloud& scan) { return upsample(std::vector<RangeImage>{low_image(scan)})[0]; }
+
+UpsampleResult Upsampler::upsample(const RangeImage& image) {
+  return upsample(std::vector<RangeImage>{low_image(image)})[0];
+}
+
+}  // namespace tulip

@@ -1,0 +1,100 @@
+// tulip::Upsampler: dense point clouds out of sparse scans, in-process.
+//
+//   UpsamplerOptions o;
+//   o.checkpoint = "run/best.pth";
+//   Upsampler up(o);
+//   UpsampleResult r = up.upsample(read_scan("000042.bin"));
+//   write_scan("dense.ply", r.cloud);
+//
+// Per scan: project with the low-res profile (the high-res profile's rows 0,
+// f, 2f, ...), normalize as the training data (data/transforms.h), run the
+// network (log1p / expm1 per the model's config), optionally Monte-Carlo
+// dropout (infer/mc_dropout.h), drop predictions outside the profile's valid
+// interval (eval's clip_prediction), put the measured rows back exactly, and
+// unproject with the high-res profile.
+#pragma once
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "data/transforms.h"
+#include "lidar/point_cloud.h"
+#include "lidar/profile.h"
+#include "model/tulip.h"
+
+namespace tulip {
+
+struct UpsamplerOptions {
+  std::string checkpoint;        // .pth (reference or tulip train)
+  std::string config;            // optional config.json overriding the checkpoint's architecture
+  std::string profile = "kitti"; // builtin name or profile .json; sized to the model's output
+  std::string device = "cpu";    // cpu | cuda | cuda:N
+  int mc_passes = 0;             // 0: one deterministic forward; N >= 1: MC dropout with N passes
+  int mc_batch = 8;              // passes per network call
+  float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
+};
+
+struct UpsampleResult {
+  PointCloud cloud;               // one point per returned pixel of `image`
+  RangeImage image;               // high-res prediction (m); measured rows = the input's, with intensity
+  std::vector<float> sigma;       // MC σ (m), rows x cols of the network's passes; empty without MC
+  size_t uncertain = 0;           // pixels removed by the MC rule
+  size_t out_of_range = 0;        // predictions removed as outside the valid interval
+};
+
+// A network-space batch's predictions, normalized (range / max_range).
+struct Prediction {
+  Image mean;   // after the MC rule when MC is on
+  Image sigma;  // normalized σ; empty without MC
+  size_t uncertain = 0;
+};
+
+class Upsampler {
+ public:
+  // Loads the checkpoint once. DataError naming the checkpoint when its
+  // sizes do not fit the profile; UsageError for bad options.
+  explicit Upsampler(const UpsamplerOptions& opt);
+  // An already built network (tests, programs that train and infer).
+  Upsampler(TulipNet net, const SensorProfile& profile, const UpsamplerOptions& opt = {});
+
+  const SensorProfile& high_profile() const { return high_; }
+  const SensorProfile& low_profile() const { return low_; }
+  int factor() const { return factor_; }
+  float threshold() const { return lambda_; }
+  const UpsamplerOptions& options() const { return opt_; }
+  TulipNet& net() { return net_; }
+
+  // The network's low-res input of a scan: projected with the low-res
+  // profile. DataError naming `source` for non-finite points.
+  RangeImage low_image(const PointCloud& scan, const std::string& source = "scan") const;
+  // A range image (m) as the network's input: low-res images pass, a
+  // full-resolution one is reduced to rows 0, f, 2f, ...; other sizes and
+  // non-finite values are a DataError naming `source`.
+  RangeImage low_image(const RangeImage& image, const std::string& source = "range image") const;
+  // A scan or range-image file (lidar/scan_io.h formats) -> low_image.
+  RangeImage read_input(const std::string& path) const;
+
+  UpsampleResult upsample(const PointCloud& scan);
+  UpsampleResult upsample(const RangeImage& image);
+  // Low-res images (m, as low_image returns): one network call per `batch`
+  // frames without MC; per frame, mc_batch passes a call, with MC.
+  std::vector<UpsampleResult> upsample(const std::vector<RangeImage>& lows, int batch = 8);
+
+  // Network-space inputs (h x W, as data's Frame::input) -> normalized predictions.
+  std::vector<Prediction> predict(const std::vector<Image>& inputs, int batch = 8);
+
+ private:
+  void init();
+  UpsampleResult finish(const RangeImage& low, const Prediction& p) const;
+
+  UpsamplerOptions opt_;
+  TulipNet net_{nullptr};
+  torch::Device device_{torch::kCPU};
+  SensorProfile high_, low_;
+  Transform transform_;
+  int factor_ = 1;
+  float lambda_ = 0.f;
+};
+
+}  // namespace tulip
