@@ -44,6 +44,7 @@ struct AttnArgs {
   float drop_scale;
   float* out;          // (windows*N) x C
   int64_t n, c, heads, hd, nw;
+  int64_t w0 = 0;      // global index of the first window (selects its mask)
 };
 
 // Window attention for (window, head) units [lo, hi): softmax(q k^T + bias
@@ -61,7 +62,7 @@ __attribute__((target_clones("arch=haswell", "default"))) void attention_units(c
     for (int64_t j = 0; j < n; ++j)
       for (int64_t p = 0; p < hd; ++p) kt[p * n + j] = k[j * c3 + p];
     const float* bias = a.bias + h * n * n;
-    const float* mask = a.mask ? a.mask + (w % a.nw) * n * n : nullptr;
+    const float* mask = a.mask ? a.mask + ((a.w0 + w) % a.nw) * n * n : nullptr;
     for (int64_t i = 0; i < n; ++i) {
       float* l = logits.data() + i * n;
       for (int64_t j = 0; j < n; ++j) l[j] = bias[i * n + j];
@@ -193,7 +194,7 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
   for (auto& [name, v] : net.state_dict()) {
     if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && name.find("relative_position_index") == std::string::npos))
       ok = false;
-    sd.t[name] = v.detach().to(torch::kCPU).contiguous();
+    sd.t[name] = v.detach().to(torch::kCPU).contiguous().clone();  // a snapshot, not a view
   }
   if (!ok) return;
   torch::NoGradGuard no_grad;
@@ -458,34 +459,64 @@ Tensor linear(const Tensor& x, const Tensor& wt, const Tensor& b) {
 
 void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc) {
   const double eps = cfg.layer_norm_eps;
-  const int64_t rows = x.size(0), c = b.dim;
-  // Attention half.
-  auto y = torch::layer_norm(x, {c}, b.ln1_w, b.ln1_b, eps);
-  auto qkv = linear(y, b.qkv_wt, b.qkv_b);
-  auto att = torch::empty({rows, c}, x.options());
+  const int64_t rows = x.size(0), c = b.dim, n = lv.n, windows = rows / n;
+  // Random draws first, in the plain path's order (attention branch, then MLP branch).
   Tensor drop;
-  const int64_t units = (rows / lv.n) * b.heads;
-  if (mc && cfg.attn_drop_rate > 0)
-    drop = torch::empty({units, lv.n, lv.n}).bernoulli_(1.0 - cfg.attn_drop_rate);
-  AttnArgs a{qkv.data_ptr<float>(),
-             b.bias.data_ptr<float>(),
-             b.shifted ? lv.mask.data_ptr<float>() : nullptr,
-             drop.defined() ? drop.data_ptr<float>() : nullptr,
-             static_cast<float>(1.0 / (1.0 - cfg.attn_drop_rate)),
-             att.data_ptr<float>(),
-             lv.n,
-             c,
-             b.heads,
-             c / b.heads,
-             lv.nw};
-  at::parallel_for(0, units, 8, [&](int64_t lo, int64_t hi) { attention_units(a, lo, hi); });
-  y = mc_drop(torch::addmm(b.proj_b, att, b.proj_wt), cfg.drop_rate, mc);
-  add_residual(x, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
-  // MLP half.
-  y = torch::layer_norm(x, {c}, b.ln2_w, b.ln2_b, eps);
-  y = mc_drop(torch::gelu(torch::addmm(b.fc1_b, y, b.fc1_wt)), cfg.drop_rate, mc);
-  y = mc_drop(torch::addmm(b.fc2_b, y, b.fc2_wt), cfg.drop_rate, mc);
-  add_residual(x, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
+  if (mc && cfg.attn_drop_rate > 0) drop = torch::empty({windows * b.heads, n, n}).bernoulli_(1.0 - cfg.attn_drop_rate);
+  const bool dropout = mc && cfg.drop_rate > 0;
+  Tensor s1, s2;
+  if (!dropout) {
+    s1 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
+    s2 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
+  }
+  // Whole windows per chunk, at least two chunks a thread: every op of the
+  // block on one chunk stays in cache, single-threaded BLAS per chunk.
+  const int64_t threads = at::get_num_threads();
+  const int64_t per = std::max<int64_t>(1, std::min<int64_t>(std::max<int64_t>(1, 256 / n),
+                                                             windows / std::max<int64_t>(1, 2 * threads)));
+  const int64_t chunks = (windows + per - 1) / per;
+  auto chunk = [&](int64_t w0, int64_t w1, bool draw) {
+    auto xc = x.slice(0, w0 * n, w1 * n);
+    auto y = torch::layer_norm(xc, {c}, b.ln1_w, b.ln1_b, eps);
+    auto qkv = linear(y, b.qkv_wt, b.qkv_b);
+    auto att = torch::empty({(w1 - w0) * n, c}, xc.options());
+    AttnArgs a{qkv.data_ptr<float>(),
+               b.bias.data_ptr<float>(),
+               b.shifted ? lv.mask.data_ptr<float>() : nullptr,
+               drop.defined() ? drop.data_ptr<float>() + w0 * b.heads * n * n : nullptr,
+               static_cast<float>(1.0 / (1.0 - cfg.attn_drop_rate)),
+               att.data_ptr<float>(),
+               n,
+               c,
+               b.heads,
+               c / b.heads,
+               lv.nw,
+               w0};
+    if (draw) {
+      // Unchunked call (Dropout draws): parallel over (window, head) units.
+      at::parallel_for(0, (w1 - w0) * b.heads, 8, [&](int64_t lo, int64_t hi) { attention_units(a, lo, hi); });
+      y = mc_drop(torch::addmm(b.proj_b, att, b.proj_wt), cfg.drop_rate, mc);
+      add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
+      y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
+      y = mc_drop(torch::gelu(torch::addmm(b.fc1_b, y, b.fc1_wt)), cfg.drop_rate, mc);
+      y = mc_drop(torch::addmm(b.fc2_b, y, b.fc2_wt), cfg.drop_rate, mc);
+      add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
+      return;
+    }
+    attention_units(a, 0, (w1 - w0) * b.heads);
+    add_residual(xc, torch::addmm(b.proj_b, att, b.proj_wt), s1.defined() ? s1.slice(0, w0 * n, w1 * n) : s1);
+    y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
+    y = torch::addmm(b.fc2_b, torch::gelu(torch::addmm(b.fc1_b, y, b.fc1_wt)), b.fc2_wt);
+    add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
+  };
+  if (dropout) {
+    chunk(0, windows, true);
+    return;
+  }
+  at::parallel_for(0, chunks, 1, [&](int64_t lo, int64_t hi) {
+    c10::InferenceMode guard;
+    for (int64_t ch = lo; ch < hi; ++ch) chunk(ch * per, std::min(windows, (ch + 1) * per), false);
+  });
 }
 
 Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
@@ -556,6 +587,7 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
   const int64_t rows = x.size(0), chunk = 128, nchunks = (rows + chunk - 1) / chunk;
   const int64_t rr = head_r;
   at::parallel_for(0, nchunks, 1, [&](int64_t lo, int64_t hi) {
+    c10::InferenceMode guard;
     for (int64_t ch = lo; ch < hi; ++ch) {
       const int64_t r0 = ch * chunk, r1 = std::min(rows, r0 + chunk);
       auto xc = x.slice(0, r0, r1);

@@ -1,0 +1,255 @@
+// `tulip bench infer`: the fast inference path (infer/fast_tulip.h) against
+// the plain module-by-module path, in the same run: forward time (median,
+// min, max after warm-up), achieved GFLOP/s and its ratio to a large sgemm
+// measured in the same run, peak memory; the same for Monte-Carlo dropout
+// (N passes in batches of --mc-batch). --large adds tulip_large at
+// 32x2048 -> 128x2048 (forward and MC).
+#include <malloc.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "apps/tulip/bench.h"
+#include "infer/fast_tulip.h"
+#include "model/checkpoint.h"
+#include "model/config.h"
+#include "model/tulip.h"
+
+namespace tulip {
+namespace {
+
+struct Options {
+  std::string preset = "tulip_base";
+  std::vector<int64_t> low{16, 1024}, high{64, 1024};
+  int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
+  bool json = false, large = false, no_plain = false;
+  std::string checkpoint;
+};
+
+double now_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// kB from a "Key:   123 kB" line of /proc/self/status.
+long status_kb(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  const std::string k = std::string(key) + ":";
+  while (std::getline(in, line))
+    if (line.compare(0, k.size(), k) == 0) return std::stol(line.substr(k.size()));
+  return -1;
+}
+
+// Peak-memory window: returns freed heap to the OS, resets VmHWM to the
+// current RSS (Linux clear_refs 5), remembers the baseline.
+struct PeakMemory {
+  long base_kb = 0;
+  bool reset = false;
+  void start() {
+    malloc_trim(0);
+    std::ofstream f("/proc/self/clear_refs");
+    f << "5";
+    f.flush();
+    reset = static_cast<bool>(f);
+    base_kb = status_kb("VmRSS");
+  }
+  nlohmann::json stop() const {
+    const long hwm = status_kb("VmHWM");
+    return {{"peak_rss_mb", double(hwm) / 1024.0},
+            {"peak_above_start_mb", double(hwm - base_kb) / 1024.0},
+            {"hwm_was_reset", reset}};
+  }
+};
+
+struct Stats {
+  double median = 0, min = 0, max = 0;
+};
+
+template <class F>
+Stats time_it(int warmup, int repeat, F&& f) {
+  for (int i = 0; i < warmup; ++i) f();
+  std::vector<double> t;
+  for (int i = 0; i < repeat; ++i) {
+    const double t0 = now_s();
+    f();
+    t.push_back(now_s() - t0);
+  }
+  std::sort(t.begin(), t.end());
+  return {t[t.size() / 2], t.front(), t.back()};
+}
+
+double sgemm_gflops() {
+  const int64_t n = 2048;
+  auto a = torch::rand({n, n}), b = torch::rand({n, n});
+  auto c = torch::empty({n, n});
+  Stats s = time_it(1, 5, [&] { torch::mm_out(c, a, b); });
+  return 2.0 * double(n) * double(n) * double(n) / s.median / 1e9;
+}
+
+TulipNet make_net(const Options& o, const std::string& preset_name, Size2 low, Size2 high) {
+  if (!o.checkpoint.empty()) return load_tulip(o.checkpoint, "", torch::kCPU);
+  TulipNet net = make_tulip(preset(preset_name, low, high), 0);
+  net->eval();
+  return net;
+}
+
+nlohmann::json forward_case(FastTulip& fast, const Options& o, int64_t batch, double peak) {
+  const ModelConfig& c = fast.config();
+  torch::manual_seed(1);
+  auto x = torch::rand({batch, c.in_chans, c.img_size[0], c.img_size[1]});
+  const double gflop = fast.flops_per_sample() * double(batch) / 1e9;
+  nlohmann::json out = {{"gflop", gflop}};
+  for (int plain = 0; plain < 2; ++plain) {
+    if (plain && o.no_plain) break;
+    PeakMemory mem;
+    mem.start();
+    Stats s = time_it(o.warmup, o.repeat, [&] {
+      torch::Tensor y = plain ? fast.forward_plain(x) : fast.forward(x);
+      (void)y;
+    });
+    nlohmann::json r = {{"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max},
+                        {"gflops", gflop / s.median}, {"of_sgemm", gflop / s.median / peak}};
+    r.update(mem.stop());
+    out[plain ? "plain" : "fast"] = r;
+  }
+  if (out.contains("plain")) out["speedup"] = out["plain"]["median_s"].get<double>() / out["fast"]["median_s"].get<double>();
+  return out;
+}
+
+// N MC passes of one frame in batches, folded into running sums (memory
+// bounded by the batch, not N); returns seconds.
+double mc_run(FastTulip& fast, const torch::Tensor& x1, int n, int mc_batch, bool plain) {
+  fast.set_mc(true);
+  const double t0 = now_s();
+  torch::Tensor sum, sq;
+  for (int done = 0; done < n; done += mc_batch) {
+    const int64_t k = std::min(mc_batch, n - done);
+    auto y = (plain ? fast.forward_plain(x1.expand({k, -1, -1, -1}).contiguous())
+                    : fast.forward(x1.expand({k, -1, -1, -1}).contiguous()))
+                 .to(torch::kDouble);
+    auto s = y.sum(0), q = y.pow(2).sum(0);
+    sum = sum.defined() ? sum + s : s;
+    sq = sq.defined() ? sq + q : q;
+  }
+  const double t = now_s() - t0;
+  fast.set_mc(false);
+  return t;
+}
+
+nlohmann::json mc_case(FastTulip& fast, const Options& o, double peak) {
+  const ModelConfig& c = fast.config();
+  torch::manual_seed(2);
+  auto x1 = torch::rand({1, c.in_chans, c.img_size[0], c.img_size[1]});
+  const double gflop = fast.flops_per_sample() * double(o.mc) / 1e9;
+  nlohmann::json out = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"gflop", gflop}};
+  mc_run(fast, x1, std::min(o.mc, o.mc_batch), o.mc_batch, false);  // warm-up
+  for (int plain = 0; plain < 2; ++plain) {
+    if (plain && o.no_plain) break;
+    PeakMemory mem;
+    mem.start();
+    const double t = mc_run(fast, x1, o.mc, o.mc_batch, plain);
+    nlohmann::json r = {{"total_s", t}, {"per_pass_s", t / o.mc}, {"gflops", gflop / t}, {"of_sgemm", gflop / t / peak}};
+    r.update(mem.stop());
+    out[plain ? "plain" : "fast"] = r;
+  }
+  if (out.contains("plain")) out["speedup"] = out["plain"]["total_s"].get<double>() / out["fast"]["total_s"].get<double>();
+  return out;
+}
+
+void print_forward(const std::string& name, const nlohmann::json& r) {
+  std::printf("%s: %.2f GFLOP per call\n", name.c_str(), r["gflop"].get<double>());
+  for (const char* k : {"fast", "plain"}) {
+    if (!r.contains(k)) continue;
+    const auto& p = r[k];
+    std::printf("  %-5s median %.4f s (min %.4f, max %.4f)  %.1f GFLOP/s = %.0f%% of sgemm  peak RSS %.0f MB (+%.0f MB)\n",
+                k, p["median_s"].get<double>(), p["min_s"].get<double>(), p["max_s"].get<double>(),
+                p["gflops"].get<double>(), 100 * p["of_sgemm"].get<double>(), p["peak_rss_mb"].get<double>(),
+                p["peak_above_start_mb"].get<double>());
+  }
+  if (r.contains("speedup")) std::printf("  fast is %.2fx the plain path\n", r["speedup"].get<double>());
+}
+
+void print_mc(const std::string& name, const nlohmann::json& r) {
+  std::printf("%s: MC dropout, %d passes in batches of %d\n", name.c_str(), r["passes"].get<int>(),
+              r["mc_batch"].get<int>());
+  for (const char* k : {"fast", "plain"}) {
+    if (!r.contains(k)) continue;
+    const auto& p = r[k];
+    std::printf("  %-5s total %.3f s (%.4f s a pass)  %.1f GFLOP/s = %.0f%% of sgemm  peak RSS %.0f MB (+%.0f MB)\n", k,
+                p["total_s"].get<double>(), p["per_pass_s"].get<double>(), p["gflops"].get<double>(),
+                100 * p["of_sgemm"].get<double>(), p["peak_rss_mb"].get<double>(), p["peak_above_start_mb"].get<double>());
+  }
+  if (r.contains("speedup")) std::printf("  fast is %.2fx the plain path\n", r["speedup"].get<double>());
+}
+
+int run(const Options& o) {
+  at::set_num_threads(o.threads);
+  torch::NoGradGuard no_grad;
+  nlohmann::json all;
+  const double peak = sgemm_gflops();
+  all["threads"] = o.threads;
+  all["sgemm_2048_gflops"] = peak;
+  if (!o.json) std::printf("infer: %d threads; sgemm 2048^3: %.1f GFLOP/s\n", o.threads, peak);
+
+  struct Case {
+    std::string preset;
+    Size2 low, high;
+  };
+  std::vector<Case> cases{{o.preset, {o.low[0], o.low[1]}, {o.high[0], o.high[1]}}};
+  if (o.large) cases.push_back({"tulip_large", {32, 2048}, {128, 2048}});
+  for (const Case& cs : cases) {
+    const std::string name = cs.preset + " " + std::to_string(cs.low[0]) + "x" + std::to_string(cs.low[1]) + "->" +
+                             std::to_string(cs.high[0]) + "x" + std::to_string(cs.high[1]);
+    FastTulip fast(make_net(o, cs.preset, cs.low, cs.high));
+    nlohmann::json entry = {{"case", name}, {"accelerated", fast.accelerated()}};
+    entry["forward"] = forward_case(fast, o, o.batch, peak);
+    entry["forward"]["batch"] = o.batch;
+    if (!o.json) print_forward(name + ", batch " + std::to_string(o.batch), entry["forward"]);
+    if (o.mc > 0) {
+      entry["mc"] = mc_case(fast, o, peak);
+      if (!o.json) print_mc(name, entry["mc"]);
+    }
+    all["cases"].push_back(entry);
+  }
+  if (o.json) std::printf("%s\n", all.dump(2).c_str());
+  return 0;
+}
+
+cli::BenchRegistrar reg(
+    {"infer", "Fast vs plain network inference: forward and MC dropout time, GFLOP/s, peak memory",
+     [](CLI::App& app) -> std::function<int()> {
+       auto o = std::make_shared<Options>();
+       app.add_option("--preset", o->preset, "Preset of the first case")->capture_default_str();
+       app.add_option("--low", o->low, "Low-res input H W")->expected(2)->capture_default_str();
+       app.add_option("--high", o->high, "High-res output H W")->expected(2)->capture_default_str();
+       app.add_option("--batch", o->batch, "Forward batch size")->capture_default_str();
+       app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();
+       app.add_option("--mc", o->mc, "MC dropout passes (0: no MC case)")->capture_default_str();
+       app.add_option("--mc-batch", o->mc_batch, "MC passes per network call")->capture_default_str();
+       app.add_option("--repeat", o->repeat, "Timed forward runs (after --warmup)")->capture_default_str();
+       app.add_option("--warmup", o->warmup, "Untimed forward runs first")->capture_default_str();
+       app.add_option("--checkpoint", o->checkpoint, "Weights to use (default: random weights of the preset)");
+       app.add_flag("--large", o->large, "Add tulip_large 32x2048->128x2048 (forward and MC)");
+       app.add_flag("--no-plain", o->no_plain, "Skip the plain path (fast path only)");
+       app.add_flag("--json", o->json, "Print JSON");
+       return [o] {
+         Options v = *o;
+         v.batch = std::max(1, v.batch);
+         v.threads = std::max(1, v.threads);
+         v.mc_batch = std::max(1, v.mc_batch);
+         v.repeat = std::max(1, v.repeat);
+         v.warmup = std::max(0, v.warmup);
+         return run(v);
+       };
+     }});
+
+}  // namespace
+}  // namespace tulip
