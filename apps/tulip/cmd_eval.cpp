@@ -1,0 +1,105 @@
+// `tulip eval`: a validation split through TULIP and the classical
+// baselines (infer/evaluate.h): per-frame JSONL, summary.json, the table.
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <memory>
+
+#include "apps/tulip/command.h"
+#include "eval/report.h"
+#include "infer/evaluate.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace tulip {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Args {
+  EvalOptions e;
+  std::string protocol = "official", out;
+  bool report = false, quiet = false;
+  int report_frames = 3;
+};
+
+ReportInput report_input(const EvalResult& r) {
+  ReportInput in;
+  in.title = "TULIP evaluation: " + r.profile.name;
+  in.profile = r.profile;
+  in.factor = r.factor;
+  in.protocol = r.protocol;
+  in.mc = r.mc;
+  for (size_t m = 0; m < r.methods.size(); ++m) in.methods.emplace_back(r.methods[m], r.frames[m]);
+  for (const EvalSample& s : r.samples) {
+    std::string id = s.name;  // carla names are "TownNN/file": keep the panels' files in DIR
+    for (char& c : id)
+      if (c == '/' || c == '\\') c = '_';
+    for (size_t m = 0; m < r.methods.size(); ++m) in.frames.push_back({id, r.methods[m], s.gt.data, s.pred[m]});
+  }
+  return in;
+}
+
+int run(Args& a) {
+  a.e.protocol = protocol_from_name(a.protocol);
+  if (a.report && a.out.empty()) throw UsageError("--report needs --out DIR");
+  if (a.report_frames < 0) throw UsageError("--report-frames must be >= 0");
+  if (a.e.model.checkpoint.empty() && (a.e.model.mc_passes > 0 || !a.e.model.config.empty()))
+    throw UsageError("--mc and --config need --checkpoint");
+  a.e.keep_samples = a.report ? a.report_frames : 0;
+  const EvalResult r = evaluate_split(a.e, [&](size_t done, size_t total) {
+    if (!a.quiet) std::fprintf(stderr, "\reval: %zu/%zu frames", done, total);
+  });
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  std::printf("%s", comparison_table(r).c_str());
+  if (a.out.empty()) return 0;
+  std::error_code ec;
+  fs::create_directories(a.out, ec);
+  if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
+  const fs::path dir = a.out;
+  write_atomic((dir / "frames.jsonl").string(), frames_jsonl(r));
+  write_atomic((dir / "summary.json").string(), summary_json(r, a.e).dump(1) + "\n");
+  std::printf("wrote %s and %s\n", (dir / "frames.jsonl").string().c_str(), (dir / "summary.json").string().c_str());
+  if (a.report) std::printf("wrote the report %s\n", write_report(a.out, report_input(r)).c_str());
+  return 0;
+}
+
+cli::Registrar reg(
+    {"eval", "Evaluate TULIP and the classical baselines on a validation split (paper-style table, JSON)",
+     [](CLI::App& app) -> std::function<int()> {
+       auto a = std::make_shared<Args>();
+       auto& e = a->e;
+       app.add_option("--checkpoint", e.model.checkpoint, "Model checkpoint; without it only the baselines run");
+       app.add_option("--config", e.model.config, "Model config JSON overriding the checkpoint's architecture");
+       app.add_option("--data", e.data, "Dataset root (ROOT/val/*.npy, or a CARLA tree)")->required();
+       app.add_option("--low-data", e.low_data, "Separate low-res root (default: rows 0, f, 2f, ... of --data)");
+       app.add_option("--profile", e.profile, "Sensor profile: kitti, durlar, carla or a .json file")
+           ->capture_default_str();
+       app.add_option("--method", e.methods,
+                      "tulip | bilinear | nearest | bicubic, repeatable (default: tulip with a checkpoint, and the "
+                      "three baselines). Baselines interpolate between the kept rows")
+           ->take_all();
+       app.add_option("--protocol", a->protocol,
+                      "official: the paper's (every pixel a point, zeros at the origin, MAE over all pixels); "
+                      "valid: returned points only, MAE over pixels with a true return")
+           ->capture_default_str();
+       app.add_option("--mc", e.model.mc_passes,
+                      "Monte-Carlo dropout passes for tulip (0 = plain forward); dropout and drop path sample, so "
+                      "a model with dropout rates 0 still varies through drop path")
+           ->capture_default_str();
+       app.add_option("--mc-batch", e.model.mc_batch, "MC passes per network call")->capture_default_str();
+       app.add_option("--threshold", e.model.threshold, "MC rule lambda (default: the profile's)");
+       app.add_option("--factor", e.factor, "Vertical factor without a checkpoint (with one: the model's)")
+           ->capture_default_str();
+       app.add_option("--frames", e.frames, "Only the first N validation frames (0 = all)")->capture_default_str();
+       app.add_option("--batch", e.batch, "Frames per network call")->capture_default_str();
+       app.add_option("--device", e.model.device, "cpu | cuda | cuda:N")->capture_default_str();
+       app.add_option("--out", a->out, "Write frames.jsonl and summary.json (and the report) here");
+       app.add_flag("--report", a->report, "Write an HTML report with images and .ply clouds of a few frames");
+       app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
+       app.add_flag("--quiet", a->quiet, "No progress line");
+       return [a] { return run(*a); };
+     }});
+
+}  // namespace
+}  // namespace tulip
