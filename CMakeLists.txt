@@ -14,6 +14,7 @@ set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/../shared/fixtures" CACHE PATH "Referenc
 
 find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(Torch REQUIRED)
 find_package(CLI11 CONFIG QUIET)
@@ -39,7 +40,7 @@ target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 # tulip: the network, training and inference (LibTorch).
 file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
-target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES})
+target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
 # CUDA builds of LibTorch carry c10d's NCCL process group.
 if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)

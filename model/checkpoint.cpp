@@ -2,6 +2,7 @@
 
 #include <caffe2/serialize/inline_container.h>
 #include <caffe2/serialize/read_adapter_interface.h>
+#include <zlib.h>
 
 #include <cstring>
 #include <map>
@@ -50,6 +51,58 @@ auto archive_call(const std::string& name, const char* what, F&& f) -> decltype(
   }
 }
 
+// CRC-32 of every record, from the zip central directory. LibTorch builds
+// miniz without its CRC checks, so a flipped byte in a tensor would
+// otherwise load silently. Keys drop the archive's top folder ("x/data/0" -> "data/0").
+std::map<std::string, uint32_t> record_crcs(const std::string& b, const std::string& name) {
+  auto u16 = [&](size_t p) { return uint32_t(uint8_t(b[p])) | uint32_t(uint8_t(b[p + 1])) << 8; };
+  auto u32 = [&](size_t p) { return u16(p) | u16(p + 2) << 16; };
+  const char* bad = "corrupt or truncated checkpoint archive: bad zip central directory";
+  size_t eocd = std::string::npos;
+  for (size_t p = b.size() >= 22 ? b.size() - 22 : 0;; --p) {
+    if (u32(p) == 0x06054b50u) {
+      eocd = p;
+      break;
+    }
+    if (p == 0 || b.size() - p > 22 + 65535) break;
+  }
+  if (eocd == std::string::npos) throw file_error(name, bad);
+  uint64_t count = u16(eocd + 10), off = u32(eocd + 16);
+  if (count == 0xffff || off == 0xffffffffu) {  // zip64: its own end record
+    if (eocd < 20 || u32(eocd - 20) != 0x07064b50u) throw file_error(name, bad);
+    uint64_t z = u32(eocd - 12) | uint64_t(u32(eocd - 8)) << 32;
+    if (z + 56 > b.size() || u32(z) != 0x06064b50u) throw file_error(name, bad);
+    count = u32(z + 32) | uint64_t(u32(z + 36)) << 32;
+    off = u32(z + 48) | uint64_t(u32(z + 52)) << 32;
+  }
+  std::map<std::string, uint32_t> crcs;
+  size_t p = off;
+  for (uint64_t i = 0; i < count; ++i) {
+    if (p + 46 > b.size() || u32(p) != 0x02014b50u) throw file_error(name, bad);
+    const size_t n = u16(p + 28), extra = u16(p + 30), comment = u16(p + 32);
+    if (p + 46 + n > b.size()) throw file_error(name, bad);
+    std::string rec = b.substr(p + 46, n);
+    auto slash = rec.find('/');
+    crcs[slash == std::string::npos ? rec : rec.substr(slash + 1)] = u32(p + 16);
+    p += 46 + n + extra + comment;
+  }
+  return crcs;
+}
+
+void check_crc(const std::map<std::string, uint32_t>& crcs, const std::string& record, const void* data, size_t n,
+               const std::string& name) {
+  auto it = crcs.find(record);
+  if (it == crcs.end()) throw file_error(name, "record " + record + " is not in the zip directory");
+  uLong c = crc32(0L, Z_NULL, 0);
+  const auto* bytes = static_cast<const Bytef*>(data);
+  for (size_t done = 0; done < n;) {  // crc32 takes uInt lengths
+    const uInt step = static_cast<uInt>(std::min<size_t>(n - done, 1u << 30));
+    c = crc32(c, bytes + done, step);
+    done += step;
+  }
+  if (uint32_t(c) != it->second) throw file_error(name, "record " + record + " fails its CRC-32 check (corrupt file)");
+}
+
 }  // namespace
 
 pickle::Value parse_torch_archive(const std::string& bytes, const std::string& name) {
@@ -65,7 +118,9 @@ pickle::Value parse_torch_archive(const std::string& bytes, const std::string& n
   });
   if (!archive_call(name, corrupt, [&] { return reader->hasRecord("data.pkl"); }))
     throw file_error(name, "archive has no data.pkl (is this a torch.save file?)");
+  const auto crcs = record_crcs(bytes, name);
   auto [pkl_ptr, pkl_size] = archive_call(name, corrupt, [&] { return reader->getRecord("data.pkl"); });
+  check_crc(crcs, "data.pkl", pkl_ptr.get(), pkl_size, name);
   std::string pkl(static_cast<const char*>(pkl_ptr.get()), pkl_size);
   auto load = [&](const std::string& key, torch::ScalarType dtype, int64_t numel) {
     if (key.empty() || key.find('/') != std::string::npos || key.find("..") != std::string::npos)
@@ -74,6 +129,7 @@ pickle::Value parse_torch_archive(const std::string& bytes, const std::string& n
     if (!archive_call(name, corrupt, [&] { return reader->hasRecord(record); }))
       throw file_error(name, "missing storage record " + record);
     auto [ptr, size] = archive_call(name, corrupt, [&] { return reader->getRecord(record); });
+    check_crc(crcs, record, ptr.get(), size, name);
     size_t want = static_cast<size_t>(numel) * c10::elementSize(dtype);
     if (size != want)
       throw file_error(name, "storage " + record + " has " + std::to_string(size) + " bytes, the pickle says " +

@@ -133,17 +133,20 @@ void ModelConfig::validate() const {
     // Search the offending size alone for the closest values that work.
     ModelConfig c = *this;
     int64_t v = field_ref(c, f);
-    std::vector<int64_t> found;
+    // An input size drags the target along when the target is a multiple of
+    // it (the usual 16x1024 -> 64x1024): only the pair can change.
+    const int axis = f == Field::img_h ? 0 : f == Field::img_w ? 1 : -1;
+    const int64_t ratio = axis >= 0 && target_img_size[axis] % img_size[axis] == 0
+                              ? target_img_size[axis] / img_size[axis] : 0;
+    auto works = [&](int64_t x) {
+      field_ref(c, f) = x;
+      if (ratio) c.target_img_size[axis] = x * ratio;
+      return problem(c, nullptr).empty();
+    };
     int64_t below = 0, above = 0;
     for (int64_t d = 1; d <= 65536 && (!below || !above); ++d) {
-      if (!below && v - d >= 1) {
-        field_ref(c, f) = v - d;
-        if (problem(c, nullptr).empty()) below = v - d;
-      }
-      if (!above) {
-        field_ref(c, f) = v + d;
-        if (problem(c, nullptr).empty()) above = v + d;
-      }
+      if (!below && v - d >= 1 && works(v - d)) below = v - d;
+      if (!above && works(v + d)) above = v + d;
     }
     std::ostringstream s;
     if (below || above) {

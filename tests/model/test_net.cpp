@@ -42,8 +42,8 @@ TEST(Presets, AblationsBuildAt16x1024AndRun) {
 TEST(SizeRules, InvalidWidthNamesRuleAndNearestSizes) {
   ModelConfig c = preset("tulip_base", {16, 1000}, {64, 1000});
   std::string msg = usage_message(c);
-  EXPECT_NE(msg.find("window"), std::string::npos) << msg;
-  EXPECT_NE(msg.find("nearest img_size width that works: 992 or 1024"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("divisible by 2^3"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("nearest img_size width that works: 768 or 1024"), std::string::npos) << msg;
 }
 
 TEST(SizeRules, InvalidHeightAndTarget) {
@@ -73,7 +73,7 @@ ModelConfig tiny(Size2 low, Size2 high) {
 TEST(GeneralShapes, UpsamplingFactors) {
   torch::NoGradGuard no_grad;
   std::vector<std::pair<Size2, Size2>> cases = {
-      {{32, 256}, {64, 256}}, {{16, 256}, {128, 256}}, {{16, 256}, {256, 256}}, {{16, 128}, {64, 256}}};
+      {{32, 256}, {64, 256}}, {{16, 256}, {128, 256}}, {{16, 256}, {256, 256}}, {{16, 256}, {64, 512}}};
   for (bool ps : {true, false})
     for (auto& [low, high] : cases) {
       ModelConfig c = tiny(low, high);

@@ -20,9 +20,9 @@ torch::Tensor load_npy(const std::string& path) {
   return torch::from_blob(a.data.data(), shape, torch::kFloat32).clone();
 }
 
-nlohmann::json fixture_json(const std::string& name) {
+nlohmann::ordered_json fixture_json(const std::string& name) {
   std::ifstream in(dir(name) + "/config.json");
-  return nlohmann::json::parse(in);
+  return nlohmann::ordered_json::parse(in);  // keeps the reference's key order
 }
 
 class Parity : public ::testing::TestWithParam<std::string> {};
@@ -40,7 +40,9 @@ TEST_P(Parity, StateDictNamesAndShapesMatchReference) {
     ++i;
   }
   for (auto& b : net->named_buffers()) {
-    if (b.key().find("attn_mask") == std::string::npos) EXPECT_TRUE(j["state_dict"].contains(b.key())) << b.key();
+    if (b.key().find("attn_mask") == std::string::npos) {
+      EXPECT_TRUE(j["state_dict"].contains(b.key())) << b.key();
+    }
   }
 }
 
