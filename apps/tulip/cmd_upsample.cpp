@@ -1,0 +1,194 @@
+// `tulip upsample`: dense point clouds out of sparse scans (infer/upsampler.h).
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <memory>
+
+#include "apps/tulip/command.h"
+#include "infer/upsampler.h"
+#include "lidar/npy.h"
+#include "lidar/scan_io.h"
+#include "util/error.h"
+#include "util/png.h"
+
+namespace tulip {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Args {
+  UpsamplerOptions up;
+  std::string input, output, format;
+  bool range_image = false, sigma = false, quiet = false;
+  int batch = 8;
+};
+
+const std::vector<std::string> kInputExt = {".bin", ".pcd", ".ply", ".npy", ".rimg"};
+const std::vector<std::string> kCloudFormats = {"ply", "pcd", "bin", "npy"};
+
+bool known_cloud_format(const std::string& f) {
+  return std::find(kCloudFormats.begin(), kCloudFormats.end(), f) != kCloudFormats.end();
+}
+
+// Extension without the dot, lower case.
+std::string ext_of(const fs::path& p) {
+  std::string e = p.extension().string();
+  if (!e.empty()) e.erase(0, 1);
+  for (char& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return e;
+}
+
+// Writes the cloud at `cloud_path` and the requested side files beside it
+// (<base>_range.npy/.png, <base>_sigma.npy).
+void write_outputs(const Args& a, const Upsampler& up, const UpsampleResult& r, const fs::path& cloud_path) {
+  write_scan(cloud_path.string(), r.cloud);
+  const fs::path base = cloud_path.parent_path() / cloud_path.stem();
+  const SensorProfile& p = up.high_profile();
+  if (a.range_image) {
+    write_range_image(base.string() + "_range.npy", r.image);
+    write_range_png(base.string() + "_range.png", r.image.range, p.rows, p.cols, p.max_range,
+                    p.model == BeamModel::Kitti || p.model == BeamModel::Carla);
+  }
+  if (a.sigma) write_npy(base.string() + "_sigma.npy", r.sigma.data(), {size_t(p.rows), size_t(p.cols)});
+}
+
+void print_result(const std::string& in, const UpsampleResult& r, const Upsampler& up, const fs::path& out) {
+  const SensorProfile &lo = up.low_profile(), &hi = up.high_profile();
+  std::printf("%s: %dx%d -> %dx%d, %zu points", in.c_str(), lo.rows, lo.cols, hi.rows, hi.cols, r.cloud.size());
+  if (up.options().mc_passes > 0) std::printf(", %zu uncertain pixels dropped", r.uncertain);
+  std::printf(", %zu outside the valid range; wrote %s\n", r.out_of_range, out.string().c_str());
+}
+
+int run_file(const Args& a, Upsampler& up) {
+  std::string fmt = a.format;
+  const std::string out_ext = ext_of(a.output);
+  if (fmt.empty()) fmt = out_ext;
+  if (!known_cloud_format(fmt))
+    throw UsageError("--output " + a.output + ": name it .ply, .pcd, .bin or .npy, or give --format");
+  if (!out_ext.empty() && known_cloud_format(out_ext) && out_ext != fmt)
+    throw UsageError("--output " + a.output + " has extension ." + out_ext + " but --format is " + fmt);
+  fs::path out = a.output;
+  if (out_ext != fmt) out += "." + fmt;
+  const UpsampleResult r = up.upsample(std::vector<RangeImage>{up.read_input(a.input)}, 1)[0];
+  write_outputs(a, up, r, out);
+  print_result(a.input, r, up, out);
+  return 0;
+}
+
+int run_folder(const Args& a, Upsampler& up) {
+  const std::string fmt = a.format.empty() ? "ply" : a.format;
+  if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
+  std::error_code ec;
+  if (fs::exists(a.output, ec) && !fs::is_directory(a.output, ec))
+    throw UsageError("--input is a folder, so --output must be one; " + a.output + " is a file");
+  if (fs::exists(a.output, ec) && fs::equivalent(a.input, a.output, ec))
+    throw UsageError("--output must differ from the input folder " + a.input);
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(a.input)) {
+    const std::string ext = "." + ext_of(e.path());
+    if (e.is_regular_file() && std::find(kInputExt.begin(), kInputExt.end(), ext) != kInputExt.end())
+      files.push_back(e.path());
+  }
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw file_error(a.input, "no scan or range-image files (.bin, .pcd, .ply, .npy, .rimg)");
+  fs::create_directories(a.output, ec);
+  if (ec) throw file_error(a.output, "cannot create the output folder: " + ec.message());
+
+  std::map<std::string, int> stems;
+  for (const auto& f : files) ++stems[f.stem().string()];
+  auto out_path = [&](const fs::path& in) {
+    // Stems shared by several inputs (a.bin, a.npy) keep the whole name.
+    const std::string name = stems[in.stem().string()] > 1 ? in.filename().string() : in.stem().string();
+    return fs::path(a.output) / (name + "." + fmt);
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  size_t done = 0, failed = 0, points = 0;
+  for (size_t first = 0; first < files.size(); first += size_t(a.batch)) {
+    std::vector<RangeImage> lows;
+    std::vector<fs::path> names;
+    for (size_t i = first; i < std::min(files.size(), first + size_t(a.batch)); ++i) {
+      try {
+        lows.push_back(up.read_input(files[i].string()));
+        names.push_back(files[i]);
+      } catch (const DataError& e) {
+        std::fprintf(stderr, "%serror: %s (skipped)\n", a.quiet ? "" : "\n", e.what());
+        ++failed;
+      }
+    }
+    const std::vector<UpsampleResult> results = up.upsample(lows, a.batch);
+    for (size_t k = 0; k < results.size(); ++k) {
+      try {
+        write_outputs(a, up, results[k], out_path(names[k]));
+        points += results[k].cloud.size();
+      } catch (const DataError& e) {
+        std::fprintf(stderr, "%serror: %s\n", a.quiet ? "" : "\n", e.what());
+        ++failed;
+      }
+    }
+    done = std::min(files.size(), first + size_t(a.batch));
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!a.quiet)
+      std::fprintf(stderr, "\rupsample: %zu/%zu files, %zu failed, %.2f files/s", done, files.size(), failed,
+                   s > 0 ? double(done) / s : 0.0);
+  }
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n",
+              files.size() - failed, files.size(), a.input.c_str(), a.output.c_str(), fmt.c_str(),
+              files.size() > failed ? double(points) / double(files.size() - failed) : 0.0);
+  if (failed) {
+    std::fprintf(stderr, "error: %zu of %zu files failed\n", failed, files.size());
+    return 1;
+  }
+  return 0;
+}
+
+int run(Args& a) {
+  if (a.batch < 1) throw UsageError("--batch must be >= 1");
+  if (a.sigma && a.up.mc_passes == 0) throw UsageError("--sigma needs Monte-Carlo dropout (--mc N)");
+  std::error_code ec;
+  if (!fs::exists(a.input, ec)) throw file_error(a.input, "no such file or folder");
+  Upsampler up(a.up);
+  return fs::is_directory(a.input, ec) ? run_folder(a, up) : run_file(a, up);
+}
+
+cli::Registrar reg(
+    {"upsample", "Upsample LiDAR scans (or low-res range images, or folders of them) to dense point clouds",
+     [](CLI::App& app) -> std::function<int()> {
+       auto a = std::make_shared<Args>();
+       app.add_option("--checkpoint", a->up.checkpoint, "Model checkpoint (.pth of tulip train or the reference)")
+           ->required();
+       app.add_option("--input", a->input,
+                      "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
+                      "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
+           ->required();
+       app.add_option("--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
+       app.add_option("--config", a->up.config, "Model config JSON overriding the checkpoint's architecture");
+       app.add_option("--profile", a->up.profile, "Sensor profile: kitti, durlar, carla or a .json file")
+           ->capture_default_str();
+       app.add_option("--mc", a->up.mc_passes,
+                      "Monte-Carlo dropout passes (0 = one plain forward). Dropout AND drop path sample in every "
+                      "pass, so a model trained with dropout rates 0 still varies through drop path; with "
+                      "drop_path_rate 0 too, sigma = 0 and every pixel is kept")
+           ->capture_default_str();
+       app.add_option("--mc-batch", a->up.mc_batch, "MC passes per network call (bounds the memory)")
+           ->capture_default_str();
+       app.add_option("--threshold", a->up.threshold,
+                      "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, "
+                      "0.03 kitti/carla, 0.0005 durlar)");
+       app.add_option("--format", a->format, "Cloud format: ply, pcd, bin, npy (default: the --output extension; "
+                                             "ply for folders)");
+       app.add_flag("--range-image", a->range_image,
+                    "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");
+       app.add_flag("--sigma", a->sigma, "Also write the MC sigma map, <output>_sigma.npy (H x W, m; needs --mc)");
+       app.add_option("--device", a->up.device, "cpu | cuda | cuda:N")->capture_default_str();
+       app.add_option("--batch", a->batch, "Frames per network call for folders (without MC)")->capture_default_str();
+       app.add_flag("--quiet", a->quiet, "No progress line");
+       return [a] { return run(*a); };
+     }});
+
+}  // namespace
+}  // namespace tulip

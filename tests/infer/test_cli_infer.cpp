@@ -1,0 +1,206 @@
+// End to end through the binary: simulate a tiny kitti set, train a tiny
+// model briefly, `tulip upsample` scans and folders, `tulip eval` the split.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "lidar/npy.h"
+#include "lidar/scan_io.h"
+#include "model/config.h"
+#include "tests/infer/infer_test_util.h"
+#include "util/atomic_file.h"
+
+using namespace tulip;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CliRun {
+  int code;
+  std::string out;  // stdout + stderr
+};
+
+CliRun tulip_cli(const std::string& args) {
+  const std::string cmd = std::string(TULIP_BINARY) + " " + args + " 2>&1";
+  FILE* p = ::popen(cmd.c_str(), "r");
+  CliRun r{-1, ""};
+  if (!p) return r;
+  char buf[4096];
+  for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
+  const int st = ::pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  return r;
+}
+
+bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+// One dataset and one trained checkpoint for the whole suite.
+class EndToEnd : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("tulip_infer_e2e_" + std::to_string(getpid()));
+    fs::remove_all(root_);
+    fs::create_directories(root_);
+    data_ = (root_ / "sim").string();
+    CliRun r = tulip_cli("simulate --profile kitti --out " + data_ + " --train 2 --val 2 --seed 3 --quiet");
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = tulip_cli("simulate --profile kitti --out " + (root_ / "bin").string() +
+                  " --val 2 --format bin --seed 4 --quiet");
+    ASSERT_EQ(r.code, 0) << r.out;
+    for (const auto& e : fs::recursive_directory_iterator(root_ / "bin"))
+      if (e.path().extension() == ".bin") bins_.push_back(e.path().string());
+    std::sort(bins_.begin(), bins_.end());
+    ASSERT_EQ(bins_.size(), 2u);
+    const std::string cfg = (root_ / "tiny.json").string();
+    write_atomic(cfg, config_to_json(tulip_infer_test::tiny_config()).dump());
+    r = tulip_cli("train --data " + data_ + " --profile kitti --config " + cfg + " --out " + (root_ / "run").string() +
+                  " --epochs 1 --batch 2 --warmup-epochs 0 --lr 0.001 --eval-every 0 --workers 1 --quiet");
+    ASSERT_EQ(r.code, 0) << r.out;
+    ck_ = (root_ / "run" / "last.pth").string();
+    ASSERT_TRUE(fs::exists(ck_)) << r.out;
+  }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+
+  static fs::path root_;
+  static std::string data_, ck_;
+  static std::vector<std::string> bins_;
+};
+fs::path EndToEnd::root_;
+std::string EndToEnd::data_, EndToEnd::ck_;
+std::vector<std::string> EndToEnd::bins_;
+
+}  // namespace
+
+TEST_F(EndToEnd, UpsampleBinScanToPly) {
+  tulip_infer_test::Scratch out;
+  const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " +
+                             (out / "dense.ply") + " --range-image");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud dense = read_scan(out / "dense.ply");
+  const PointCloud sparse = read_scan(bins_[0]);
+  EXPECT_GT(dense.size(), 0u);
+  EXPECT_TRUE(contains(r.out, std::to_string(dense.size()) + " points")) << r.out;
+  // The predicted range image: its measured rows hold the scan's low-res projection's returns.
+  const NpyArray img = read_npy(out / "dense_range.npy");
+  EXPECT_EQ(img.shape, (std::vector<size_t>{64, 1024, 2}));
+  size_t returned = 0;
+  for (size_t i = 0; i < 64 * 1024; ++i) returned += img.data[2 * i] > 0.f;
+  EXPECT_EQ(returned, dense.size());
+  EXPECT_TRUE(fs::exists(out / "dense_range.png"));
+  EXPECT_FALSE(fs::exists(out / "dense_sigma.npy"));
+  (void)sparse;
+}
+
+TEST_F(EndToEnd, UpsampleWithMcWritesSigma) {
+  tulip_infer_test::Scratch out;
+  const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " +
+                             (out / "dense") + " --format pcd --mc 3 --mc-batch 2 --sigma");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_GT(read_scan(out / "dense.pcd").size(), 0u);
+  const NpyArray s = read_npy(out / "dense_sigma.npy");
+  EXPECT_EQ(s.shape, (std::vector<size_t>{64, 1024}));
+  float mx = 0;
+  for (float v : s.data) mx = std::max(mx, v);
+  EXPECT_GT(mx, 0.f);  // drop path samples even though dropout rates are 0
+  EXPECT_TRUE(contains(r.out, "uncertain pixels dropped")) << r.out;
+  // --sigma needs --mc.
+  EXPECT_EQ(tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " + (out / "x.ply") +
+                      " --sigma").code, 2);
+}
+
+TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
+  tulip_infer_test::Scratch in, out;
+  fs::copy_file(bins_[0], in / "a.bin");
+  fs::copy_file(fs::path(data_) / "val" / "00000000.npy", in / "b.npy");  // a full-res range image
+  write_atomic(in / "c.bin", std::string("12345"));                         // not a multiple of 16 bytes
+  write_atomic(in / "notes.txt", std::string("ignored"));
+  const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + in.path().string() + " --output " +
+                             (out / "dense") + " --batch 2");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, in / "c.bin")) << r.out;
+  EXPECT_TRUE(contains(r.out, "1 of 3 files failed")) << r.out;
+  EXPECT_GT(read_scan(out / "dense/a.ply").size(), 0u);
+  EXPECT_GT(read_scan(out / "dense/b.ply").size(), 0u);
+  EXPECT_FALSE(fs::exists(out / "dense/c.ply"));
+  EXPECT_FALSE(fs::exists(out / "dense/notes.ply"));
+}
+
+TEST_F(EndToEnd, UpsampleErrors) {
+  tulip_infer_test::Scratch in, out;
+  // Empty folder.
+  CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + in.path().string() + " --output " + (out / "o"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, in.path().string() + ": no scan or range-image files")) << r.out;
+  // Checkpoint sizes that do not fit the profile.
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " + (out / "o.ply") +
+                " --profile durlar");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, ck_ + ": the model upsamples 16x1024 to 64x1024")) << r.out;
+  EXPECT_FALSE(fs::exists(out / "o.ply"));
+  // NaN in a range image.
+  std::vector<float> v(16 * 1024, 10.f);
+  v[5 * 1024 + 3] = std::nanf("");
+  write_npy(in / "nan.npy", v.data(), {16, 1024});
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + (in / "nan.npy") + " --output " + (out / "n.ply"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, in / "nan.npy") && contains(r.out, "non-finite value at row 5, column 3")) << r.out;
+  EXPECT_FALSE(fs::exists(out / "n.ply"));
+  // A range image of a size the model does not take.
+  write_npy(in / "wide.npy", v.data(), {8, 2048});
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + (in / "wide.npy") + " --output " + (out / "w.ply"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, "8x2048")) << r.out;
+  // Output extension and --format disagree.
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " + (out / "o.ply") +
+                " --format pcd");
+  EXPECT_EQ(r.code, 2) << r.out;
+}
+
+TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
+  tulip_infer_test::Scratch out;
+  const CliRun r = tulip_cli("eval --checkpoint " + ck_ + " --data " + data_ + " --profile kitti --out " +
+                             (out / "e") + " --report --report-frames 1 --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (const char* m : {"tulip", "bilinear", "nearest", "bicubic"}) EXPECT_TRUE(contains(r.out, m)) << r.out;
+  const auto j = nlohmann::json::parse(read_file(out / "e/summary.json"));
+  EXPECT_EQ(j["frames"], 2);
+  EXPECT_EQ(j["method_order"], (std::vector<std::string>{"tulip", "bilinear", "nearest", "bicubic"}));
+  for (const char* m : {"tulip", "bilinear", "nearest", "bicubic"}) {
+    ASSERT_TRUE(j["methods"].contains(m)) << m;
+    EXPECT_EQ(j["methods"][m]["frames"], 2);
+    EXPECT_TRUE(j["methods"][m]["all"]["mae_m"]["mean"].is_number()) << m;
+    EXPECT_GT(j["methods"][m]["all"]["iou"]["mean"].get<double>(), 0.0) << m;
+  }
+  // The baselines differ from each other (they are really computed).
+  EXPECT_NE(j["methods"]["bilinear"]["all"]["mae_m"]["mean"], j["methods"]["nearest"]["all"]["mae_m"]["mean"]);
+  std::ifstream lines(out / "e/frames.jsonl");
+  std::string line;
+  int n = 0;
+  while (std::getline(lines, line)) {
+    const auto f = nlohmann::json::parse(line);
+    EXPECT_TRUE(f["methods"].contains("tulip"));
+    ++n;
+  }
+  EXPECT_EQ(n, 2);
+  EXPECT_TRUE(fs::exists(out / "e/index.html"));
+}
+
+TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
+  tulip_infer_test::Scratch out;
+  CliRun r = tulip_cli("eval --data " + data_ + " --profile kitti --method bilinear --frames 1 --out " + (out / "b") +
+                       " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(read_file(out / "b/summary.json"));
+  EXPECT_EQ(j["method_order"], (std::vector<std::string>{"bilinear"}));
+  EXPECT_EQ(j["frames"], 1);
+  EXPECT_TRUE(contains(r.out, "2.0892")) << r.out;  // the paper's kitti bilinear row printed beside
+  r = tulip_cli("eval --data " + data_ + " --profile kitti --method tulip");
+  EXPECT_EQ(r.code, 2) << r.out;
+  r = tulip_cli("eval --data " + data_ + " --profile kitti --method cubic");
+  EXPECT_EQ(r.code, 2) << r.out;
+}

@@ -1,0 +1,192 @@
+// tulip::Upsampler: scans and range images in, dense clouds out; measured
+// rows preserved exactly; the valid interval; errors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <limits>
+
+#include "eval/metrics.h"
+#include "infer/upsampler.h"
+#include "lidar/projection.h"
+#include "lidar/scan_io.h"
+#include "model/checkpoint.h"
+#include "tests/infer/infer_test_util.h"
+#include "util/error.h"
+
+using namespace tulip;
+using tulip_infer_test::Scratch;
+using tulip_infer_test::tiny_config;
+
+namespace {
+
+const std::string kScan = std::string(TULIP_FIXTURES) + "/projection/kitti_scan.bin";
+
+Upsampler tiny_upsampler(int mc = 0, uint64_t seed = 21) {
+  UpsamplerOptions o;
+  o.mc_passes = mc;
+  o.mc_batch = 3;
+  return Upsampler(make_tulip(tiny_config(), seed), builtin_profile("kitti"), o);
+}
+
+// A full-resolution kitti image with returns everywhere in 3..40 m.
+RangeImage full_image() {
+  RangeImage im(64, 1024);
+  for (int r = 0; r < 64; ++r)
+    for (int c = 0; c < 1024; ++c) {
+      im.at(r, c) = 3.f + 0.5f * r + 0.01f * c;
+      im.intensity[size_t(r) * 1024 + c] = 0.25f;
+    }
+  return im;
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(Upsampler, ScanKeepsMeasuredRowsAndValidRange) {
+  Upsampler up = tiny_upsampler();
+  EXPECT_EQ(up.factor(), 4);
+  EXPECT_EQ(up.low_profile().rows, 16);
+  const PointCloud scan = read_scan(kScan);
+  const RangeImage low = up.low_image(scan);
+  const RangeImage expect_low = project(scan, builtin_profile("kitti").downsampled(4));
+  ASSERT_EQ(low.range, expect_low.range);
+
+  const UpsampleResult r = up.upsample(scan);
+  ASSERT_EQ(r.image.rows, 64);
+  ASSERT_EQ(r.image.cols, 1024);
+  EXPECT_TRUE(r.sigma.empty());
+  size_t returned = 0, predicted = 0;
+  for (int row = 0; row < 64; ++row)
+    for (int c = 0; c < 1024; ++c) {
+      const float v = r.image.at(row, c);
+      if (row % 4 == 0) {
+        // The measured rows, bit for bit, with their intensity.
+        ASSERT_EQ(v, low.at(row / 4, c)) << row << "," << c;
+        ASSERT_EQ(r.image.intensity[size_t(row) * 1024 + c], low.intensity[size_t(row / 4) * 1024 + c]);
+      } else if (v != 0.f) {
+        ASSERT_GE(v, 2.f - 1e-4f);  // kitti keeps [2/80, 1] of the prediction
+        ASSERT_LE(v, 80.f + 1e-4f);
+        ++predicted;
+      }
+      returned += v > 0.f;
+    }
+  EXPECT_GT(predicted, 0u);
+  // One point per returned pixel, at the high-res profile's unprojection.
+  ASSERT_EQ(r.cloud.size(), returned);
+  const PointCloud all = unproject(r.image, up.high_profile());
+  size_t k = 0;
+  for (int row = 0; row < 64; ++row)
+    for (int c = 0; c < 1024; ++c)
+      if (r.image.at(row, c) > 0.f) {
+        const Point& p = all.points[point_index(up.high_profile(), row, c)];
+        ASSERT_EQ(r.cloud.points[k].x, p.x);
+        ASSERT_EQ(r.cloud.points[k].z, p.z);
+        ++k;
+      }
+  // Every measured return of the low-res grid is in the cloud.
+  size_t measured = 0;
+  for (float v : low.range) measured += v > 0.f;
+  EXPECT_GE(r.cloud.size(), measured);
+}
+
+TEST(Upsampler, RangeImagesLowOrFullResolution) {
+  Upsampler up = tiny_upsampler();
+  const RangeImage full = full_image();
+  const RangeImage low = up.low_image(full);
+  ASSERT_EQ(low.rows, 16);
+  for (int r = 0; r < 16; ++r) EXPECT_EQ(low.at(r, 7), full.at(4 * r, 7));
+  EXPECT_EQ(up.low_image(low).range, low.range);  // low-res images pass unchanged
+  const UpsampleResult a = up.upsample(full), b = up.upsample(low);
+  EXPECT_EQ(a.image.range, b.image.range);
+}
+
+TEST(Upsampler, BatchesEqualSingleFrames) {
+  Upsampler up = tiny_upsampler();
+  std::vector<RangeImage> lows;
+  for (int i = 0; i < 3; ++i) {
+    RangeImage f = full_image();
+    for (float& v : f.range) v += 2.f * float(i);
+    lows.push_back(up.low_image(f));
+  }
+  const auto batched = up.upsample(lows, 2);
+  ASSERT_EQ(batched.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    const auto single = up.upsample(std::vector<RangeImage>{lows[size_t(i)]}, 1)[0];
+    ASSERT_EQ(single.image.range.size(), batched[size_t(i)].image.range.size());
+    double worst = 0;
+    for (size_t k = 0; k < single.image.range.size(); ++k)
+      worst = std::max(worst, double(std::fabs(single.image.range[k] - batched[size_t(i)].image.range[k])));
+    EXPECT_LT(worst, 1e-3) << "frame " << i;
+  }
+}
+
+TEST(Upsampler, McGivesSigmaAndDropsUncertainPixels) {
+  Upsampler up = tiny_upsampler(/*mc=*/6);
+  const RangeImage low = up.low_image(full_image());
+  const UpsampleResult r = up.upsample(low);
+  ASSERT_EQ(r.sigma.size(), size_t(64) * 1024);
+  float max_sigma = 0;
+  for (float s : r.sigma) {
+    ASSERT_TRUE(std::isfinite(s));
+    max_sigma = std::max(max_sigma, s);
+  }
+  EXPECT_GT(max_sigma, 0.f);  // tiny_config has drop path 0.1
+  EXPECT_FLOAT_EQ(up.threshold(), 0.03f);
+  // A λ large enough keeps every predicted pixel: nothing uncertain.
+  UpsamplerOptions o;
+  o.mc_passes = 4;
+  o.threshold = 1e6f;
+  Upsampler lenient(make_tulip(tiny_config(), 21), builtin_profile("kitti"), o);
+  EXPECT_EQ(lenient.upsample(low).uncertain, 0u);
+}
+
+TEST(Upsampler, BadInputsNameTheSource) {
+  Upsampler up = tiny_upsampler();
+  RangeImage wrong(32, 1024);
+  std::string msg = error_of([&] { up.low_image(wrong, "x.npy"); });
+  EXPECT_NE(msg.find("x.npy"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("32x1024"), std::string::npos) << msg;
+  EXPECT_THROW(up.low_image(wrong, "x.npy"), DataError);
+
+  RangeImage nan_image = full_image();
+  nan_image.at(8, 5) = std::numeric_limits<float>::quiet_NaN();
+  msg = error_of([&] { up.low_image(nan_image, "n.npy"); });
+  EXPECT_NE(msg.find("n.npy: non-finite value at row 8, column 5"), std::string::npos) << msg;
+
+  PointCloud cloud = read_scan(kScan);
+  cloud.points[17].y = std::numeric_limits<float>::infinity();
+  msg = error_of([&] { up.low_image(cloud, "s.bin"); });
+  EXPECT_NE(msg.find("s.bin: point 17"), std::string::npos) << msg;
+  EXPECT_THROW(up.low_image(cloud, "s.bin"), DataError);
+}
+
+TEST(Upsampler, CheckpointSizesMustFitTheProfile) {
+  Scratch dir;
+  const std::string ck = dir / "tiny.pth";
+  save_checkpoint(ck, *make_tulip(tiny_config(), 5));
+  UpsamplerOptions o;
+  o.checkpoint = ck;
+  EXPECT_EQ(Upsampler(o).high_profile().rows, 64);  // kitti fits
+  o.profile = "durlar";
+  const std::string msg = error_of([&] { Upsampler u(o); });
+  EXPECT_NE(msg.find(ck), std::string::npos) << msg;
+  EXPECT_NE(msg.find("16x1024 to 64x1024"), std::string::npos) << msg;
+  EXPECT_THROW(Upsampler u(o), DataError);
+  // A custom sensor of another width.
+  const std::string prof = dir / "narrow.json";
+  std::ofstream(prof) << R"({"name": "narrow", "rows": 64, "cols": 512, "max_range": 80, "fov_up": 2, "fov_down": -24.8})";
+  o.profile = prof;
+  EXPECT_THROW(Upsampler u(o), DataError);
+  o.profile = "kitti";
+  o.checkpoint = dir / "missing.pth";
+  EXPECT_THROW(Upsampler u(o), DataError);
+}
