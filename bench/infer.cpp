@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <fstream>
 #include <memory>
@@ -197,7 +198,13 @@ int run(const Options& o) {
   const double peak = sgemm_gflops();
   all["threads"] = o.threads;
   all["sgemm_2048_gflops"] = peak;
-  if (!o.json) std::printf("infer: %d threads; sgemm 2048^3: %.1f GFLOP/s\n", o.threads, peak);
+  // Busy-waiting OpenMP threads collapse on a shared, loaded machine:
+  // OMP_WAIT_POLICY=passive is the setting for that case.
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  all["omp_wait_policy"] = policy ? policy : "";
+  if (!o.json)
+    std::printf("infer: %d threads (OMP_WAIT_POLICY=%s); sgemm 2048^3: %.1f GFLOP/s\n", o.threads,
+                policy ? policy : "unset", peak);
 
   struct Case {
     std::string preset;
