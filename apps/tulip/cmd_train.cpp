@@ -1,0 +1,219 @@
+// tulip train: the reference's training recipe on a reference-layout dataset.
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "apps/tulip/command.h"
+#include "lidar/profile.h"
+#include "model/config.h"
+#include "train/distributed.h"
+#include "train/trainer.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace tulip::cli {
+namespace {
+
+// A free TCP port on loopback for the local rendezvous.
+int free_port() {
+  int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t len = sizeof a;
+  int port = 29500;
+  if (fd >= 0 && ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0)
+    port = ntohs(a.sin_port);
+  if (fd >= 0) ::close(fd);
+  return port;
+}
+
+struct Args {
+  TrainOptions o;
+  std::string profile = "kitti", preset, config, run_config;
+  std::vector<int> low, high, window, patch;
+  int embed_dim = 0;
+  std::vector<int> depths, heads;
+  double drop_path = -1, drop = -1, attn_drop = -1;
+  bool no_cp = false, no_pu = false, no_ps = false, no_log = false, no_amp = false;
+  int nproc = 1;
+  std::vector<std::string> argv;
+};
+
+// Values of a run config (JSON, keys = long option names with '_' or '-')
+// fill the options the command line left unset.
+void apply_run_config(CLI::App& app, Args& a) {
+  if (a.run_config.empty()) return;
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(a.run_config));
+  } catch (const nlohmann::json::exception& e) {
+    throw file_error(a.run_config, std::string("not valid JSON: ") + e.what());
+  }
+  if (!j.is_object()) throw file_error(a.run_config, "a run config must be a JSON object");
+  for (auto& [key, v] : j.items()) {
+    std::string name = key;
+    for (auto& c : name)
+      if (c == '_') c = '-';
+    if (key == "model_config") {
+      if (a.preset.empty() && a.config.empty()) {
+        a.o.model = config_from_json(v, a.run_config + " (model_config)");
+        a.config = "(run config)";
+      }
+      continue;
+    }
+    CLI::Option* opt = nullptr;
+    try {
+      opt = app.get_option("--" + name);
+    } catch (const CLI::OptionNotFound&) {
+      continue;  // informational keys (world_size, amp, model...)
+    }
+    if (opt->count() > 0) continue;
+    std::vector<std::string> vals;
+    if (v.is_array()) {
+      for (auto& x : v) vals.push_back(x.is_string() ? x.get<std::string>() : x.dump());
+    } else if (v.is_boolean()) {
+      if (!v.get<bool>()) continue;
+      vals.push_back("true");
+    } else {
+      vals.push_back(v.is_string() ? v.get<std::string>() : v.dump());
+    }
+    opt->clear();
+    for (auto& s : vals) opt->add_result(s);
+    opt->run_callback();
+  }
+}
+
+Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N local ranks, or torchrun variables)",
+               [](CLI::App& app) {
+                 auto a = std::make_shared<Args>();
+                 auto& o = a->o;
+                 app.add_option("--data", o.data, "Dataset root (train/ val/ of H x W x 2 .npy, or a CARLA tree)")
+                     ->required();
+                 app.add_option("--low-data", o.low_data, "Separate low-res root (default: rows 0,f,2f of --data)");
+                 app.add_option("--profile", a->profile, "kitti | durlar | carla | custom profile .json")
+                     ->capture_default_str();
+                 app.add_option("--out", o.out, "Run folder: checkpoints, log.jsonl, run.json")->required();
+                 app.add_option("--preset", a->preset,
+                                "tulip_base (default) | tulip_large | swin_unet | model1 | model2 | model3 | model4");
+                 app.add_option("--config", a->config, "Model config JSON (keys of fixtures/parity/*/config.json)");
+                 app.add_option("--run-config", a->run_config, "JSON of these options (e.g. a run's run.json)");
+                 app.add_option("--low", a->low, "Input H W (default: profile rows / factor, profile cols)")->expected(2);
+                 app.add_option("--high", a->high, "Target H W (default: the profile's)")->expected(2);
+                 app.add_option("--factor", o.factor, "Vertical upsampling factor")->capture_default_str();
+                 app.add_option("--window", a->window, "Window Mh Mw")->expected(2);
+                 app.add_option("--patch", a->patch, "Patch ph pw")->expected(2);
+                 app.add_option("--embed-dim", a->embed_dim, "Channels of stage 0");
+                 app.add_option("--depths", a->depths, "Swin blocks per stage");
+                 app.add_option("--heads", a->heads, "Attention heads per stage");
+                 app.add_option("--drop-path", a->drop_path, "Drop path rate");
+                 app.add_option("--drop", a->drop, "Dropout rate");
+                 app.add_option("--attn-drop", a->attn_drop, "Attention dropout rate");
+                 app.add_flag("--no-circular-padding", a->no_cp, "Plain patch embedding");
+                 app.add_flag("--no-patch-unmerging", a->no_pu, "Patch expanding instead of unmerging");
+                 app.add_flag("--no-pixel-shuffle", a->no_ps, "Patch-expanding head instead of pixel shuffle");
+                 app.add_flag("--no-log", a->no_log, "Train on normalized range, not log1p");
+                 app.add_option("--epochs", o.epochs)->capture_default_str();
+                 app.add_option("--batch", o.batch, "Batch per process")->capture_default_str();
+                 app.add_option("--accum-iter", o.accum_iter, "Gradient accumulation steps")->capture_default_str();
+                 app.add_option("--lr", o.lr)->capture_default_str();
+                 app.add_option("--min-lr", o.min_lr)->capture_default_str();
+                 app.add_option("--warmup-epochs", o.warmup_epochs)->capture_default_str();
+                 app.add_option("--weight-decay", o.weight_decay)->capture_default_str();
+                 app.add_option("--crop-width", o.crop_width, "Train on random crops of this width")->capture_default_str();
+                 app.add_flag("--roll", o.roll, "Random horizontal roll (same for input and target)");
+                 app.add_option("--seed", o.seed)->capture_default_str();
+                 app.add_option("--device", o.device, "cpu | cuda | cuda:N")->capture_default_str();
+                 app.add_flag("--no-amp", a->no_amp, "No fp16 autocast on CUDA");
+                 app.add_option("--workers", o.workers, "Data loading threads")->capture_default_str();
+                 app.add_option("--threads", o.threads, "Compute threads per process (0 = all)")->capture_default_str();
+                 app.add_option("--eval-every", o.eval_every, "Validate every K epochs (0 = never)")->capture_default_str();
+                 app.add_option("--save-every", o.save_every, "checkpoint-<epoch>.pth every K epochs")->capture_default_str();
+                 app.add_option("--keep", o.keep_checkpoints, "Keep only the newest K checkpoint-<epoch>.pth (0 = all)");
+                 app.add_option("--val-frames", o.val_frames, "Validate on the first N frames (0 = all)");
+                 app.add_option("--resume", o.resume, "Run folder (its last.pth) or .pth to continue from");
+                 app.add_option("--max-minutes", o.max_minutes, "Stop and save after this wall time");
+                 app.add_option("--max-steps", o.max_steps, "Stop and save after this many optimizer steps");
+                 app.add_option("--nproc", a->nproc, "Start N local ranks (Gloo on CPU, NCCL on CUDA)")->capture_default_str();
+                 app.add_flag("--quiet", o.quiet, "No progress line");
+                 return std::function<int()>([a, &app]() {
+                   auto& o = a->o;
+                   if (a->nproc > 1 && !std::getenv("WORLD_SIZE")) {
+                     // Re-run this command line in N workers, without --nproc.
+                     std::vector<std::string> argv = {"tulip", "train"};
+                     for (auto* opt : app.get_options()) {
+                       if (opt->get_name() == "--nproc" || opt->get_name() == "--help" || opt->count() == 0) continue;
+                       const std::string name = opt->get_name(false, true);
+                       auto res = opt->results();
+                       if (opt->get_type_size() == 0 && opt->get_expected_max() == 0) {
+                         argv.push_back(name);
+                       } else {
+                         argv.push_back(name);
+                         for (auto& r : res) argv.push_back(r);
+                       }
+                     }
+                     std::cerr << "starting " << a->nproc << " local ranks\n";
+                     return launch_local_workers(a->nproc, argv, free_port());
+                   }
+                   DistEnv env = DistEnv::from_environment();
+                   o.profile = resolve_profile(a->profile);
+                   if (a->high.empty()) a->high = {o.profile.rows, o.profile.cols};
+                   if (a->high[0] != o.profile.rows)
+                     o.profile = resolve_profile(a->profile, a->high[0], a->high[1]);
+                   if (a->low.empty()) a->low = {a->high[0] / o.factor, a->high[1]};
+                   if (a->low[0] * o.factor != a->high[0])
+                     throw UsageError("--low rows x --factor must equal --high rows");
+                   int w = o.crop_width > 0 ? o.crop_width : a->high[1];
+                   Size2 low{a->low[0], w}, high{a->high[0], w};
+                   if (!a->config.empty()) {
+                     o.model = load_config(a->config);
+                     o.model_name = a->config;
+                   }
+                   apply_run_config(app, *a);
+                   if (a->config.empty()) {
+                     const std::string p = a->preset.empty() ? "tulip_base" : a->preset;
+                     o.model = preset(p, low, high);
+                     o.model_name = p;
+                   } else if (a->config == "(run config)") {
+                     o.model_name = a->run_config;
+                   }
+                   auto& m = o.model;
+                   if (!a->window.empty()) m.window_size = {a->window[0], a->window[1]};
+                   if (!a->patch.empty()) m.patch_size = {a->patch[0], a->patch[1]};
+                   if (a->embed_dim > 0) m.embed_dim = a->embed_dim;
+                   if (!a->depths.empty()) m.depths.assign(a->depths.begin(), a->depths.end());
+                   if (!a->heads.empty()) m.num_heads.assign(a->heads.begin(), a->heads.end());
+                   if (a->drop_path >= 0) m.drop_path_rate = a->drop_path;
+                   if (a->drop >= 0) m.drop_rate = a->drop;
+                   if (a->attn_drop >= 0) m.attn_drop_rate = a->attn_drop;
+                   if (a->no_cp) m.circular_padding = false;
+                   if (a->no_pu) m.patch_unmerging = false;
+                   if (a->no_ps) m.pixel_shuffle = false;
+                   if (a->no_log) m.log_transform = false;
+                   o.amp = !a->no_amp;
+                   if (o.device.rfind("cuda", 0) == 0 && o.device == "cuda" && env.world_size > 1)
+                     o.device = "cuda:" + std::to_string(env.local_rank);
+                   m.validate();
+                   install_stop_handlers();
+                   Distributed dist(env, torch::Device(o.device.rfind("cuda", 0) == 0 ? torch::kCUDA : torch::kCPU));
+                   TrainResult r = train(o, dist);
+                   if (dist.is_main()) {
+                     std::cout << "trained " << r.epochs_done << " epochs, " << r.steps << " steps; loss "
+                               << r.first_loss << " -> " << r.last_loss;
+                     if (r.best_val_mae_m >= 0) std::cout << "; best val MAE " << r.best_val_mae_m << " m";
+                     std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
+                   }
+                   return 0;
+                 });
+               }});
+
+}  // namespace
+}  // namespace tulip::cli

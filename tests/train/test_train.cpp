@@ -1,0 +1,140 @@
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "model/checkpoint.h"
+#include "tests/train/train_fixture.h"
+#include "train/schedule.h"
+
+using namespace tulip;
+using namespace tulip::testing;
+
+namespace {
+
+std::vector<std::string> base_args(const std::string& cfg, const fs::path& out) {
+  return {"train", "--data", small_dataset(), "--profile", "kitti", "--config", cfg, "--out", out.string(),
+          "--crop-width", "128", "--batch", "2", "--lr", "2e-3", "--warmup-epochs", "1", "--workers", "1",
+          "--threads", "1", "--quiet"};
+}
+
+NamedTensors weights(const fs::path& ck) { return read_checkpoint(ck.string()).model; }
+
+double max_diff(const NamedTensors& a, const NamedTensors& b) {
+  EXPECT_EQ(a.size(), b.size());
+  double m = 0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    EXPECT_EQ(a[i].first, b[i].first);
+    m = std::max(m, (a[i].second.to(torch::kFloat64) - b[i].second.to(torch::kFloat64)).abs().max().item<double>());
+  }
+  return m;
+}
+
+std::vector<nlohmann::json> log_lines(const fs::path& run, const std::string& type) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(run / "log.jsonl");
+  std::string line;
+  while (std::getline(in, line))
+    if (auto j = nlohmann::json::parse(line); j["type"] == type) out.push_back(j);
+  return out;
+}
+
+}  // namespace
+
+TEST(Schedule, WarmupThenHalfCosine) {
+  LrSchedule s{1.0, 0.0, 10, 110};
+  EXPECT_DOUBLE_EQ(s.at(0), 0.0);
+  EXPECT_DOUBLE_EQ(s.at(5), 0.5);
+  EXPECT_DOUBLE_EQ(s.at(10), 1.0);
+  EXPECT_NEAR(s.at(60), 0.5, 1e-12);
+  EXPECT_NEAR(s.at(110), 0.0, 1e-12);
+}
+
+TEST(Train, LossFallsAndCheckpointsAreWritten) {
+  auto dir = scratch("falls");
+  auto args = base_args(tiny_config(dir), dir / "run");
+  args.insert(args.end(), {"--epochs", "6", "--save-every", "3"});
+  ASSERT_EQ(run_tulip(args, (dir / "log.txt").string()), 0) << slurp((dir / "log.txt").string());
+  auto epochs = log_lines(dir / "run", "epoch");
+  ASSERT_EQ(epochs.size(), 6u);
+  const double first = epochs.front()["train_loss"], last = epochs.back()["train_loss"];
+  EXPECT_LT(last, 0.5 * first) << "first " << first << " last " << last;
+  EXPECT_TRUE(epochs.back().contains("val_mae_m"));
+  for (auto f : {"checkpoint-2.pth", "checkpoint-5.pth", "last.pth", "best.pth", "run.json"})
+    EXPECT_TRUE(fs::exists(dir / "run" / f)) << f;
+  EXPECT_EQ(log_lines(dir / "run", "step").size(), 6u * 4u);
+  // The checkpoint carries the reference's keys.
+  Checkpoint ck = read_checkpoint((dir / "run" / "last.pth").string());
+  for (auto k : {"model", "optimizer", "epoch", "scaler", "args"}) EXPECT_TRUE(ck.get(k)) << k;
+  EXPECT_EQ(ck.get("epoch")->i, 5);
+  ASSERT_TRUE(ck.config.has_value());
+  EXPECT_EQ(ck.config->embed_dim, 8);
+}
+
+TEST(Train, ResumeEqualsUninterrupted) {
+  auto dir = scratch("resume");
+  const std::string cfg = tiny_config(dir, /*drop_path=*/0.1);  // drop path: the RNG must resume too
+  auto full = base_args(cfg, dir / "full");
+  full.insert(full.end(), {"--epochs", "3", "--eval-every", "0"});
+  ASSERT_EQ(run_tulip(full, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
+
+  // Stop mid-epoch (4 steps per epoch), then resume twice.
+  auto part = base_args(cfg, dir / "part");
+  part.insert(part.end(), {"--epochs", "3", "--eval-every", "0", "--max-steps", "6"});
+  ASSERT_EQ(run_tulip(part, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
+  auto resumed = base_args(cfg, dir / "part");
+  resumed.insert(resumed.end(), {"--epochs", "3", "--eval-every", "0", "--resume", (dir / "part").string()});
+  ASSERT_EQ(run_tulip(resumed, (dir / "c.txt").string()), 0) << slurp((dir / "c.txt").string());
+
+  EXPECT_EQ(max_diff(weights(dir / "full" / "last.pth"), weights(dir / "part" / "last.pth")), 0.0);
+}
+
+TEST(Train, TwoRanksEqualOneRankWithTwiceTheBatch) {
+  auto dir = scratch("ddp");
+  const std::string cfg = tiny_config(dir);
+  auto one = base_args(cfg, dir / "one");
+  one[std::find(one.begin(), one.end(), "--batch") - one.begin() + 1] = "4";
+  one.insert(one.end(), {"--epochs", "2", "--eval-every", "0"});
+  ASSERT_EQ(run_tulip(one, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
+  auto two = base_args(cfg, dir / "two");
+  two.insert(two.end(), {"--epochs", "2", "--eval-every", "0", "--nproc", "2"});
+  ASSERT_EQ(run_tulip(two, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
+  EXPECT_LE(max_diff(weights(dir / "one" / "last.pth"), weights(dir / "two" / "last.pth")), 1e-5);
+}
+
+TEST(Train, SigintFinishesTheStepSavesAndExitsZero) {
+  auto dir = scratch("sigint");
+  auto args = base_args(tiny_config(dir), dir / "run");
+  args.insert(args.end(), {"--epochs", "1000", "--eval-every", "0", "--save-every", "0"});
+  pid_t pid = spawn_tulip(args, (dir / "log.txt").string());
+  for (int i = 0; i < 600 && log_lines(dir / "run", "step").size() < 3; ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  ASSERT_GE(log_lines(dir / "run", "step").size(), 3u);
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(wait_exit(pid), 0) << slurp((dir / "log.txt").string());
+  Checkpoint ck = read_checkpoint((dir / "run" / "last.pth").string());
+  ASSERT_TRUE(ck.get("tulip_train"));
+  EXPECT_GE(ck.get("tulip_train")->get("global_step")->i, 3);
+}
+
+TEST(Train, SigkillWhileSavingLeavesALoadableCheckpoint) {
+  auto dir = scratch("sigkill");
+  auto args = base_args(tiny_config(dir), dir / "run");
+  args.insert(args.end(), {"--epochs", "1000", "--eval-every", "0", "--save-every", "1"});
+  pid_t pid = spawn_tulip(args, (dir / "log.txt").string());
+  const fs::path last = dir / "run" / "last.pth";
+  for (int i = 0; i < 600 && !fs::exists(last); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ASSERT_TRUE(fs::exists(last));
+  // Kill as soon as the next save starts (a temporary file appears).
+  bool saw_tmp = false;
+  for (int i = 0; i < 20000 && !saw_tmp; ++i) {
+    for (auto& e : fs::directory_iterator(dir / "run"))
+      if (e.path().filename().string().find(".tmp-") != std::string::npos) saw_tmp = true;
+    if (!saw_tmp) std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+  ::kill(pid, SIGKILL);
+  wait_exit(pid);
+  EXPECT_TRUE(saw_tmp);
+  EXPECT_NO_THROW(read_checkpoint(last.string()));
+}

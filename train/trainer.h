@@ -1,0 +1,67 @@
+// The training loop of the reference (SPEC §3) on a reference-layout dataset:
+// AdamW with the reference's groups, per-iteration warmup + cosine, gradient
+// accumulation, AMP with loss scaling on CUDA, data parallel over c10d,
+// atomic checkpoints and exact resume.
+#pragma once
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "lidar/profile.h"
+#include "model/config.h"
+#include "train/distributed.h"
+
+namespace tulip {
+
+struct TrainOptions {
+  std::string data;             // dataset root (reference layout or CARLA tree)
+  std::string low_data;         // optional separate low-res root
+  std::string out;              // run folder
+  SensorProfile profile;        // high-res profile
+  ModelConfig model;            // architecture (preset or config file)
+  std::string model_name;       // preset name or config path, for the log
+  int factor = 4;               // vertical upsampling (input = rows 0, f, 2f, ...)
+  int epochs = 600;
+  int batch = 8;                // per process
+  int accum_iter = 1;
+  double lr = 5e-4;
+  double min_lr = 0.0;
+  double warmup_epochs = 60;
+  double weight_decay = 0.01;
+  int crop_width = 0;
+  bool roll = false;
+  uint64_t seed = 0;
+  std::string device = "cpu";
+  bool amp = true;              // fp16 autocast + loss scaling (CUDA only)
+  int workers = 2;
+  int threads = 0;              // intra-op threads per process, 0 = default
+  int eval_every = 1;           // validation every K epochs (0 = never)
+  int save_every = 1;           // checkpoint-<epoch>.pth every K epochs
+  int keep_checkpoints = 0;     // 0 = keep all checkpoint-<epoch>.pth
+  std::string resume;           // run folder (or .pth) to continue from
+  double max_minutes = 0;       // stop (and save) after this wall time, 0 = no limit
+  int64_t max_steps = 0;        // stop after this many optimizer steps in total, 0 = no limit
+  int val_frames = 0;           // validate on the first N val frames, 0 = all
+  bool quiet = false;
+};
+
+struct TrainResult {
+  int epochs_done = 0;
+  int64_t steps = 0;
+  double first_loss = 0, last_loss = 0;  // mean train loss of the first / last epoch
+  double best_val_mae_m = 0;             // official-protocol MAE of the best epoch
+  double last_val_mae_m = 0;
+  bool interrupted = false;              // stopped by SIGINT/SIGTERM (after saving)
+  std::string last_checkpoint, best_checkpoint;
+};
+
+// Runs the loop on this process's rank of `dist`. Only rank 0 writes.
+TrainResult train(const TrainOptions& opt, Distributed& dist);
+
+// Installs SIGINT/SIGTERM handlers that ask the loop to stop after the
+// current step (it saves and returns with `interrupted`).
+void install_stop_handlers();
+bool stop_requested();
+void request_stop();
+
+}  // namespace tulip
