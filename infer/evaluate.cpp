@@ -212,4 +212,34 @@ std::string comparison_table(const EvalResult& r) {
   return os.str();
 }
 
+ReportInput report_input(const EvalResult& r) {
+  ReportInput in;
+  in.title = "TULIP evaluation: " + r.profile.name;
+  in.profile = r.profile;
+  in.factor = r.factor;
+  in.protocol = r.protocol;
+  in.mc = r.mc;
+  for (size_t m = 0; m < r.methods.size(); ++m) in.methods.emplace_back(r.methods[m], r.frames[m]);
+  for (const EvalSample& s : r.samples) {
+    std::string id = s.name;  // carla names are "TownNN/file": keep the panels' files in DIR
+    for (char& c : id)
+      if (c == '/' || c == '\\') c = '_';
+    for (size_t m = 0; m < r.methods.size(); ++m) in.frames.push_back({id, r.methods[m], s.gt.data, s.pred[m]});
+  }
+  return in;
+}
+
+void append_method(EvalResult& into, const EvalResult& from, const std::string& name, const std::string& as) {
+  auto it = std::find(from.methods.begin(), from.methods.end(), name);
+  if (it == from.methods.end()) throw UsageError("no method '" + name + "' to append");
+  if (from.frame_names != into.frame_names || from.samples.size() != into.samples.size())
+    throw UsageError("append_method: the two evaluations ran on different frames");
+  const size_t m = size_t(it - from.methods.begin());
+  into.methods.push_back(as);
+  into.frames.push_back(from.frames[m]);
+  into.summaries.push_back(from.summaries[m]);
+  for (size_t i = 0; i < into.samples.size(); ++i) into.samples[i].pred.push_back(from.samples[i].pred[m]);
+}
+
 }  // namespace tulip
+

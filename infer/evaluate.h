@@ -10,6 +10,7 @@
 
 #include "data/transforms.h"
 #include "eval/metrics.h"
+#include "eval/report.h"
 #include "eval/summary.h"
 #include "infer/upsampler.h"
 #include "lidar/profile.h"
@@ -63,5 +64,12 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt);
 // The paper-style table (MAE, IoU, CD, F1 as mean ± std per method; the
 // paper's own rows for its datasets at 4x), and IoU / CD per range bin.
 std::string comparison_table(const EvalResult& r);
+
+// What eval's write_report needs: every method's frames and the kept samples.
+ReportInput report_input(const EvalResult& r);
+
+// Adds method `name` of `from` to `into` as `as` (same frames, same order),
+// e.g. an untrained network next to the trained one. UsageError otherwise.
+void append_method(EvalResult& into, const EvalResult& from, const std::string& name, const std::string& as);
 
 }  // namespace tulip

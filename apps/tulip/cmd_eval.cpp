@@ -23,23 +23,6 @@ struct Args {
   int report_frames = 3;
 };
 
-ReportInput report_input(const EvalResult& r) {
-  ReportInput in;
-  in.title = "TULIP evaluation: " + r.profile.name;
-  in.profile = r.profile;
-  in.factor = r.factor;
-  in.protocol = r.protocol;
-  in.mc = r.mc;
-  for (size_t m = 0; m < r.methods.size(); ++m) in.methods.emplace_back(r.methods[m], r.frames[m]);
-  for (const EvalSample& s : r.samples) {
-    std::string id = s.name;  // carla names are "TownNN/file": keep the panels' files in DIR
-    for (char& c : id)
-      if (c == '/' || c == '\\') c = '_';
-    for (size_t m = 0; m < r.methods.size(); ++m) in.frames.push_back({id, r.methods[m], s.gt.data, s.pred[m]});
-  }
-  return in;
-}
-
 int run(Args& a) {
   a.e.protocol = protocol_from_name(a.protocol);
   if (a.report && a.out.empty()) throw UsageError("--report needs --out DIR");

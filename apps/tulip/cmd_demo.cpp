@@ -1,0 +1,189 @@
+// tulip demo: the whole pipeline on the embedded default (simulated KITTI
+// scans): simulate, train a small TULIP, evaluate it against bilinear,
+// nearest and the untrained network, write a report. A second run reuses
+// the dataset and the trained checkpoint that are already there.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "apps/tulip/command.h"
+#include "infer/evaluate.h"
+#include "model/checkpoint.h"
+#include "model/tulip.h"
+#include "sim/dataset.h"
+#include "train/trainer.h"
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace fs = std::filesystem;
+
+namespace tulip::cli {
+namespace {
+
+struct DemoArgs {
+  std::string out = "demo";
+  double minutes = 8;
+  int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16;
+  uint64_t seed = 2024;
+  bool quiet = false;
+};
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// The demo's network: TULIP's structure at full KITTI size, narrower.
+ModelConfig demo_model(int embed_dim) {
+  ModelConfig c = preset("tulip_base", {16, 1024}, {64, 1024});
+  c.embed_dim = embed_dim;
+  c.num_heads = {1, 2, 4, 8};
+  return c;
+}
+
+// Seconds of one training step (forward + backward) at `batch`, measured.
+double step_seconds(const ModelConfig& cfg, int batch) {
+  TulipNet net = make_tulip(cfg, 0);
+  net->train();
+  auto x = torch::rand({batch, 1, cfg.img_size[0], cfg.img_size[1]});
+  auto y = torch::rand({batch, 1, cfg.target_img_size[0], cfg.target_img_size[1]});
+  double t = 0;
+  for (int i = 0; i < 3; ++i) {
+    auto t0 = Clock::now();
+    mean_abs_error(net->forward(x), y).backward();
+    if (i > 0) t += since(t0);
+  }
+  return t / 2;
+}
+
+int run(const DemoArgs& a) {
+  const auto t0 = Clock::now();
+  if (a.threads > 0) torch::set_num_threads(a.threads);
+  const fs::path out = a.out, data = out / "data", run_dir = out / "run", report = out / "report";
+  fs::create_directories(out);
+  const SensorProfile profile = builtin_profile("kitti");
+
+  // 1. Data.
+  if (fs::exists(data / "dataset.json")) {
+    std::printf("[1/4] reusing the simulated dataset in %s\n", data.c_str());
+  } else {
+    std::printf("[1/4] simulating %d training + %d held-out KITTI-profile scans (other scene seeds) into %s\n",
+                a.train, a.val, data.c_str());
+    DatasetSpec spec;
+    spec.out_dir = data.string();
+    spec.profile = profile;
+    spec.scene = default_scene_config(profile);
+    spec.train = a.train;
+    spec.val = a.val;
+    spec.seed = a.seed;
+    spec.previews = 2;
+    simulate_dataset(spec, [&](const DatasetProgress& p) {
+      if (!a.quiet) std::fprintf(stderr, "\r  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s);
+    });
+    if (!a.quiet) std::fprintf(stderr, "\n");
+  }
+
+  // 2. Training, sized to the time budget from a measured step.
+  const ModelConfig cfg = demo_model(a.embed_dim);
+  const fs::path untrained = out / "untrained.pth", trained = run_dir / "last.pth";
+  if (!fs::exists(untrained)) save_checkpoint(untrained.string(), *make_tulip(cfg, a.seed));
+  bool have = false;
+  if (fs::exists(trained)) {
+    Checkpoint ck = read_checkpoint(trained.string());
+    auto tr = ck.get("tulip_train");
+    have = tr && tr->get("step_in_epoch") && tr->get("step_in_epoch")->i == 0 && ck.config && *ck.config == cfg;
+  }
+  if (have) {
+    std::printf("[2/4] reusing the trained network %s\n", trained.c_str());
+  } else {
+    const double step = step_seconds(cfg, a.batch);
+    const int steps_per_epoch = a.train / a.batch;
+    const int epochs = std::max(1, int(a.minutes * 60 * 0.9 / (step * 1.15 * steps_per_epoch)));
+    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) for %d epochs of %d steps (%.2f s a step measured; "
+                "budget %.1f min)\n",
+                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), epochs, steps_per_epoch, step,
+                a.minutes);
+    TrainOptions o;
+    o.data = data.string();
+    o.out = run_dir.string();
+    o.profile = profile;
+    o.model = cfg;
+    o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
+    o.epochs = epochs;
+    o.batch = a.batch;
+    o.lr = 2e-3;
+    o.warmup_epochs = std::min(1.0, epochs / 10.0);
+    o.seed = a.seed;
+    o.eval_every = std::max(1, epochs / 4);
+    o.val_frames = 4;
+    o.save_every = 0;
+    o.max_minutes = a.minutes * 1.5 + 0.5;  // a hard stop if the machine is much busier than measured
+    o.workers = 1;
+    o.quiet = a.quiet;
+    if (fs::exists(run_dir / "last.pth")) o.resume = run_dir.string();
+    Distributed single(DistEnv{}, torch::kCPU);
+    install_stop_handlers();
+    TrainResult r = train(o, single);
+    std::printf("  loss %.4f -> %.4f over %lld steps\n", r.first_loss, r.last_loss, (long long)r.steps);
+    if (r.interrupted) {
+      std::printf("interrupted; run `tulip demo` again to continue\n");
+      return 0;
+    }
+  }
+
+  // 3. Evaluation on the held-out scans, both protocols.
+  std::printf("[3/4] evaluating on %d held-out scans\n", a.val);
+  nlohmann::json summary = nlohmann::json::object();
+  EvalResult official;
+  for (Protocol p : {Protocol::Official, Protocol::Valid}) {
+    EvalOptions e;
+    e.data = data.string();
+    e.profile = "kitti";
+    e.protocol = p;
+    e.methods = {"tulip", "bilinear", "nearest"};
+    e.keep_samples = p == Protocol::Official ? a.report_frames : 0;
+    e.model.checkpoint = trained.string();
+    EvalResult r = evaluate_split(e, [&](size_t d, size_t n) {
+      if (!a.quiet) std::fprintf(stderr, "\r  %s: %zu/%zu frames", protocol_name(p), d, n);
+    });
+    e.methods = {"tulip"};
+    e.model.checkpoint = untrained.string();
+    EvalResult u = evaluate_split(e);
+    append_method(r, u, "tulip", "untrained");
+    if (!a.quiet) std::fprintf(stderr, "\n");
+    std::printf("\nprotocol: %s\n%s", protocol_name(p), comparison_table(r).c_str());
+    summary[protocol_name(p)] = summary_json(r, e);
+    if (p == Protocol::Official) official = std::move(r);
+  }
+
+  // 4. Report.
+  ReportInput in = report_input(official);
+  in.title = "tulip demo: simulated KITTI, 16 -> 64 beams";
+  const std::string html = write_report(report.string(), in);
+  write_atomic((out / "summary.json").string(), summary.dump(1) + "\n");
+  std::printf("\n[4/4] report: %s\nsummary: %s\ntotal %.1f min\n", html.c_str(), (out / "summary.json").c_str(),
+              since(t0) / 60);
+  return 0;
+}
+
+Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compare with bilinear, write a report",
+               [](CLI::App& app) {
+                 auto a = std::make_shared<DemoArgs>();
+                 app.add_option("--out", a->out, "Output folder (reused by a second run)")->capture_default_str();
+                 app.add_option("--minutes", a->minutes, "Training time budget")->capture_default_str();
+                 app.add_option("--train", a->train, "Simulated training scans")->capture_default_str();
+                 app.add_option("--val", a->val, "Held-out scans")->capture_default_str();
+                 app.add_option("--batch", a->batch, "Training batch")->capture_default_str();
+                 app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
+                 app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
+                 app.add_option("--threads", a->threads, "Compute threads (0 = all)");
+                 app.add_option("--seed", a->seed)->capture_default_str();
+                 app.add_flag("--quiet", a->quiet, "No progress lines");
+                 return std::function<int()>([a] {
+                   if (a->minutes <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
+                     throw UsageError("--minutes > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");
+                   return run(*a);
+                 });
+               }});
+
+}  // namespace
+}  // namespace tulip::cli
