@@ -148,17 +148,15 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                    auto& o = a->o;
                    if (a->nproc > 1 && !std::getenv("WORLD_SIZE")) {
                      // Re-run this command line in N workers, without --nproc.
-                     std::vector<std::string> argv = {"tulip", "train"};
-                     for (auto* opt : app.get_options()) {
-                       if (opt->get_name() == "--nproc" || opt->get_name() == "--help" || opt->count() == 0) continue;
-                       const std::string name = opt->get_name(false, true);
-                       auto res = opt->results();
-                       if (opt->get_type_size() == 0 && opt->get_expected_max() == 0) {
-                         argv.push_back(name);
-                       } else {
-                         argv.push_back(name);
-                         for (auto& r : res) argv.push_back(r);
+                     std::vector<std::string> argv;
+                     const auto& all = original_args();
+                     for (size_t i = 0; i < all.size(); ++i) {
+                       if (all[i] == "--nproc") {
+                         ++i;
+                         continue;
                        }
+                       if (all[i].rfind("--nproc=", 0) == 0) continue;
+                       argv.push_back(all[i]);
                      }
                      std::cerr << "starting " << a->nproc << " local ranks\n";
                      return launch_local_workers(a->nproc, argv, free_port());

@@ -18,6 +18,9 @@ struct Command {
 
 std::vector<Command>& registry();
 
+// The process's command line (argv[0..argc)), for commands that re-run themselves.
+std::vector<std::string>& original_args();
+
 struct Registrar {
   explicit Registrar(Command c) { registry().push_back(std::move(c)); }
 };

@@ -11,10 +11,15 @@ std::vector<Command>& registry() {
   static std::vector<Command> r;
   return r;
 }
+std::vector<std::string>& original_args() {
+  static std::vector<std::string> a;
+  return a;
+}
 }  // namespace tulip::cli
 
 int main(int argc, char** argv) {
   using namespace tulip;
+  cli::original_args().assign(argv, argv + argc);
   CLI::App app{"tulip: LiDAR point-cloud upsampling with the TULIP transformer (CVPR 2024)"};
   app.set_version_flag("--version", std::string("tulip ") + TULIP_VERSION);
   app.require_subcommand(1);
