@@ -68,7 +68,8 @@ TEST(McDropout, OnePassWithZeroRatesEqualsPlainForward) {
   // Several passes of a model without any stochastic layer: σ = 0, every pixel kept.
   McResult r5 = mc_dropout(net, x, 5, 2);
   EXPECT_EQ(r5.calls, 3);
-  EXPECT_EQ(r5.sigma.abs().max().item<float>(), 0.f);
+  // Batches of 2 and 1 round differently in BLAS: σ is zero up to float noise.
+  EXPECT_LE(r5.sigma.abs().max().item<float>(), 1e-6f);
   EXPECT_TRUE(torch::allclose(r5.mean, plain[0], 1e-6, 1e-6));
   EXPECT_TRUE(torch::equal(mc_threshold(r5.mean, r5.sigma, 0.03), torch::where(r5.mean > 0, r5.mean, torch::zeros_like(r5.mean))));
 }
