@@ -84,7 +84,7 @@ TEST(CliInfo, PresetAndCheckpoint) {
   EXPECT_NE(r.out.find("parameters: 1,710,900"), std::string::npos) << r.out;
   r = run("info --preset tulip_base --low 16 1000 --high 64 1000");
   EXPECT_EQ(r.code, 2);
-  EXPECT_NE(r.out.find("992 or 1024"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("768 or 1024"), std::string::npos) << r.out;
   EXPECT_EQ(run("info --preset nope --low 16 1024 --high 64 1024").code, 2);
   EXPECT_EQ(run("info").code, 2);
   r = run("info --help");
