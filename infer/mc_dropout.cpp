@@ -11,6 +11,11 @@ torch::Tensor run_network(TulipNet& net, const torch::Tensor& input) {
   return net->forward(input);
 }
 
+torch::Tensor run_network(FastTulip& net, const torch::Tensor& input) {
+  torch::NoGradGuard no_grad;
+  return net.forward(input);
+}
+
 torch::Tensor to_normalized(const torch::Tensor& output, bool log_transform) {
   return log_transform ? torch::expm1(output) : output;
 }
@@ -40,21 +45,27 @@ torch::Tensor McAccumulator::sigma() const {
 }
 
 namespace {
-// Sets MC sampling for a scope and restores the previous setting.
-struct McScope {
-  TulipNet& net;
-  bool before;
-  explicit McScope(TulipNet& n) : net(n), before(n->mc_dropout()) { net->set_mc_dropout(true); }
-  ~McScope() { net->set_mc_dropout(before); }
-};
-}  // namespace
+// MC sampling on for a scope, the previous setting restored after.
+bool mc_of(TulipNet& n) { return n->mc_dropout(); }
+void set_mc_of(TulipNet& n, bool on) { n->set_mc_dropout(on); }
+const ModelConfig& config_of(TulipNet& n) { return n->config(); }
+bool mc_of(FastTulip& n) { return n.mc(); }
+void set_mc_of(FastTulip& n, bool on) { n.set_mc(on); }
+const ModelConfig& config_of(FastTulip& n) { return n.config(); }
 
-McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int mc_batch) {
+template <class Net>
+McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch) {
   if (passes < 1) throw UsageError("Monte-Carlo dropout needs at least 1 pass, got " + std::to_string(passes));
   if (mc_batch < 1) throw UsageError("--mc-batch must be at least 1, got " + std::to_string(mc_batch));
   if (input.dim() != 4 || input.size(0) != 1) throw UsageError("mc_dropout takes one input (1 x C x h x W)");
-  McScope scope(net);
-  const bool log = net->config().log_transform;
+  const bool before = mc_of(net);
+  set_mc_of(net, true);
+  struct Restore {
+    Net& n;
+    bool b;
+    ~Restore() { set_mc_of(n, b); }
+  } restore{net, before};
+  const bool log = config_of(net).log_transform;
   McAccumulator acc;
   McResult r;
   for (int done = 0; done < passes; done += mc_batch) {
@@ -67,6 +78,15 @@ McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int m
   r.mean = acc.mean().to(torch::kCPU);
   r.sigma = acc.sigma().to(torch::kCPU);
   return r;
+}
+}  // namespace
+
+McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int mc_batch) {
+  return mc_dropout_with(net, input, passes, mc_batch);
+}
+
+McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch) {
+  return mc_dropout_with(net, input, passes, mc_batch);
 }
 
 torch::Tensor mc_threshold(const torch::Tensor& mean, const torch::Tensor& sigma, double lambda) {

@@ -14,6 +14,7 @@
 
 #include <cstdint>
 
+#include "infer/fast_tulip.h"
 #include "model/tulip.h"
 
 namespace tulip {
@@ -22,6 +23,8 @@ namespace tulip {
 // device -> network-space output B x 1 x H x W. No gradients. Kept alone so a
 // faster inference path (fp16, TorchScript, TensorRT...) can replace it.
 torch::Tensor run_network(TulipNet& net, const torch::Tensor& input);
+// The same through the fast inference engine (the default for inference).
+torch::Tensor run_network(FastTulip& net, const torch::Tensor& input);
 
 // Network space -> normalized range (expm1 when the model uses log1p).
 torch::Tensor to_normalized(const torch::Tensor& output, bool log_transform);
@@ -51,6 +54,7 @@ struct McResult {
 // device), mc_batch at a time. Switches MC sampling on for the call and
 // restores the net's previous setting. UsageError for N < 1 or mc_batch < 1.
 McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int mc_batch);
+McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch);
 
 // The decision rule: mean where σ < λ·mean, else 0.
 torch::Tensor mc_threshold(const torch::Tensor& mean, const torch::Tensor& sigma, double lambda);

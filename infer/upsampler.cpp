@@ -56,6 +56,7 @@ Upsampler::Upsampler(TulipNet net, const SensorProfile& profile, const Upsampler
 }
 
 void Upsampler::init() {
+  fast_ = std::make_unique<FastTulip>(net_);
   const ModelConfig& cfg = net_->config();
   const std::string where = opt_.checkpoint.empty() ? std::string("model") : opt_.checkpoint;
   if (cfg.in_chans != 1)
@@ -127,16 +128,16 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
   std::vector<Prediction> out;
   out.reserve(inputs.size());
   if (opt_.mc_passes == 0) {
-    net_->set_mc_dropout(false);
+    fast_->set_mc(false);
     for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
       const size_t n = std::min(inputs.size() - first, size_t(batch));
-      auto pred = to_normalized(run_network(net_, tensor_of(first, n)), net_->config().log_transform);
+      auto pred = to_normalized(run_network(*fast_, tensor_of(first, n)), net_->config().log_transform);
       for (size_t i = 0; i < n; ++i) out.push_back({image_of(pred[int64_t(i)]), Image(), 0});
     }
     return out;
   }
   for (size_t i = 0; i < inputs.size(); ++i) {
-    McResult mc = mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
+    McResult mc = mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
     Prediction p{image_of(kept), image_of(mc.sigma), 0};
     p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());

@@ -13,6 +13,9 @@
 // interval (eval's clip_prediction), put the measured rows back exactly, and
 // unproject with the high-res profile.
 #pragma once
+#include <memory>
+
+#include "infer/fast_tulip.h"
 #include <string>
 #include <vector>
 
@@ -90,6 +93,7 @@ class Upsampler {
 
   UpsamplerOptions opt_;
   TulipNet net_{nullptr};
+  std::unique_ptr<FastTulip> fast_;  // the inference path (plain fallback on CUDA)
   torch::Device device_{torch::kCPU};
   SensorProfile high_, low_;
   Transform transform_;
