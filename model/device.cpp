@@ -1,5 +1,8 @@
 #include "model/device.h"
 
+#include <cstdlib>
+#include <thread>
+
 #include "util/error.h"
 
 namespace tulip {
@@ -24,6 +27,14 @@ torch::Device parse_device(const std::string& name) {
     return torch::Device(torch::kCUDA, static_cast<c10::DeviceIndex>(index));
   }
   throw UsageError("unknown device '" + name + "' (use cpu, cuda or cuda:N)");
+}
+
+void configure_threads(int n, int processes) {
+  if (n <= 0) {
+    if (const char* env = std::getenv("OMP_NUM_THREADS"); env && std::atoi(env) > 0) return;
+    n = std::max(1, int(std::thread::hardware_concurrency()) / std::max(1, processes));
+  }
+  torch::set_num_threads(n);
 }
 
 }  // namespace tulip

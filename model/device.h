@@ -10,4 +10,8 @@ namespace tulip {
 // machine does not have.
 torch::Device parse_device(const std::string& name);
 
+// Intra-op threads: `n` > 0, else OMP_NUM_THREADS when set, else every core
+// divided among `processes` (Debian's LibTorch starts with one thread).
+void configure_threads(int n = 0, int processes = 1);
+
 }  // namespace tulip

@@ -155,7 +155,7 @@ void request_stop() { g_stop = true; }
 
 TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const torch::Device device = parse_device(opt.device);
-  if (opt.threads > 0) torch::set_num_threads(opt.threads);
+  configure_threads(opt.threads, dist.world_size());
   if (opt.batch < 1 || opt.accum_iter < 1 || opt.epochs < 1)
     throw UsageError("--batch, --accum-iter and --epochs must be at least 1");
   const bool main = dist.is_main();

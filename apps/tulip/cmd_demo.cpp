@@ -10,6 +10,7 @@
 #include "apps/tulip/command.h"
 #include "infer/evaluate.h"
 #include "model/checkpoint.h"
+#include "model/device.h"
 #include "model/tulip.h"
 #include "sim/dataset.h"
 #include "train/trainer.h"
@@ -57,7 +58,7 @@ double step_seconds(const ModelConfig& cfg, int batch) {
 
 int run(const DemoArgs& a) {
   const auto t0 = Clock::now();
-  if (a.threads > 0) torch::set_num_threads(a.threads);
+  configure_threads(a.threads);
   const fs::path out = a.out, data = out / "data", run_dir = out / "run", report = out / "report";
   fs::create_directories(out);
   const SensorProfile profile = builtin_profile("kitti");

@@ -4,6 +4,7 @@
 #include <map>
 
 #include "apps/tulip/command.h"
+#include "model/device.h"
 #include "util/error.h"
 
 namespace tulip::cli {
@@ -20,6 +21,7 @@ std::vector<std::string>& original_args() {
 int main(int argc, char** argv) {
   using namespace tulip;
   cli::original_args().assign(argv, argv + argc);
+  configure_threads();
   CLI::App app{"tulip: LiDAR point-cloud upsampling with the TULIP transformer (CVPR 2024)"};
   app.set_version_flag("--version", std::string("tulip ") + TULIP_VERSION);
   app.require_subcommand(1);
