@@ -1,6 +1,8 @@
 // `tulip convert` and `tulip prepare` through the binary: exit codes,
 // messages, outputs (and none on failure).
 #include <gtest/gtest.h>
+
+#include "tests/cli_run.h"
 #include <sys/wait.h>
 
 #include <cmath>
@@ -20,22 +22,6 @@ namespace {
 
 const std::string kDir = std::string(TULIP_FIXTURES) + "/projection/";
 
-struct CliRun {
-  int code;
-  std::string out;  // stdout + stderr
-};
-
-CliRun tulip_cli(const std::string& args) {
-  const std::string cmd = std::string(TULIP_BINARY) + " " + args + " 2>&1";
-  FILE* p = ::popen(cmd.c_str(), "r");
-  CliRun r{-1, ""};
-  if (!p) return r;
-  char buf[4096];
-  for (size_t n; (n = std::fread(buf, 1, sizeof buf, p)) > 0;) r.out.append(buf, n);
-  const int st = ::pclose(p);
-  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
-}
 
 void expect_failure(const CliRun& r, int code, const std::string& names, const std::string& what) {
   EXPECT_EQ(r.code, code) << r.out;

@@ -1,5 +1,7 @@
 // `tulip forward` and `tulip info` as a user runs them (exit codes, output files).
 #include <gtest/gtest.h>
+
+#include "tests/cli_run.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,23 +16,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct Result {
-  int code;
-  std::string out;
-};
-
-Result run(const std::string& args) {
-  std::string cmd = std::string(TULIP_BINARY) + " " + args + " 2>&1";
-  Result r{-1, ""};
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
+using Result = CliRun;
+Result run(const std::string& args) { return tulip_cli(args); }
 
 std::string fx(const std::string& f) { return std::string(TULIP_FIXTURES) + "/parity/tulip_small/" + f; }
 std::string tmp(const std::string& name) {
