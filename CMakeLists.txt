@@ -16,6 +16,7 @@ find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(nlohmann_json REQUIRED)
+find_package(yaml-cpp REQUIRED)
 find_package(Torch REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 
@@ -34,7 +35,7 @@ file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
   util/*.cpp lidar/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
 add_library(tulip_base STATIC ${TULIP_BASE_SRC})
 target_include_directories(tulip_base PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json)
+target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json yaml-cpp)
 target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 
 # tulip: the network, training and inference (LibTorch).

@@ -4,7 +4,7 @@ JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
 # Debian packages the project needs (see README).
-PACKAGES = cmake g++ make libtorch-dev libopenblas0-openmp libnanoflann-dev libpng-dev \
+PACKAGES = cmake g++ make libtorch-dev libopenblas0-openmp libnanoflann-dev libpng-dev libyaml-cpp-dev \
            libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev
 
 .PHONY: deps build test demo bench clean format

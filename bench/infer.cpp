@@ -31,7 +31,7 @@ struct Options {
   std::string preset = "tulip_base";
   std::vector<int64_t> low{16, 1024}, high{64, 1024};
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
-  bool json = false, large = false, no_plain = false;
+  bool json = false, large = false, no_plain = false, profile = false;
   std::string checkpoint;
 };
 
@@ -122,6 +122,13 @@ nlohmann::json forward_case(FastTulip& fast, const Options& o, int64_t batch, do
     out[plain ? "plain" : "fast"] = r;
   }
   if (out.contains("plain")) out["speedup"] = out["plain"]["median_s"].get<double>() / out["fast"]["median_s"].get<double>();
+  if (o.profile) {
+    // Where the fast path's time goes: seconds per call of each phase.
+    fast.set_profiling(true);
+    for (int i = 0; i < o.repeat; ++i) (void)fast.forward(x);
+    for (auto& [name, s] : fast.profile()) out["fast_phases_s"].push_back({{"phase", name}, {"s", s / o.repeat}});
+    fast.set_profiling(false);
+  }
   return out;
 }
 
@@ -176,6 +183,9 @@ void print_forward(const std::string& name, const nlohmann::json& r) {
                 p["peak_above_start_mb"].get<double>());
   }
   if (r.contains("speedup")) std::printf("  fast is %.2fx the plain path\n", r["speedup"].get<double>());
+  if (r.contains("fast_phases_s"))
+    for (auto& p : r["fast_phases_s"])
+      std::printf("    %-16s %.4f s\n", p["phase"].get<std::string>().c_str(), p["s"].get<double>());
 }
 
 void print_mc(const std::string& name, const nlohmann::json& r) {
@@ -246,6 +256,7 @@ cli::BenchRegistrar reg(
        app.add_option("--checkpoint", o->checkpoint, "Weights to use (default: random weights of the preset)");
        app.add_flag("--large", o->large, "Add tulip_large 32x2048->128x2048 (forward and MC)");
        app.add_flag("--no-plain", o->no_plain, "Skip the plain path (fast path only)");
+       app.add_flag("--profile", o->profile, "Time each phase of the fast path (embed, stages, head)");
        app.add_flag("--json", o->json, "Print JSON");
        return [o] {
          Options v = *o;

@@ -1,10 +1,15 @@
 #include "infer/fast_tulip.h"
 
 #include <ATen/Parallel.h>
+#if defined(__x86_64__)
+#include <immintrin.h>
+#define TULIP_X86 1
+#endif
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <chrono>
 #include <map>
 #include <string>
 #include <vector>
@@ -36,6 +41,29 @@ Tensor gather_rows(const Tensor& in, const Index& g, int64_t n_in) {
   return out;
 }
 
+// e^x for x <= 0 (softmax after subtracting the maximum) to ~1 ulp: Cephes'
+// expf (range reduction by ln 2, degree-6 polynomial, 2^n from the exponent
+// bits). Plain float arithmetic, so loops over it vectorize; std::exp does
+// not, and was most of the attention kernel's time.
+inline float exp_nonpositive(float x) {
+  x = std::max(x, -87.0f);
+  const float n = std::floor(x * 1.44269504088896341f + 0.5f);
+  x = x - n * 0.693359375f;
+  x = x + n * 2.12194440e-4f;
+  const float z = x * x;
+  float y = 1.9875691500e-4f;
+  y = y * x + 1.3981999507e-3f;
+  y = y * x + 8.3334519073e-3f;
+  y = y * x + 4.1665795894e-2f;
+  y = y * x + 1.6666665459e-1f;
+  y = y * x + 5.0000001201e-1f;
+  y = y * z + x + 1.0f;
+  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return y * scale;
+}
+
 struct AttnArgs {
   const float* qkv;    // (windows*N) x 3C
   const float* bias;   // heads x N x N
@@ -49,7 +77,10 @@ struct AttnArgs {
 
 // Window attention for (window, head) units [lo, hi): softmax(q k^T + bias
 // + mask) v, q already scaled. Compiled for AVX2+FMA and a generic target.
-__attribute__((target_clones("arch=haswell", "default"))) void attention_units(const AttnArgs& a, int64_t lo,
+#if TULIP_X86
+__attribute__((target_clones("arch=haswell", "default")))
+#endif
+void attention_units(const AttnArgs& a, int64_t lo,
                                                                                   int64_t hi) {
   const int64_t n = a.n, hd = a.hd, c3 = 3 * a.c;
   std::vector<float> kt(static_cast<size_t>(hd * n)), logits(static_cast<size_t>(n * n)), acc(static_cast<size_t>(hd));
@@ -76,11 +107,9 @@ __attribute__((target_clones("arch=haswell", "default"))) void attention_units(c
       }
       float m = l[0];
       for (int64_t j = 1; j < n; ++j) m = std::max(m, l[j]);
+      for (int64_t j = 0; j < n; ++j) l[j] = exp_nonpositive(l[j] - m);
       float s = 0.f;
-      for (int64_t j = 0; j < n; ++j) {
-        l[j] = std::exp(l[j] - m);
-        s += l[j];
-      }
+      for (int64_t j = 0; j < n; ++j) s += l[j];
       const float inv = 1.f / s;
       for (int64_t j = 0; j < n; ++j) l[j] *= inv;
       if (a.drop) {
@@ -97,6 +126,139 @@ __attribute__((target_clones("arch=haswell", "default"))) void attention_units(c
       for (int64_t p = 0; p < hd; ++p) o[p] = acc[p];
     }
   }
+}
+
+#if TULIP_X86
+// e^x for x <= 0, 8 lanes (the same Cephes polynomial as exp_nonpositive).
+__attribute__((target("avx2,fma"))) inline __m256 exp8_nonpositive(__m256 x) {
+  x = _mm256_max_ps(x, _mm256_set1_ps(-87.0f));
+  const __m256 n = _mm256_floor_ps(_mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504088896341f), _mm256_set1_ps(0.5f)));
+  x = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693359375f), x);
+  x = _mm256_fmadd_ps(n, _mm256_set1_ps(2.12194440e-4f), x);
+  const __m256 z = _mm256_mul_ps(x, x);
+  __m256 y = _mm256_set1_ps(1.9875691500e-4f);
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.3981999507e-3f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(8.3334519073e-3f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(4.1665795894e-2f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.6666665459e-1f));
+  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(5.0000001201e-1f));
+  y = _mm256_add_ps(_mm256_fmadd_ps(y, z, x), _mm256_set1_ps(1.0f));
+  const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(y, _mm256_castsi256_ps(e));
+}
+
+__attribute__((target("avx2,fma"))) inline float hmax8(__m256 v) {
+  __m128 m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+  m = _mm_max_ss(m, _mm_shuffle_ps(m, m, 1));
+  return _mm_cvtss_f32(m);
+}
+__attribute__((target("avx2,fma"))) inline float hsum8(__m256 v) {
+  __m128 m = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  m = _mm_add_ps(m, _mm_movehl_ps(m, m));
+  m = _mm_add_ss(m, _mm_shuffle_ps(m, m, 1));
+  return _mm_cvtss_f32(m);
+}
+
+// dst[r * ld_dst + c] = src[c * ld_src + r] for an 8 x 8 block.
+__attribute__((target("avx2,fma"))) inline void transpose8x8(const float* src, int64_t ld_src, float* dst, int64_t ld_dst) {
+  __m256 r0 = _mm256_loadu_ps(src), r1 = _mm256_loadu_ps(src + ld_src), r2 = _mm256_loadu_ps(src + 2 * ld_src),
+         r3 = _mm256_loadu_ps(src + 3 * ld_src), r4 = _mm256_loadu_ps(src + 4 * ld_src),
+         r5 = _mm256_loadu_ps(src + 5 * ld_src), r6 = _mm256_loadu_ps(src + 6 * ld_src),
+         r7 = _mm256_loadu_ps(src + 7 * ld_src);
+  __m256 t0 = _mm256_unpacklo_ps(r0, r1), t1 = _mm256_unpackhi_ps(r0, r1), t2 = _mm256_unpacklo_ps(r2, r3),
+         t3 = _mm256_unpackhi_ps(r2, r3), t4 = _mm256_unpacklo_ps(r4, r5), t5 = _mm256_unpackhi_ps(r4, r5),
+         t6 = _mm256_unpacklo_ps(r6, r7), t7 = _mm256_unpackhi_ps(r6, r7);
+  r0 = _mm256_shuffle_ps(t0, t2, 0x44);
+  r1 = _mm256_shuffle_ps(t0, t2, 0xEE);
+  r2 = _mm256_shuffle_ps(t1, t3, 0x44);
+  r3 = _mm256_shuffle_ps(t1, t3, 0xEE);
+  r4 = _mm256_shuffle_ps(t4, t6, 0x44);
+  r5 = _mm256_shuffle_ps(t4, t6, 0xEE);
+  r6 = _mm256_shuffle_ps(t5, t7, 0x44);
+  r7 = _mm256_shuffle_ps(t5, t7, 0xEE);
+  _mm256_storeu_ps(dst, _mm256_permute2f128_ps(r0, r4, 0x20));
+  _mm256_storeu_ps(dst + ld_dst, _mm256_permute2f128_ps(r1, r5, 0x20));
+  _mm256_storeu_ps(dst + 2 * ld_dst, _mm256_permute2f128_ps(r2, r6, 0x20));
+  _mm256_storeu_ps(dst + 3 * ld_dst, _mm256_permute2f128_ps(r3, r7, 0x20));
+  _mm256_storeu_ps(dst + 4 * ld_dst, _mm256_permute2f128_ps(r0, r4, 0x31));
+  _mm256_storeu_ps(dst + 5 * ld_dst, _mm256_permute2f128_ps(r1, r5, 0x31));
+  _mm256_storeu_ps(dst + 6 * ld_dst, _mm256_permute2f128_ps(r2, r6, 0x31));
+  _mm256_storeu_ps(dst + 7 * ld_dst, _mm256_permute2f128_ps(r3, r7, 0x31));
+}
+
+// Window attention for 16-token windows and 32-wide heads (every TULIP
+// preset: 2x8 windows, C/heads = 32), AVX2 + FMA, scores in registers.
+__attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a, int64_t lo, int64_t hi) {
+  constexpr int N = 16, HD = 32;
+  const int64_t c3 = 3 * a.c;
+  alignas(32) float kt[HD * N];
+  alignas(32) float p[N * N];
+  for (int64_t u = lo; u < hi; ++u) {
+    const int64_t w = u / a.heads, h = u % a.heads;
+    const float* base = a.qkv + w * N * c3;
+    const float* q = base + h * HD;
+    const float* k = base + a.c + h * HD;
+    const float* v = base + 2 * a.c + h * HD;
+    for (int j = 0; j < N; j += 8)
+      for (int d = 0; d < HD; d += 8) transpose8x8(k + j * c3 + d, c3, kt + d * N + j, N);
+    const float* bias = a.bias + h * N * N;
+    const float* mask = a.mask ? a.mask + ((a.w0 + w) % a.nw) * N * N : nullptr;
+    const float* drop = a.drop ? a.drop + u * N * N : nullptr;
+    for (int i = 0; i < N; ++i) {
+      __m256 s0 = _mm256_loadu_ps(bias + i * N), s1 = _mm256_loadu_ps(bias + i * N + 8);
+      if (mask) {
+        s0 = _mm256_add_ps(s0, _mm256_loadu_ps(mask + i * N));
+        s1 = _mm256_add_ps(s1, _mm256_loadu_ps(mask + i * N + 8));
+      }
+      const float* qi = q + i * c3;
+      for (int d = 0; d < HD; ++d) {
+        const __m256 qv = _mm256_broadcast_ss(qi + d);
+        s0 = _mm256_fmadd_ps(qv, _mm256_load_ps(kt + d * N), s0);
+        s1 = _mm256_fmadd_ps(qv, _mm256_load_ps(kt + d * N + 8), s1);
+      }
+      const __m256 m = _mm256_set1_ps(hmax8(_mm256_max_ps(s0, s1)));
+      s0 = exp8_nonpositive(_mm256_sub_ps(s0, m));
+      s1 = exp8_nonpositive(_mm256_sub_ps(s1, m));
+      __m256 inv = _mm256_set1_ps(1.f / hsum8(_mm256_add_ps(s0, s1)));
+      s0 = _mm256_mul_ps(s0, inv);
+      s1 = _mm256_mul_ps(s1, inv);
+      if (drop) {
+        const __m256 sc = _mm256_set1_ps(a.drop_scale);
+        s0 = _mm256_mul_ps(s0, _mm256_mul_ps(_mm256_loadu_ps(drop + i * N), sc));
+        s1 = _mm256_mul_ps(s1, _mm256_mul_ps(_mm256_loadu_ps(drop + i * N + 8), sc));
+      }
+      _mm256_store_ps(p + i * N, s0);
+      _mm256_store_ps(p + i * N + 8, s1);
+    }
+    for (int i = 0; i < N; ++i) {
+      __m256 o0 = _mm256_setzero_ps(), o1 = o0, o2 = o0, o3 = o0;
+      for (int j = 0; j < N; ++j) {
+        const __m256 pj = _mm256_broadcast_ss(p + i * N + j);
+        const float* vj = v + j * c3;
+        o0 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj), o0);
+        o1 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 8), o1);
+        o2 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 16), o2);
+        o3 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 24), o3);
+      }
+      float* o = a.out + (w * N + i) * a.c + h * HD;
+      _mm256_storeu_ps(o, o0);
+      _mm256_storeu_ps(o + 8, o1);
+      _mm256_storeu_ps(o + 16, o2);
+      _mm256_storeu_ps(o + 24, o3);
+    }
+  }
+}
+
+#endif  // TULIP_X86
+
+// The AVX2 kernel where it applies (x86 with AVX2 + FMA), else the generic one.
+void run_attention(const AttnArgs& a, int64_t lo, int64_t hi) {
+#if TULIP_X86
+  static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  if (avx2 && a.n == 16 && a.hd == 32) return attention_units_16x32(a, lo, hi);
+#endif
+  attention_units(a, lo, hi);
 }
 
 // Swin region of coordinate i on an axis cut at -window and -shift.
@@ -165,8 +327,17 @@ struct FastTulip::Impl {
   Tensor norm_up_w, norm_up_b, head_wt, head_b, head_ln_w, head_ln_b, pred_w;
   Index out_pixel;  // (L0 * R) output pixel of each head row
   double flops = 0;
+  // Seconds per phase of forward() when profiling (summed over calls).
+  bool profiling = false;
+  std::vector<std::pair<std::string, double>> phases;
+  // Measured on the 2-core machine (tulip bench infer --profile): chunks of
+  // up to 512 rows; blocks of under 200 rows a thread (tulip_base's two
+  // deepest stages at batch 1) run unchunked.
+  int64_t chunk_rows = 512;
+  int64_t whole_rows = 200;
 
   void build(TulipNetImpl& net);
+  void mark(const std::string& phase, std::chrono::steady_clock::time_point& t0);
   Tensor forward(const Tensor& x, bool mc);
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
 };
@@ -464,15 +635,18 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
   Tensor drop;
   if (mc && cfg.attn_drop_rate > 0) drop = torch::empty({windows * b.heads, n, n}).bernoulli_(1.0 - cfg.attn_drop_rate);
   const bool dropout = mc && cfg.drop_rate > 0;
+  const int64_t threads = at::get_num_threads();
+  // Few rows (the deep stages): whole-matrix ops with threaded BLAS, so each
+  // weight matrix is read once rather than once per small chunk.
+  const bool whole = dropout || rows < whole_rows * threads;
   Tensor s1, s2;
-  if (!dropout) {
+  if (!whole) {
     s1 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
     s2 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
   }
   // Whole windows per chunk, at least two chunks a thread: every op of the
   // block on one chunk stays in cache, single-threaded BLAS per chunk.
-  const int64_t threads = at::get_num_threads();
-  const int64_t per = std::max<int64_t>(1, std::min<int64_t>(std::max<int64_t>(1, 256 / n),
+  const int64_t per = std::max<int64_t>(1, std::min<int64_t>(std::max<int64_t>(1, chunk_rows / n),
                                                              windows / std::max<int64_t>(1, 2 * threads)));
   const int64_t chunks = (windows + per - 1) / per;
   auto chunk = [&](int64_t w0, int64_t w1, bool draw) {
@@ -493,8 +667,8 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
                lv.nw,
                w0};
     if (draw) {
-      // Unchunked call (Dropout draws): parallel over (window, head) units.
-      at::parallel_for(0, (w1 - w0) * b.heads, 8, [&](int64_t lo, int64_t hi) { attention_units(a, lo, hi); });
+      // Unchunked call (Dropout draws, or few rows): parallel over (window, head) units.
+      at::parallel_for(0, (w1 - w0) * b.heads, 8, [&](int64_t lo, int64_t hi) { run_attention(a, lo, hi); });
       y = mc_drop(torch::addmm(b.proj_b, att, b.proj_wt), cfg.drop_rate, mc);
       add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
       y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
@@ -503,13 +677,13 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
       add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
       return;
     }
-    attention_units(a, 0, (w1 - w0) * b.heads);
+    run_attention(a, 0, (w1 - w0) * b.heads);
     add_residual(xc, torch::addmm(b.proj_b, att, b.proj_wt), s1.defined() ? s1.slice(0, w0 * n, w1 * n) : s1);
     y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
     y = torch::addmm(b.fc2_b, torch::gelu(torch::addmm(b.fc1_b, y, b.fc1_wt)), b.fc2_wt);
     add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
   };
-  if (dropout) {
+  if (whole) {
     chunk(0, windows, true);
     return;
   }
@@ -519,7 +693,21 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
   });
 }
 
+void FastTulip::Impl::mark(const std::string& phase, std::chrono::steady_clock::time_point& t0) {
+  if (!profiling) return;
+  const auto t1 = std::chrono::steady_clock::now();
+  const double s = std::chrono::duration<double>(t1 - t0).count();
+  t0 = t1;
+  for (auto& [name, v] : phases)
+    if (name == phase) {
+      v += s;
+      return;
+    }
+  phases.emplace_back(phase, s);
+}
+
 Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
+  auto t0 = std::chrono::steady_clock::now();
   const int64_t batch = input.size(0), stages = cfg.num_stages();
   const double eps = cfg.layer_norm_eps;
   auto xin = input.contiguous();
@@ -540,6 +728,7 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
   }
   auto x = torch::layer_norm(torch::addmm(embed_b, patches, embed_wt), {c0}, embed_ln_w, embed_ln_b, eps);
   x = mc_drop(x, cfg.drop_rate, mc);
+  mark("embed", t0);
 
   auto run_stage = [&](Tensor& t, const FStage& st) {
     const FLevel& lv = levels[st.level];
@@ -557,10 +746,12 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
     const FStage& st = enc[i];
     skips[i] = x.clone();
     run_stage(x, st);
+    mark("enc" + std::to_string(i) + " blocks", t0);
     if (i + 1 < stages) {
       const int64_t d = cfg.stage_dim(i);
       x = gather_rows(x, st.merge_gather, levels[i].l).view({-1, 4 * d});
       x = torch::mm(torch::layer_norm(x, {4 * d}, st.merge_ln_w, st.merge_ln_b, eps), st.merge_wt);
+      mark("enc" + std::to_string(i) + " merge", t0);
     }
   }
   auto up = [&](const FStage& st) {
@@ -571,12 +762,17 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
     x = gather_rows(y, st.up_gather, levels[st.level].l * 4);
   };
   up(enc.back());
+  mark("bottleneck up", t0);
   for (const FStage& st : dec) {
+    const std::string name = "dec" + std::to_string(st.level);
     auto y = torch::addmm(st.skip_b, x, st.skip_wt_x);
     y.addmm_(skips[st.level], st.skip_wt_s);
     x = y;
+    mark(name + " skip", t0);
     run_stage(x, st);
+    mark(name + " blocks", t0);
     if (st.has_up) up(st);
+    mark(name + " up", t0);
   }
 
   // Head in chunks of tokens: GEMM, LeakyReLU (or LayerNorm), decoder_pred dot, scatter.
@@ -610,6 +806,7 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
       }
     }
   });
+  mark("head", t0);
   return out;
 }
 
@@ -620,7 +817,16 @@ FastTulip::~FastTulip() = default;
 FastTulip::FastTulip(FastTulip&&) noexcept = default;
 FastTulip& FastTulip::operator=(FastTulip&&) noexcept = default;
 
-void FastTulip::refresh() { impl_->build(*net_); }
+void FastTulip::refresh() {
+  impl_->build(*net_);
+}
+
+void FastTulip::set_profiling(bool on) {
+  impl_->profiling = on;
+  impl_->phases.clear();
+}
+
+std::vector<std::pair<std::string, double>> FastTulip::profile() const { return impl_->phases; }
 
 bool FastTulip::accelerated() const { return impl_->ok; }
 

@@ -27,6 +27,9 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "model/config.h"
 #include "model/tulip.h"
@@ -63,6 +66,11 @@ class FastTulip {
   // Multiply-adds of one forward pass of one sample x 2 (GFLOP counting):
   // the GEMMs and the attention products.
   double flops_per_sample() const;
+
+  // Wall seconds per phase of forward() (embed, encN blocks/merge, decN
+  // skip/blocks/up, head), summed over the calls since set_profiling(true).
+  void set_profiling(bool on);
+  std::vector<std::pair<std::string, double>> profile() const;
 
  private:
   struct Impl;

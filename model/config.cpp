@@ -3,6 +3,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "util/config_file.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -239,17 +240,7 @@ ModelConfig config_from_json(const nlohmann::json& j, const std::string& source)
   return c;
 }
 
-ModelConfig load_config(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw file_error(path, "cannot open model config");
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const std::exception& e) {
-    throw file_error(path, std::string("not valid JSON: ") + e.what());
-  }
-  return config_from_json(j, path);
-}
+ModelConfig load_config(const std::string& path) { return config_from_json(read_config_file(path), path); }
 
 namespace {
 

@@ -24,8 +24,8 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 8;
-  int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16;
+  double minutes = 6;
+  int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;
   bool quiet = false;
 };
@@ -33,11 +33,15 @@ struct DemoArgs {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-// The demo's network: TULIP's structure at full KITTI size, narrower.
-ModelConfig demo_model(int embed_dim) {
-  ModelConfig c = preset("tulip_base", {16, 1024}, {64, 1024});
+// The demo's network: TULIP's structure, narrower, without drop path (a
+// short run learns faster without it), at `width` columns. Its weights do
+// not depend on the width, so it trains on crops of the scans (many more
+// steps in the time budget) and runs on whole 1024-column scans.
+ModelConfig demo_model(int embed_dim, int64_t width) {
+  ModelConfig c = preset("tulip_base", {16, width}, {64, width});
   c.embed_dim = embed_dim;
   c.num_heads = {1, 2, 4, 8};
+  c.drop_path_rate = 0;
   return c;
 }
 
@@ -83,13 +87,13 @@ int run(const DemoArgs& a) {
     if (!a.quiet) std::fprintf(stderr, "\n");
   }
 
-  // 2. Training, sized to the time budget from a measured step.
-  const ModelConfig cfg = demo_model(a.embed_dim);
-  const fs::path untrained = out / "untrained.pth", trained = run_dir / "last.pth";
-  if (!fs::exists(untrained)) save_checkpoint(untrained.string(), *make_tulip(cfg, a.seed));
+  // 2. Training on crops, sized to the time budget from a measured step.
+  const ModelConfig cfg = demo_model(a.embed_dim, a.crop), full = demo_model(a.embed_dim, profile.cols);
+  const fs::path untrained = out / "untrained.pth", last = run_dir / "last.pth", trained = out / "tulip.pth";
+  if (!fs::exists(untrained)) save_checkpoint(untrained.string(), *make_tulip(full, a.seed));
   bool have = false;
-  if (fs::exists(trained)) {
-    Checkpoint ck = read_checkpoint(trained.string());
+  if (fs::exists(last) && fs::exists(trained)) {
+    Checkpoint ck = read_checkpoint(last.string());
     auto tr = ck.get("tulip_train");
     have = tr && tr->get("step_in_epoch") && tr->get("step_in_epoch")->i == 0 && ck.config && *ck.config == cfg;
   }
@@ -111,7 +115,8 @@ int run(const DemoArgs& a) {
     o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
     o.epochs = epochs;
     o.batch = a.batch;
-    o.lr = 2e-3;
+    o.crop_width = a.crop;
+    o.lr = 4e-3;  // measured best of 2e-3, 4e-3, 8e-3 for this network and budget
     o.warmup_epochs = std::min(1.0, epochs / 10.0);
     o.seed = a.seed;
     o.eval_every = std::max(1, epochs / 4);
@@ -120,7 +125,7 @@ int run(const DemoArgs& a) {
     o.max_minutes = a.minutes * 1.5 + 0.5;  // a hard stop if the machine is much busier than measured
     o.workers = 1;
     o.quiet = a.quiet;
-    if (fs::exists(run_dir / "last.pth")) o.resume = run_dir.string();
+    if (fs::exists(last)) o.resume = run_dir.string();
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
     TrainResult r = train(o, single);
@@ -129,6 +134,13 @@ int run(const DemoArgs& a) {
       std::printf("interrupted; run `tulip demo` again to continue\n");
       return 0;
     }
+    // The same weights in the whole-scan network.
+    TulipNet net = make_tulip(full, a.seed);
+    load_state_dict(*net, read_checkpoint(last.string()).model, last.string());
+    save_checkpoint(trained.string(), *net);
+    std::printf("  whole-scan network (%lldx%lld -> %lldx%lld): %s\n", (long long)full.img_size[0],
+                (long long)full.img_size[1], (long long)full.target_img_size[0], (long long)full.target_img_size[1],
+                trained.c_str());
   }
 
   // 3. Evaluation on the held-out scans, both protocols.
@@ -175,6 +187,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--val", a->val, "Held-out scans")->capture_default_str();
                  app.add_option("--batch", a->batch, "Training batch")->capture_default_str();
                  app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
+                 app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
                  app.add_option("--threads", a->threads, "Compute threads (0 = all)");
                  app.add_option("--seed", a->seed)->capture_default_str();
@@ -182,6 +195,8 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  return std::function<int()>([a] {
                    if (a->minutes <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
                      throw UsageError("--minutes > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");
+                   if (a->crop < 256 || a->crop > 1024 || a->crop % 256 != 0)
+                     throw UsageError("--crop must be 256, 512, 768 or 1024 (whole 2x8 windows at every stage)");
                    return run(*a);
                  });
                }});

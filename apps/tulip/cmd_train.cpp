@@ -15,6 +15,7 @@
 #include "train/distributed.h"
 #include "train/trainer.h"
 #include "util/atomic_file.h"
+#include "util/config_file.h"
 #include "util/error.h"
 
 namespace tulip::cli {
@@ -48,17 +49,12 @@ struct Args {
   std::vector<std::string> argv;
 };
 
-// Values of a run config (JSON, keys = long option names with '_' or '-')
+// Values of a run config (JSON or YAML, keys = long option names with '_' or '-')
 // fill the options the command line left unset.
 void apply_run_config(CLI::App& app, Args& a) {
   if (a.run_config.empty()) return;
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(read_file(a.run_config));
-  } catch (const nlohmann::json::exception& e) {
-    throw file_error(a.run_config, std::string("not valid JSON: ") + e.what());
-  }
-  if (!j.is_object()) throw file_error(a.run_config, "a run config must be a JSON object");
+  const nlohmann::json j = read_config_file(a.run_config);
+  if (!j.is_object()) throw file_error(a.run_config, "a run config must be a JSON object or YAML mapping");
   for (auto& [key, v] : j.items()) {
     std::string name = key;
     for (auto& c : name)
@@ -105,7 +101,7 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  app.add_option("--preset", a->preset,
                                 "tulip_base (default) | tulip_large | swin_unet | model1 | model2 | model3 | model4");
                  app.add_option("--config", a->config, "Model config JSON (keys of fixtures/parity/*/config.json)");
-                 app.add_option("--run-config", a->run_config, "JSON of these options (e.g. a run's run.json)");
+                 app.add_option("--run-config", a->run_config, "JSON or YAML (.yaml/.yml) of these options, e.g. a run's run.json");
                  app.add_option("--low", a->low, "Input H W (default: profile rows / factor, profile cols)")->expected(2);
                  app.add_option("--high", a->high, "Target H W (default: the profile's)")->expected(2);
                  app.add_option("--factor", o.factor, "Vertical upsampling factor")->capture_default_str();
@@ -146,6 +142,7 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  app.add_flag("--quiet", o.quiet, "No progress line");
                  return std::function<int()>([a, &app]() {
                    auto& o = a->o;
+                   apply_run_config(app, *a);  // first: it may set any option below
                    if (a->nproc > 1 && !std::getenv("WORLD_SIZE")) {
                      // Re-run this command line in N workers, without --nproc.
                      std::vector<std::string> argv;
@@ -171,11 +168,12 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                      throw UsageError("--low rows x --factor must equal --high rows");
                    int w = o.crop_width > 0 ? o.crop_width : a->high[1];
                    Size2 low{a->low[0], w}, high{a->high[0], w};
-                   if (!a->config.empty()) {
+                   if (a->config == "(run config)") {
+                     // the run config's model_config, set by apply_run_config
+                   } else if (!a->config.empty()) {
                      o.model = load_config(a->config);
                      o.model_name = a->config;
                    }
-                   apply_run_config(app, *a);
                    if (a->config.empty()) {
                      const std::string p = a->preset.empty() ? "tulip_base" : a->preset;
                      o.model = preset(p, low, high);

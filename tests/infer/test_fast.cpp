@@ -171,6 +171,40 @@ TEST(FastTulip, McDropPathSamplesLikePlainWithTheSameSeed) {
   EXPECT_FALSE(fast.net()->mc_dropout());  // forward_plain restored the net's flag
 }
 
+// tulip_base's head width (32 channels a head, 16-token windows): the
+// vectorised attention kernel, with and without the shifted-window masks.
+ModelConfig head32() {
+  ModelConfig c = small({16, 256}, {64, 256});
+  c.embed_dim = 32;
+  c.num_heads = {1, 2, 4};
+  return c;
+}
+
+TEST(FastTulip, HeadWidth32) { expect_fast_equals_plain(head32(), 2, 21); }
+
+TEST(FastTulip, HeadWidth32WithAttentionDropoutInMc) {
+  // Attention dropout samples inside the kernel: the mean of many passes
+  // approaches the plain path's mean.
+  auto c = head32();
+  c.attn_drop_rate = 0.2;
+  c.drop_path_rate = 0;
+  FastTulip fast(random_net(c, 22));
+  auto x = random_input(c, 1, 23).expand({8, -1, -1, -1}).contiguous();
+  fast.set_mc(true);
+  torch::manual_seed(9);
+  std::vector<torch::Tensor> pf, pp;
+  for (int i = 0; i < 6; ++i) {
+    pf.push_back(fast.forward(x));
+    pp.push_back(fast.forward_plain(x));
+  }
+  auto f = torch::cat(pf).to(torch::kDouble), p = torch::cat(pp).to(torch::kDouble);
+  EXPECT_GT(f.std(0).mean().item<double>(), 1e-4);  // it samples
+  const double ratio = (f.std(0).mean() / p.std(0).mean()).item<double>();
+  EXPECT_GT(ratio, 0.8);
+  EXPECT_LT(ratio, 1.25);
+  EXPECT_LT((f.mean(0) - p.mean(0)).abs().mean().item<double>(), 0.2 * p.std(0).mean().item<double>());
+}
+
 TEST(FastTulip, McWithDropoutMatchesPlainStatistically) {
   // Dropout and attention dropout sample too: RNG order differs from the
   // plain path, so compare the distributions of 128 passes per pixel.

@@ -72,6 +72,31 @@ TEST(Train, LossFallsAndCheckpointsAreWritten) {
   EXPECT_EQ(ck.config->embed_dim, 8);
 }
 
+TEST(Train, YamlRunConfigFillsTheOptionsAndIsWrittenBack) {
+  auto dir = scratch("yaml");
+  const auto cfg = tiny_config(dir);
+  const auto yaml = (dir / "run.yaml").string();
+  std::ofstream(yaml) << "# the options of tulip train, '_' or '-'\nconfig: " << cfg
+                      << "\ncrop_width: 128\nbatch: 2\nepochs: 1\nlr: 3.0e-3\nwarmup-epochs: 0.5\n"
+                         "workers: 1\nthreads: 1\nquiet: true\n";
+  const auto log = (dir / "log.txt").string();
+  ASSERT_EQ(run_tulip({"train", "--data", small_dataset(), "--out", (dir / "run").string(), "--run-config", yaml,
+                       "--epochs", "2"},
+                      log),
+            0)
+      << slurp(log);
+  auto run = nlohmann::json::parse(slurp((dir / "run" / "run.json").string()));
+  EXPECT_EQ(run["batch"], 2);
+  EXPECT_DOUBLE_EQ(run["lr"].get<double>(), 3e-3);
+  EXPECT_EQ(run["crop_width"], 128);
+  EXPECT_EQ(run["epochs"], 2);  // the command line wins over the file
+  EXPECT_EQ(log_lines(dir / "run", "epoch").size(), 2u);
+  std::ofstream(yaml) << "batch: [2\n";
+  EXPECT_NE(run_tulip({"train", "--data", small_dataset(), "--out", (dir / "run2").string(), "--run-config", yaml}, log), 0);
+  EXPECT_NE(slurp(log).find("run.yaml"), std::string::npos) << slurp(log);
+  EXPECT_FALSE(fs::exists(dir / "run2" / "last.pth"));
+}
+
 TEST(Train, ResumeEqualsUninterrupted) {
   auto dir = scratch("resume");
   const std::string cfg = tiny_config(dir, /*drop_path=*/0.1);  // drop path: the RNG must resume too
