@@ -2,9 +2,11 @@
 // scans): simulate, train a small TULIP, evaluate it against bilinear,
 // nearest and the untrained network, write a report. A second run reuses
 // the dataset and the trained checkpoint that are already there.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "apps/tulip/command.h"
@@ -24,7 +26,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 6;
+  double minutes = 6.5;
   int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;
   bool quiet = false;
@@ -45,23 +47,35 @@ ModelConfig demo_model(int embed_dim, int64_t width) {
   return c;
 }
 
-// Seconds of one training step (forward + backward) at `batch`, measured.
-double step_seconds(const ModelConfig& cfg, int batch) {
-  TulipNet net = make_tulip(cfg, 0);
-  net->train();
-  auto x = torch::rand({batch, 1, cfg.img_size[0], cfg.img_size[1]});
-  auto y = torch::rand({batch, 1, cfg.target_img_size[0], cfg.target_img_size[1]});
-  double t = 0;
-  for (int i = 0; i < 3; ++i) {
-    auto t0 = Clock::now();
-    mean_abs_error(net->forward(x), y).backward();
-    if (i > 0) t += since(t0);
+// Seconds of one training step of `o`, measured by the trainer itself on the
+// first steps of a throw-away run (data loading and optimizer included).
+double step_seconds(TrainOptions o, const fs::path& scratch) {
+  o.out = scratch.string();
+  o.resume.clear();
+  o.epochs = 1;
+  o.max_steps = 40;
+  o.eval_every = 0;
+  o.quiet = true;
+  Distributed single(DistEnv{}, torch::kCPU);
+  train(o, single);
+  // The log's samples/s is a running mean from the first step: elapsed time
+  // after step k is k * batch / sps_k. Time steps 10.. only (the first ones allocate).
+  std::vector<double> elapsed;
+  std::ifstream log(scratch / "log.jsonl");
+  for (std::string line; std::getline(log, line);) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_object() && j.value("type", "") == "step" && j.value("samples_per_s", 0.0) > 0)
+      elapsed.push_back(double(elapsed.size() + 1) * o.batch / j.value("samples_per_s", 0.0));
   }
-  return t / 2;
+  fs::remove_all(scratch);
+  if (elapsed.empty()) throw DataError("demo: the calibration run logged no steps in " + scratch.string());
+  const size_t k0 = elapsed.size() > 20 ? 10 : 0;
+  return k0 ? (elapsed.back() - elapsed[k0 - 1]) / double(elapsed.size() - k0) : elapsed.back() / elapsed.size();
 }
 
 int run(const DemoArgs& a) {
   const auto t0 = Clock::now();
+  std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress in order with stderr's, also into a log file
   configure_threads(a.threads);
   const fs::path out = a.out, data = out / "data", run_dir = out / "run", report = out / "report";
   fs::create_directories(out);
@@ -100,31 +114,40 @@ int run(const DemoArgs& a) {
   if (have) {
     std::printf("[2/4] reusing the trained network %s\n", trained.c_str());
   } else {
-    const double step = step_seconds(cfg, a.batch);
-    const int steps_per_epoch = a.train / a.batch;
-    const int epochs = std::max(1, int(a.minutes * 60 * 0.9 / (step * 1.15 * steps_per_epoch)));
-    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) for %d epochs of %d steps (%.2f s a step measured; "
-                "budget %.1f min)\n",
-                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), epochs, steps_per_epoch, step,
-                a.minutes);
     TrainOptions o;
     o.data = data.string();
     o.out = run_dir.string();
     o.profile = profile;
     o.model = cfg;
     o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
-    o.epochs = epochs;
     o.batch = a.batch;
     o.crop_width = a.crop;
     o.lr = 4e-3;  // measured best of 2e-3, 4e-3, 8e-3 for this network and budget
-    o.warmup_epochs = std::min(1.0, epochs / 10.0);
     o.seed = a.seed;
-    o.eval_every = std::max(1, epochs / 4);
     o.val_frames = 4;
     o.save_every = 0;
-    o.max_minutes = a.minutes * 1.5 + 0.5;  // a hard stop if the machine is much busier than measured
     o.workers = 1;
     o.quiet = a.quiet;
+    const int steps_per_epoch = a.train / a.batch;
+    int epochs = 0;
+    double step = 0;
+    if (fs::exists(last) && fs::exists(run_dir / "run.json")) {
+      // An interrupted run continues with its own schedule.
+      std::ifstream in(run_dir / "run.json");
+      epochs = nlohmann::json::parse(in).value("epochs", 0);
+    }
+    if (epochs <= 0) {
+      step = step_seconds(o, out / "calibration");
+      epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
+    }
+    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops for %d epochs of %d steps "
+                "(%.3f s a step measured; budget %.1f min)\n",
+                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, epochs,
+                steps_per_epoch, step, a.minutes);
+    o.epochs = epochs;
+    o.warmup_epochs = std::min(1.0, epochs / 10.0);
+    o.eval_every = std::max(1, epochs / 4);
+    o.max_minutes = a.minutes * 1.5 + 0.5;  // a hard stop if the machine gets much busier than measured
     if (fs::exists(last)) o.resume = run_dir.string();
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();

@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "eval/summary.h"
+#include "infer/evaluate.h"
 #include "model/checkpoint.h"
 #include "tests/train/train_fixture.h"
 #include "train/schedule.h"
@@ -12,6 +14,8 @@ using namespace tulip;
 using namespace tulip::testing;
 
 namespace {
+
+#define TULIP_BEATS_EPOCHS "40"
 
 std::vector<std::string> base_args(const std::string& cfg, const fs::path& out) {
   return {"train", "--data", small_dataset(), "--profile", "kitti", "--config", cfg, "--out", out.string(),
@@ -95,6 +99,52 @@ TEST(Train, YamlRunConfigFillsTheOptionsAndIsWrittenBack) {
   EXPECT_NE(run_tulip({"train", "--data", small_dataset(), "--out", (dir / "run2").string(), "--run-config", yaml}, log), 0);
   EXPECT_NE(slurp(log).find("run.yaml"), std::string::npos) << slurp(log);
   EXPECT_FALSE(fs::exists(dir / "run2" / "last.pth"));
+}
+
+TEST(Train, ValidationMaeBeatsBilinear) {
+  // The demo's recipe, shortened (1600 steps, ~3.5 min here): a narrow TULIP
+  // on 256-column crops of a small simulated KITTI set, then the same weights
+  // on whole held-out scans. MAE over the pixels with a true return (valid
+  // protocol); the official MAE, which also counts no-return pixels, needs
+  // longer training to pass bilinear (the demo prints both).
+  auto dir = scratch("beats");
+  DatasetSpec spec;
+  spec.out_dir = (dir / "data").string();
+  spec.profile = builtin_profile("kitti");
+  spec.scene = default_scene_config(spec.profile);
+  spec.train = 160;
+  spec.val = 4;
+  spec.seed = 21;
+  simulate_dataset(spec);
+  auto net_config = [&](int64_t w) {
+    ModelConfig c = preset("tulip_base", {16, w}, {64, w});
+    c.embed_dim = 16;
+    c.num_heads = {1, 2, 4, 8};
+    c.drop_path_rate = 0;
+    const std::string p = (dir / ("net" + std::to_string(w) + ".json")).string();
+    write_atomic(p, config_to_json(c).dump(1));
+    return p;
+  };
+  const auto log = (dir / "log.txt").string();
+  ASSERT_EQ(run_tulip({"train", "--data", spec.out_dir, "--profile", "kitti", "--config", net_config(256), "--out",
+                       (dir / "run").string(), "--crop-width", "256", "--batch", "4", "--lr", "4e-3", "--epochs",
+                       TULIP_BEATS_EPOCHS, "--warmup-epochs", "1", "--eval-every", "0", "--save-every", "0",
+                       "--workers", "1", "--threads", "2", "--quiet"},
+                      log),
+            0)
+      << slurp(log);
+  EvalOptions e;
+  e.data = spec.out_dir;
+  e.profile = "kitti";
+  e.protocol = Protocol::Valid;
+  e.methods = {"tulip", "bilinear"};
+  e.model.checkpoint = (dir / "run" / "last.pth").string();
+  e.model.config = net_config(1024);
+  EvalResult r = evaluate_split(e);
+  const double tulip = find_stat(r.summaries[0].all, "mae_m").mean, bilinear = find_stat(r.summaries[1].all, "mae_m").mean;
+  std::printf("validation MAE (valid protocol): tulip %.3f m, bilinear %.3f m\n", tulip, bilinear);
+  EXPECT_LT(tulip, bilinear);
+  fs::remove_all(dir);
 }
 
 TEST(Train, ResumeEqualsUninterrupted) {
