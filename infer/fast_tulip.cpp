@@ -75,25 +75,36 @@ struct AttnArgs {
   int64_t w0 = 0;      // global index of the first window (selects its mask)
 };
 
+// The operands of (window, head) unit u: q/k/v rows (stride 3C), its bias,
+// mask and dropout (null when absent) and its output rows (stride C).
+struct AttnUnit {
+  const float *q, *k, *v, *bias, *mask, *drop;
+  float* out;
+};
+inline AttnUnit attn_unit(const AttnArgs& a, int64_t u) {
+  const int64_t w = u / a.heads, h = u % a.heads, nn = a.n * a.n;
+  const float* base = a.qkv + w * a.n * 3 * a.c;
+  return {base + h * a.hd,
+          base + a.c + h * a.hd,
+          base + 2 * a.c + h * a.hd,
+          a.bias + h * nn,
+          a.mask ? a.mask + ((a.w0 + w) % a.nw) * nn : nullptr,
+          a.drop ? a.drop + u * nn : nullptr,
+          a.out + w * a.n * a.c + h * a.hd};
+}
+
 // Window attention for (window, head) units [lo, hi): softmax(q k^T + bias
 // + mask) v, q already scaled. Compiled for AVX2+FMA and a generic target.
 #if TULIP_X86
 __attribute__((target_clones("arch=haswell", "default")))
 #endif
-void attention_units(const AttnArgs& a, int64_t lo,
-                                                                                  int64_t hi) {
+void attention_units(const AttnArgs& a, int64_t lo, int64_t hi) {
   const int64_t n = a.n, hd = a.hd, c3 = 3 * a.c;
   std::vector<float> kt(static_cast<size_t>(hd * n)), logits(static_cast<size_t>(n * n)), acc(static_cast<size_t>(hd));
   for (int64_t u = lo; u < hi; ++u) {
-    const int64_t w = u / a.heads, h = u % a.heads;
-    const float* base = a.qkv + w * n * c3;
-    const float* q = base + h * hd;
-    const float* k = base + a.c + h * hd;
-    const float* v = base + 2 * a.c + h * hd;
+    const auto [q, k, v, bias, mask, drop, out] = attn_unit(a, u);
     for (int64_t j = 0; j < n; ++j)
       for (int64_t p = 0; p < hd; ++p) kt[p * n + j] = k[j * c3 + p];
-    const float* bias = a.bias + h * n * n;
-    const float* mask = a.mask ? a.mask + ((a.w0 + w) % a.nw) * n * n : nullptr;
     for (int64_t i = 0; i < n; ++i) {
       float* l = logits.data() + i * n;
       for (int64_t j = 0; j < n; ++j) l[j] = bias[i * n + j];
@@ -112,17 +123,15 @@ void attention_units(const AttnArgs& a, int64_t lo,
       for (int64_t j = 0; j < n; ++j) s += l[j];
       const float inv = 1.f / s;
       for (int64_t j = 0; j < n; ++j) l[j] *= inv;
-      if (a.drop) {
-        const float* dm = a.drop + (u * n + i) * n;
-        for (int64_t j = 0; j < n; ++j) l[j] *= dm[j] * a.drop_scale;
-      }
+      if (drop)
+        for (int64_t j = 0; j < n; ++j) l[j] *= drop[i * n + j] * a.drop_scale;
       for (int64_t p = 0; p < hd; ++p) acc[p] = 0.f;
       for (int64_t j = 0; j < n; ++j) {
         const float aj = l[j];
         const float* vj = v + j * c3;
         for (int64_t p = 0; p < hd; ++p) acc[p] += aj * vj[p];
       }
-      float* o = a.out + (w * n + i) * a.c + h * hd;
+      float* o = out + i * a.c;
       for (int64_t p = 0; p < hd; ++p) o[p] = acc[p];
     }
   }
@@ -195,16 +204,9 @@ __attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a
   alignas(32) float kt[HD * N];
   alignas(32) float p[N * N];
   for (int64_t u = lo; u < hi; ++u) {
-    const int64_t w = u / a.heads, h = u % a.heads;
-    const float* base = a.qkv + w * N * c3;
-    const float* q = base + h * HD;
-    const float* k = base + a.c + h * HD;
-    const float* v = base + 2 * a.c + h * HD;
+    const auto [q, k, v, bias, mask, drop, out] = attn_unit(a, u);
     for (int j = 0; j < N; j += 8)
       for (int d = 0; d < HD; d += 8) transpose8x8(k + j * c3 + d, c3, kt + d * N + j, N);
-    const float* bias = a.bias + h * N * N;
-    const float* mask = a.mask ? a.mask + ((a.w0 + w) % a.nw) * N * N : nullptr;
-    const float* drop = a.drop ? a.drop + u * N * N : nullptr;
     for (int i = 0; i < N; ++i) {
       __m256 s0 = _mm256_loadu_ps(bias + i * N), s1 = _mm256_loadu_ps(bias + i * N + 8);
       if (mask) {
@@ -241,7 +243,7 @@ __attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a
         o2 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 16), o2);
         o3 = _mm256_fmadd_ps(pj, _mm256_loadu_ps(vj + 24), o3);
       }
-      float* o = a.out + (w * N + i) * a.c + h * HD;
+      float* o = out + i * a.c;
       _mm256_storeu_ps(o, o0);
       _mm256_storeu_ps(o + 8, o1);
       _mm256_storeu_ps(o + 16, o2);
