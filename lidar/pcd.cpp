@@ -139,22 +139,13 @@ PointCloud parse_pcd(const std::string& b, const std::string& path) {
     auto get = [&](size_t k, int f) {
       return read_scalar(base + k * record + fields[f].offset, fields[f].type, fields[f].size);
     };
-    for (size_t k = 0; k < size_t(points); ++k) {
-      Point& q = cloud.points[k];
-      q.x = float(get(k, ix));
-      q.y = float(get(k, iy));
-      q.z = float(get(k, iz));
-      q.intensity = ii >= 0 ? float(get(k, ii)) : 0.f;
-    }
+    for (size_t k = 0; k < size_t(points); ++k)
+      cloud.points[k] = make_point([&](int f) { return get(k, f); }, ix, iy, iz, ii);
   } else {
     std::vector<double> rec(tokens);
     for (size_t k = 0; k < size_t(points); ++k) {
       for (size_t t = 0; t < tokens; ++t) rec[t] = parse_number(b, pos, path, "PCD point " + std::to_string(k));
-      Point& q = cloud.points[k];
-      q.x = float(rec[fields[ix].token]);
-      q.y = float(rec[fields[iy].token]);
-      q.z = float(rec[fields[iz].token]);
-      q.intensity = ii >= 0 ? float(rec[fields[ii].token]) : 0.f;
+      cloud.points[k] = make_point([&](int f) { return rec[fields[f].token]; }, ix, iy, iz, ii);
     }
     if (b.find_first_not_of(" \t\r\n", std::min(pos, b.size())) != std::string::npos)
       throw file_error(path, "oversized PCD file: data after POINTS " + std::to_string(points) + " records");

@@ -169,22 +169,12 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
     auto get = [&](size_t k, int p) {
       return read_scalar(base + k * v.record + v.props[p].offset, v.props[p].kind, v.props[p].size);
     };
-    for (size_t k = 0; k < n; ++k) {
-      Point& q = cloud.points[k];
-      q.x = float(get(k, ix));
-      q.y = float(get(k, iy));
-      q.z = float(get(k, iz));
-      q.intensity = ii >= 0 ? float(get(k, ii)) : 0.f;
-    }
+    for (size_t k = 0; k < n; ++k) cloud.points[k] = make_point([&](int p) { return get(k, p); }, ix, iy, iz, ii);
   } else {
     std::vector<double> rec(v.props.size());
     for (size_t k = 0; k < n; ++k) {
       for (size_t t = 0; t < rec.size(); ++t) rec[t] = parse_number(b, pos, path, "PLY vertex " + std::to_string(k));
-      Point& q = cloud.points[k];
-      q.x = float(rec[ix]);
-      q.y = float(rec[iy]);
-      q.z = float(rec[iz]);
-      q.intensity = ii >= 0 ? float(rec[ii]) : 0.f;
+      cloud.points[k] = make_point([&](int p) { return rec[size_t(p)]; }, ix, iy, iz, ii);
     }
     if (!later_data && b.find_first_not_of(" \t\r\n", std::min(pos, b.size())) != std::string::npos)
       throw file_error(path, "oversized PLY file: data after the " + std::to_string(n) + " vertices");

@@ -26,4 +26,11 @@ void append_points(std::string& out, const PointCloud& cloud, bool binary);
 // Raw little-endian scalar of a type code ('F','I','U' + size in bytes) as double.
 double read_scalar(const char* p, char kind, int size);
 
+// A point from the fields ix, iy, iz, ii of one record, `field(i)` giving
+// field i's value; ii < 0: no intensity (0).
+template <class Field>
+Point make_point(Field&& field, int ix, int iy, int iz, int ii) {
+  return {float(field(ix)), float(field(iy)), float(field(iz)), ii >= 0 ? float(field(ii)) : 0.f};
+}
+
 }  // namespace tulip
