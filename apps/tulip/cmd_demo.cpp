@@ -26,7 +26,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 6.5;
+  double minutes = 5.5;
   int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;
   bool quiet = false;
@@ -53,13 +53,13 @@ double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
   o.epochs = 1;
-  o.max_steps = 40;
+  o.max_steps = 60;
   o.eval_every = 0;
   o.quiet = true;
   Distributed single(DistEnv{}, torch::kCPU);
   train(o, single);
   // The log's samples/s is a running mean from the first step: elapsed time
-  // after step k is k * batch / sps_k. Time steps 10.. only (the first ones allocate).
+  // after step k is k * batch / sps_k. Time steps 20.. only (the first ones allocate).
   std::vector<double> elapsed;
   std::ifstream log(scratch / "log.jsonl");
   for (std::string line; std::getline(log, line);) {
@@ -69,7 +69,7 @@ double step_seconds(TrainOptions o, const fs::path& scratch) {
   }
   fs::remove_all(scratch);
   if (elapsed.empty()) throw DataError("demo: the calibration run logged no steps in " + scratch.string());
-  const size_t k0 = elapsed.size() > 20 ? 10 : 0;
+  const size_t k0 = elapsed.size() > 40 ? 20 : 0;
   return k0 ? (elapsed.back() - elapsed[k0 - 1]) / double(elapsed.size() - k0) : elapsed.back() / elapsed.size();
 }
 
@@ -137,11 +137,13 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      step = step_seconds(o, out / "calibration");
+      // A whole run's steps average 1.3-1.6x faster than a fresh run's steps 20-60
+      // (measured in five demo runs here), hence the 1.25; max_minutes caps an overrun.
+      step = step_seconds(o, out / "calibration") / 1.25;
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
     std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops for %d epochs of %d steps "
-                "(%.3f s a step measured; budget %.1f min)\n",
+                "(%.3f s a step expected from the first steps; budget %.1f min)\n",
                 (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, epochs,
                 steps_per_epoch, step, a.minutes);
     o.epochs = epochs;
