@@ -5,6 +5,7 @@
 
 #include "apps/tulip/command.h"
 #include "model/device.h"
+#include "util/allocator.h"
 #include "util/error.h"
 
 namespace tulip::cli {
@@ -21,6 +22,7 @@ std::vector<std::string>& original_args() {
 int main(int argc, char** argv) {
   using namespace tulip;
   cli::original_args().assign(argv, argv + argc);
+  keep_freed_memory();
   configure_threads();
   CLI::App app{"tulip: LiDAR point-cloud upsampling with the TULIP transformer (CVPR 2024)"};
   app.set_version_flag("--version", std::string("tulip ") + TULIP_VERSION);
