@@ -137,9 +137,9 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // A whole run's steps average 1.3-1.6x faster than a fresh run's steps 20-60
-      // (measured in five demo runs here), hence the 1.25; max_minutes caps an overrun.
-      step = step_seconds(o, out / "calibration") / 1.25;
+      // Steps 20-60 of a fresh run take as long as a whole run's average (since
+      // freed memory stays in the process); max_minutes caps an overrun.
+      step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
     std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops for %d epochs of %d steps "
