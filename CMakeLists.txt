@@ -30,6 +30,19 @@ foreach(t torch torch_library torch_cpu c10)
   endif()
 endforeach()
 
+# The torch precompiled header is ~0.5 GB and takes seconds to load: sources
+# that include nothing of LibTorch (directly or through model/ train/ infer/
+# headers) compile without it.
+function(tulip_skip_pch_without_torch target)
+  get_target_property(srcs ${target} SOURCES)
+  foreach(src ${srcs})
+    file(READ ${src} text)
+    if(NOT text MATCHES "#include [<\"](torch/|model/|train/|infer/|tests/infer/|tests/train/|train_fixture|infer_test_util)")
+      set_source_files_properties(${src} TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+    endif()
+  endforeach()
+endfunction()
+
 # tulip_base: plain C++ (no LibTorch): util, lidar, sim, data, eval.
 file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
   util/*.cpp lidar/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
@@ -53,6 +66,7 @@ add_executable(tulip_cli ${TULIP_CLI_SRC})
 set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(tulip_cli PRIVATE tulip)
 target_precompile_headers(tulip_cli REUSE_FROM tulip)
+tulip_skip_pch_without_torch(tulip_cli)
 if(TARGET CLI11::CLI11)
   target_link_libraries(tulip_cli PRIVATE CLI11::CLI11)
 endif()
