@@ -253,6 +253,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     return p;
   };
   bool stop = false;
+  int64_t steps_here = 0, timed_steps = 0;
+  double timed_seconds = 0;
 
   while (st.epoch < opt.epochs && !stop) {
     const int epoch = st.epoch;
@@ -269,6 +271,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     loader.start(uint64_t(epoch), size_t(st.step_in_epoch));
     Batch batch;
     const auto t_epoch = Clock::now();
+    auto t_step = t_epoch;
     int64_t done_here = 0;
     while (loader.next(batch)) {
       const int64_t it = st.step_in_epoch;
@@ -312,6 +315,11 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       ++st.step_in_epoch;
       ++done_here;
       if (st.first_loss < 0) st.first_loss = loss_v;
+      if (++steps_here > 20) {
+        timed_seconds += seconds_since(t_step);
+        ++timed_steps;
+      }
+      t_step = Clock::now();
 
       const double el = seconds_since(t_epoch);
       const double sps = double(done_here) * batch.size * dist.world_size() / std::max(el, 1e-9);
@@ -393,6 +401,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   }
   dist.barrier();
   res.steps = st.global_step;
+  res.step_seconds = timed_steps ? timed_seconds / double(timed_steps) : 0.0;
   res.best_val_mae_m = st.best_val_mae_m;
   if (res.first_loss == 0) res.first_loss = st.first_loss;
   if (main && res.best_checkpoint.empty() && fs::exists(fs::path(opt.out) / "best.pth"))

@@ -47,8 +47,8 @@ ModelConfig demo_model(int embed_dim, int64_t width) {
   return c;
 }
 
-// Seconds of one training step of `o`, measured by the trainer itself on the
-// first steps of a throw-away run (data loading and optimizer included).
+// Seconds of one training step of `o`, measured by the trainer itself on
+// steps 20-60 of a throw-away run (data loading and optimizer included).
 double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
@@ -57,20 +57,10 @@ double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.eval_every = 0;
   o.quiet = true;
   Distributed single(DistEnv{}, torch::kCPU);
-  train(o, single);
-  // The log's samples/s is a running mean from the first step: elapsed time
-  // after step k is k * batch / sps_k. Time steps 20.. only (the first ones allocate).
-  std::vector<double> elapsed;
-  std::ifstream log(scratch / "log.jsonl");
-  for (std::string line; std::getline(log, line);) {
-    auto j = nlohmann::json::parse(line, nullptr, false);
-    if (j.is_object() && j.value("type", "") == "step" && j.value("samples_per_s", 0.0) > 0)
-      elapsed.push_back(double(elapsed.size() + 1) * o.batch / j.value("samples_per_s", 0.0));
-  }
+  const TrainResult r = train(o, single);
   fs::remove_all(scratch);
-  if (elapsed.empty()) throw DataError("demo: the calibration run logged no steps in " + scratch.string());
-  const size_t k0 = elapsed.size() > 40 ? 20 : 0;
-  return k0 ? (elapsed.back() - elapsed[k0 - 1]) / double(elapsed.size() - k0) : elapsed.back() / elapsed.size();
+  if (r.step_seconds <= 0) throw DataError("demo: the calibration run in " + scratch.string() + " timed no steps");
+  return r.step_seconds;
 }
 
 int run(const DemoArgs& a) {

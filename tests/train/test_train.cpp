@@ -9,6 +9,7 @@
 #include "model/checkpoint.h"
 #include "tests/train/train_fixture.h"
 #include "train/schedule.h"
+#include "train/trainer.h"
 
 using namespace tulip;
 using namespace tulip::testing;
@@ -212,4 +213,32 @@ TEST(Train, SigkillWhileSavingLeavesALoadableCheckpoint) {
   wait_exit(pid);
   EXPECT_TRUE(saw_tmp);
   EXPECT_NO_THROW(read_checkpoint(last.string()));
+}
+
+TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
+  // The demo sizes its run from this figure.
+  auto dir = scratch("steptime");
+  TrainOptions o;
+  o.data = small_dataset();
+  o.out = (dir / "run").string();
+  o.profile = builtin_profile("kitti");
+  o.model = load_config(tiny_config(dir));
+  o.crop_width = 128;
+  o.batch = 2;
+  o.epochs = 20;
+  o.eval_every = 0;
+  o.save_every = 0;
+  o.workers = 1;
+  o.quiet = true;
+  Distributed single(DistEnv{}, torch::kCPU);
+  o.max_steps = 15;
+  EXPECT_EQ(train(o, single).step_seconds, 0.0) << "fewer than 20 steps: nothing timed";
+  fs::remove_all(dir / "run");
+  o.max_steps = 40;
+  const auto t0 = std::chrono::steady_clock::now();
+  const TrainResult r = train(o, single);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  EXPECT_EQ(r.steps, 40);
+  EXPECT_GT(r.step_seconds, 0.0);
+  EXPECT_LT(r.step_seconds * 20, wall) << "20 timed steps cannot take longer than the whole run";
 }
