@@ -11,12 +11,14 @@
 
 #include "infer/upsampler.h"
 #include "lidar/scan_io.h"
+#include "util/allocator.h"
 
 int main(int argc, char** argv) {
   if (argc < 4) {
     std::fprintf(stderr, "usage: %s CHECKPOINT SCAN OUT.ply [PROFILE] [MC_PASSES]\n", argv[0]);
     return 2;
   }
+  tulip::keep_freed_memory();  // MC passes re-use their buffers instead of page-faulting them in
   try {
     tulip::UpsamplerOptions opt;
     opt.checkpoint = argv[1];

@@ -27,7 +27,10 @@ namespace {
 struct DemoArgs {
   std::string out = "demo";
   double minutes = 5.5;
-  int train = 320, val = 16, batch = 4, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
+  // Measured for this network and budget: batch 2 (more, smaller steps) beat
+  // batch 4 and 8 on every metric; lr 4e-3 was best of 2e-3 / 4e-3 / 8e-3 at batch 4.
+  double lr = 3e-3;
+  int train = 320, val = 16, batch = 2, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;
   bool quiet = false;
 };
@@ -52,7 +55,7 @@ ModelConfig demo_model(int embed_dim, int64_t width) {
 double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
-  o.epochs = 1;
+  o.epochs = 1000;  // 60 steps, however small the epochs
   o.max_steps = 60;
   o.eval_every = 0;
   o.quiet = true;
@@ -112,7 +115,7 @@ int run(const DemoArgs& a) {
     o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
     o.batch = a.batch;
     o.crop_width = a.crop;
-    o.lr = 4e-3;  // measured best of 2e-3, 4e-3, 8e-3 for this network and budget
+    o.lr = a.lr;
     o.seed = a.seed;
     o.val_frames = 4;
     o.save_every = 0;
@@ -201,6 +204,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--train", a->train, "Simulated training scans")->capture_default_str();
                  app.add_option("--val", a->val, "Held-out scans")->capture_default_str();
                  app.add_option("--batch", a->batch, "Training batch")->capture_default_str();
+                 app.add_option("--lr", a->lr, "Peak learning rate")->capture_default_str();
                  app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
                  app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
@@ -208,8 +212,8 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--seed", a->seed)->capture_default_str();
                  app.add_flag("--quiet", a->quiet, "No progress lines");
                  return std::function<int()>([a] {
-                   if (a->minutes <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
-                     throw UsageError("--minutes > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");
+                   if (a->minutes <= 0 || a->lr <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
+                     throw UsageError("--minutes > 0, --lr > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");
                    if (a->crop < 256 || a->crop > 1024 || a->crop % 256 != 0)
                      throw UsageError("--crop must be 256, 512, 768 or 1024 (whole 2x8 windows at every stage)");
                    return run(*a);
