@@ -26,7 +26,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 5.5;
+  double minutes = 6.5;
   // Measured for this network and budget: batch 2 (more, smaller steps) beat
   // batch 4 and 8 on every metric; lr 4e-3 was best of 2e-3 / 4e-3 / 8e-3 at batch 4.
   double lr = 3e-3;
@@ -130,8 +130,9 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // Steps 20-60 of a fresh run take as long as a whole run's average (since
-      // freed memory stays in the process); max_minutes caps an overrun.
+      // Steps 20-60 of a fresh run are ~1.2x slower than the run's average (its
+      // first two epochs are; measured in a fresh-clone demo), so the training
+      // mostly ends before the budget; max_minutes caps an overrun.
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
@@ -142,7 +143,7 @@ int run(const DemoArgs& a) {
     o.epochs = epochs;
     o.warmup_epochs = std::min(1.0, epochs / 10.0);
     o.eval_every = std::max(1, epochs / 4);
-    o.max_minutes = a.minutes * 1.5 + 0.5;  // a hard stop if the machine gets much busier than measured
+    o.max_minutes = a.minutes * 1.25 + 0.5;  // a hard stop if the machine gets much busier than measured
     if (fs::exists(last)) o.resume = run_dir.string();
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
