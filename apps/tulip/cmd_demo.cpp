@@ -130,9 +130,9 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // Steps 20-60 of a fresh run are ~1.2x slower than the run's average (its
-      // first two epochs are; measured in a fresh-clone demo), so the training
-      // mostly ends before the budget; max_minutes caps an overrun.
+      // Steps 20-60 of a fresh run took 1.0-1.25x a whole run's average step in
+      // our runs (the host's speed drifts), so training mostly ends a little
+      // before the budget; max_minutes caps an overrun.
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
