@@ -56,6 +56,17 @@ file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
+# oneDNN's sgemm for the fast CPU path (Debian: libdnnl-dev; LibTorch links
+# the same libdnnl). Without it the fast path uses torch::mm.
+find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
+find_library(DNNL_LIBRARY dnnl)
+if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
+  target_include_directories(tulip PRIVATE ${DNNL_INCLUDE_DIR})
+  target_link_libraries(tulip PUBLIC ${DNNL_LIBRARY})
+  target_compile_definitions(tulip PRIVATE TULIP_HAVE_DNNL=1)
+else()
+  message(STATUS "oneDNN not found: fast CPU inference uses torch::mm")
+endif()
 # CUDA builds of LibTorch carry c10d's NCCL process group.
 if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
   target_compile_definitions(tulip PRIVATE TULIP_HAVE_NCCL)
