@@ -85,7 +85,7 @@ TEST_F(EndToEnd, UpsampleBinScanToPly) {
 TEST_F(EndToEnd, UpsampleWithMcWritesSigma) {
   tulip_infer_test::Scratch out;
   const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " +
-                             (out / "dense") + " --format pcd --mc 3 --mc-batch 2 --sigma");
+                             (out / "dense") + " --format pcd --mc 8 --mc-batch 4 --sigma");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_GT(read_scan(out / "dense.pcd").size(), 0u);
   const NpyArray s = read_npy(out / "dense_sigma.npy");
