@@ -137,6 +137,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
     return out;
   }
   for (size_t i = 0; i < inputs.size(); ++i) {
+    torch::manual_seed(opt_.seed);
     McResult mc = mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
     Prediction p{image_of(kept), image_of(mc.sigma), 0};

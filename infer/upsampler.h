@@ -13,6 +13,7 @@
 // interval (eval's clip_prediction), put the measured rows back exactly, and
 // unproject with the high-res profile.
 #pragma once
+#include <cstdint>
 #include <memory>
 
 #include "infer/fast_tulip.h"
@@ -36,6 +37,8 @@ struct UpsamplerOptions {
   int mc_passes = 0;             // 0: one deterministic forward; N >= 1: MC dropout with N passes
   int mc_batch = 8;              // passes per network call
   float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
+  uint64_t seed = 0;             // MC sampling: torch's generator is seeded with it before each frame, so a
+                                 // frame's result (for a given mc_batch) does not depend on the frames before it
 };
 
 struct UpsampleResult {

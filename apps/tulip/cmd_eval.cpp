@@ -71,6 +71,8 @@ cli::Registrar reg(
                       "a model with dropout rates 0 still varies through drop path")
            ->capture_default_str();
        app.add_option("--mc-batch", e.model.mc_batch, "MC passes per network call")->capture_default_str();
+       app.add_option("--seed", e.model.seed, "MC sampling seed (each frame reseeded: results are reproducible)")
+           ->capture_default_str();
        app.add_option("--threshold", e.model.threshold, "MC rule lambda (default: the profile's)");
        app.add_option("--factor", e.factor, "Vertical factor without a checkpoint (with one: the model's)")
            ->capture_default_str();

@@ -176,6 +176,8 @@ cli::Registrar reg(
            ->capture_default_str();
        app.add_option("--mc-batch", a->up.mc_batch, "MC passes per network call (bounds the memory)")
            ->capture_default_str();
+       app.add_option("--seed", a->up.seed, "MC sampling seed: the same scan, model and seed give the same output")
+           ->capture_default_str();
        app.add_option("--threshold", a->up.threshold,
                       "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, "
                       "0.03 kitti/carla, 0.0005 durlar)");

@@ -94,6 +94,13 @@ TEST_F(EndToEnd, UpsampleWithMcWritesSigma) {
   for (float v : s.data) mx = std::max(mx, v);
   EXPECT_GT(mx, 0.f);  // drop path samples even though dropout rates are 0
   EXPECT_TRUE(contains(r.out, "uncertain pixels dropped")) << r.out;
+  // The same seed gives the same sigma; another seed other samples.
+  const std::string again = "upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " + (out / "again") +
+                            " --format pcd --mc 8 --mc-batch 4 --sigma";
+  ASSERT_EQ(tulip_cli(again).code, 0);
+  EXPECT_EQ(read_npy(out / "again_sigma.npy").data, s.data);
+  ASSERT_EQ(tulip_cli(again + " --seed 7").code, 0);
+  EXPECT_NE(read_npy(out / "again_sigma.npy").data, s.data);
   // --sigma needs --mc.
   EXPECT_EQ(tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " + (out / "x.ply") +
                       " --sigma").code, 2);

@@ -149,6 +149,23 @@ TEST(Upsampler, McGivesSigmaAndDropsUncertainPixels) {
   EXPECT_EQ(lenient.upsample(low).uncertain, 0u);
 }
 
+TEST(Upsampler, McIsReproducibleFrameByFrame) {
+  Upsampler up = tiny_upsampler(/*mc=*/4);
+  const RangeImage low = up.low_image(full_image());
+  RangeImage other = low;
+  for (float& r : other.range) r *= 0.9f;
+  // A frame alone, and after another frame in the same call: the same samples.
+  const std::vector<UpsampleResult> pair = up.upsample(std::vector<RangeImage>{other, low});
+  const UpsampleResult alone = up.upsample(low);
+  EXPECT_EQ(alone.sigma, pair[1].sigma);
+  EXPECT_EQ(alone.image.range, pair[1].image.range);
+  // Another seed draws other samples.
+  UpsamplerOptions o = up.options();
+  o.seed = 1;
+  Upsampler reseeded(make_tulip(tiny_config(), 21), builtin_profile("kitti"), o);
+  EXPECT_NE(reseeded.upsample(low).sigma, alone.sigma);
+}
+
 TEST(Upsampler, BadInputsNameTheSource) {
   Upsampler up = tiny_upsampler();
   RangeImage wrong(32, 1024);
