@@ -15,7 +15,13 @@ namespace {
 
 struct StepTimes {
   double median = 0, min = 0;
+  double forward = 0, backward = 0, optimizer = 0;  // medians of each phase
 };
+
+double median_of(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
 
 StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device) {
   TulipNet net = make_tulip(cfg, 0);
@@ -25,17 +31,33 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
   auto opts = torch::TensorOptions().device(device);
   auto x = torch::rand({batch, 1, cfg.img_size[0], cfg.img_size[1]}, opts);
   auto y = torch::rand({batch, 1, cfg.target_img_size[0], cfg.target_img_size[1]}, opts);
-  std::vector<double> t;
-  for (int i = 0; i < repeat + 1; ++i) {
-    auto t0 = std::chrono::steady_clock::now();
-    optim.zero_grad();
-    mean_abs_error(net->forward(x), y).backward();
-    optim.step();
+  std::vector<double> t, tf, tb, to;
+  using Clock = std::chrono::steady_clock;
+  auto mark = [&] {
     if (device.is_cuda()) torch::cuda::synchronize();
-    if (i > 0) t.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    return Clock::now();
+  };
+  auto secs = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
+  for (int i = 0; i < repeat + 1; ++i) {
+    const auto t0 = mark();
+    optim.zero_grad();
+    auto loss = mean_abs_error(net->forward(x), y);
+    const auto t1 = mark();
+    loss.backward();
+    const auto t2 = mark();
+    optim.step();
+    const auto t3 = mark();
+    if (i == 0) continue;
+    t.push_back(secs(t0, t3));
+    tf.push_back(secs(t0, t1));
+    tb.push_back(secs(t1, t2));
+    to.push_back(secs(t2, t3));
   }
-  std::sort(t.begin(), t.end());
-  return {t[t.size() / 2], t.front()};
+  return {median_of(t), *std::min_element(t.begin(), t.end()), median_of(tf), median_of(tb), median_of(to)};
+}
+
+void print_phases(const StepTimes& s) {
+  std::printf("  forward %.4f s, backward %.4f s, AdamW %.4f s\n", s.forward, s.backward, s.optimizer);
 }
 
 BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 and the demo network",
@@ -57,13 +79,18 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                                       "%.2f), %.2f samples/s, %d threads\n",
                                       *batch, device->c_str(), s.median, s.min, *batch / s.median,
                                       torch::get_num_threads());
+                          print_phases(s);
                         }
-                        ModelConfig demo = preset("tulip_base", {16, 1024}, {64, 1024});
+                        // As `tulip demo` trains it: 256-column crops, batch 2.
+                        ModelConfig demo = preset("tulip_base", {16, 256}, {64, 256});
                         demo.embed_dim = 16;
                         demo.num_heads = {1, 2, 4, 8};
-                        StepTimes s = time_steps(demo, 4, *repeat, d);
-                        std::printf("train demo network (C=16) batch 4 on %s: median %.3f s/step, %.1f samples/s\n",
-                                    device->c_str(), s.median, 4 / s.median);
+                        demo.drop_path_rate = 0;
+                        StepTimes s = time_steps(demo, 2, std::max(*repeat, 20), d);
+                        std::printf("train demo network (C=16) on 256-column crops, batch 2, on %s: median %.4f s/step "
+                                    "(min %.4f), %.1f samples/s\n",
+                                    device->c_str(), s.median, s.min, 2 / s.median);
+                        print_phases(s);
                         return 0;
                       });
                     }});

@@ -27,10 +27,11 @@ namespace {
 struct DemoArgs {
   std::string out = "demo";
   double minutes = 6.5;
-  // Measured for this network and budget: batch 2 (more, smaller steps) beat
-  // batch 4 and 8 on every metric; lr 4e-3 was best of 2e-3 / 4e-3 / 8e-3 at batch 4.
+  // Measured for this network and budget: batch 1 on one thread (0.029 s a
+  // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
+  // of batch 1 or 2 on every metric; its ops are too small for a second thread.
   double lr = 3e-3;
-  int train = 320, val = 16, batch = 2, threads = 0, report_frames = 3, embed_dim = 16, crop = 256;
+  int train = 320, val = 16, batch = 1, threads = 0, train_threads = 1, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;
   bool quiet = false;
 };
@@ -51,12 +52,12 @@ ModelConfig demo_model(int embed_dim, int64_t width) {
 }
 
 // Seconds of one training step of `o`, measured by the trainer itself on
-// steps 20-60 of a throw-away run (data loading and optimizer included).
+// steps 20-150 of a throw-away run (data loading and optimizer included).
 double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
   o.epochs = 1000;  // 60 steps, however small the epochs
-  o.max_steps = 60;
+  o.max_steps = 150;
   o.eval_every = 0;
   o.quiet = true;
   Distributed single(DistEnv{}, torch::kCPU);
@@ -120,6 +121,7 @@ int run(const DemoArgs& a) {
     o.val_frames = 4;
     o.save_every = 0;
     o.workers = 1;
+    o.threads = a.train_threads;
     o.quiet = a.quiet;
     const int steps_per_epoch = a.train / a.batch;
     int epochs = 0;
@@ -130,7 +132,7 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // Steps 20-60 of a fresh run took 1.0-1.25x a whole run's average step in
+      // Steps 20-150 of a fresh run took 1.0-1.25x a whole run's average step in
       // our runs (the host's speed drifts), so training mostly ends a little
       // before the budget; max_minutes caps an overrun.
       step = step_seconds(o, out / "calibration");
@@ -148,6 +150,7 @@ int run(const DemoArgs& a) {
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
     TrainResult r = train(o, single);
+    configure_threads(a.threads);  // training set its own
     std::printf("  loss %.4f -> %.4f over %lld steps\n", r.first_loss, r.last_loss, (long long)r.steps);
     if (r.interrupted) {
       std::printf("interrupted; run `tulip demo` again to continue\n");
@@ -209,7 +212,10 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
                  app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
-                 app.add_option("--threads", a->threads, "Compute threads (0 = all)");
+                 app.add_option("--threads", a->threads, "Compute threads of simulation and evaluation (0 = all)");
+                 app.add_option("--train-threads", a->train_threads,
+                                "Compute threads of training (0 = all; the small network trains fastest on one)")
+                     ->capture_default_str();
                  app.add_option("--seed", a->seed)->capture_default_str();
                  app.add_flag("--quiet", a->quiet, "No progress lines");
                  return std::function<int()>([a] {
