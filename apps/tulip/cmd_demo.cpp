@@ -26,7 +26,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 6.5;
+  double minutes = 6.0;
   // Measured for this network and budget: batch 1 on one thread (0.029 s a
   // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
   // of batch 1 or 2 on every metric; its ops are too small for a second thread.
@@ -132,9 +132,9 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // Steps 20-150 of a fresh run took 1.0-1.25x a whole run's average step in
-      // our runs (the host's speed drifts), so training mostly ends a little
-      // before the budget; max_minutes caps an overrun.
+      // A whole run's average step was 0.85-1.2x steps 20-150 of a fresh run
+      // in our runs (the host's speed drifts: epochs took 7.7-12 s in one run);
+      // max_minutes caps an overrun.
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
@@ -145,7 +145,7 @@ int run(const DemoArgs& a) {
     o.epochs = epochs;
     o.warmup_epochs = std::min(1.0, epochs / 10.0);
     o.eval_every = std::max(1, epochs / 4);
-    o.max_minutes = a.minutes * 1.25 + 0.5;  // a hard stop if the machine gets much busier than measured
+    o.max_minutes = a.minutes * 1.2 + 0.3;  // a hard stop if the machine gets much busier than measured
     if (fs::exists(last)) o.resume = run_dir.string();
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
