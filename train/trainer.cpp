@@ -2,6 +2,7 @@
 
 #include <ATen/autocast_mode.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -10,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "data/dataset.h"
 #include "data/loader.h"
@@ -253,8 +255,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     return p;
   };
   bool stop = false;
-  int64_t steps_here = 0, timed_steps = 0;
-  double timed_seconds = 0;
+  int64_t steps_here = 0;
+  std::vector<double> step_times;  // after this call's first 20 steps
 
   while (st.epoch < opt.epochs && !stop) {
     const int epoch = st.epoch;
@@ -315,10 +317,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       ++st.step_in_epoch;
       ++done_here;
       if (st.first_loss < 0) st.first_loss = loss_v;
-      if (++steps_here > 20) {
-        timed_seconds += seconds_since(t_step);
-        ++timed_steps;
-      }
+      if (++steps_here > 20) step_times.push_back(seconds_since(t_step));
       t_step = Clock::now();
 
       const double el = seconds_since(t_epoch);
@@ -401,7 +400,11 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   }
   dist.barrier();
   res.steps = st.global_step;
-  res.step_seconds = timed_steps ? timed_seconds / double(timed_steps) : 0.0;
+  if (!step_times.empty()) {
+    // The median: a few steps stalled by another process do not move it.
+    std::nth_element(step_times.begin(), step_times.begin() + step_times.size() / 2, step_times.end());
+    res.step_seconds = step_times[step_times.size() / 2];
+  }
   res.best_val_mae_m = st.best_val_mae_m;
   if (res.first_loss == 0) res.first_loss = st.first_loss;
   if (main && res.best_checkpoint.empty() && fs::exists(fs::path(opt.out) / "best.pth"))

@@ -52,7 +52,7 @@ struct TrainResult {
   double best_val_mae_m = 0;             // official-protocol MAE of the best epoch
   double last_val_mae_m = 0;
   bool interrupted = false;              // stopped by SIGINT/SIGTERM (after saving)
-  double step_seconds = 0;               // mean wall time of a step (data included) after this
+  double step_seconds = 0;               // median wall time of a step (data included) after this
                                          // call's first 20, which allocate; 0 when fewer ran
   std::string last_checkpoint, best_checkpoint;
 };

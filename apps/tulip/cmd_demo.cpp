@@ -52,12 +52,12 @@ ModelConfig demo_model(int embed_dim, int64_t width) {
 }
 
 // Seconds of one training step of `o`, measured by the trainer itself on
-// steps 20-150 of a throw-away run (data loading and optimizer included).
+// steps 20-320 of a throw-away run (median) (data loading and optimizer included).
 double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
   o.epochs = 1000;  // 60 steps, however small the epochs
-  o.max_steps = 150;
+  o.max_steps = 320;
   o.eval_every = 0;
   o.quiet = true;
   Distributed single(DistEnv{}, torch::kCPU);
@@ -132,9 +132,9 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // A whole run's average step was 0.85-1.2x steps 20-150 of a fresh run
-      // in our runs (the host's speed drifts: epochs took 7.7-12 s in one run);
-      // max_minutes caps an overrun.
+      // The host's speed drifts (epochs took 7.7-12 s in one run): a whole
+      // run's average step was 0.75-1.2x the mean of steps 20-150 in two runs,
+      // hence the median of more steps now; max_minutes caps an overrun.
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
