@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <unistd.h>
 
 #include "apps/tulip/command.h"
 #include "infer/evaluate.h"
@@ -26,7 +27,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 6.0;
+  double minutes = 5.5;
   // Measured for this network and budget: batch 1 on one thread (0.029 s a
   // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
   // of batch 1 or 2 on every metric; its ops are too small for a second thread.
@@ -135,6 +136,10 @@ int run(const DemoArgs& a) {
       // The host's speed drifts (epochs took 7.7-12 s in one run): a whole
       // run's average step was 0.75-1.2x the mean of steps 20-150 in two runs,
       // hence the median of more steps now; max_minutes caps an overrun.
+      // Flush what the build and the simulation wrote first: the kernel's writeback
+      // otherwise slows the calibration (fresh clones read 0.033-0.037 s a step
+      // against 0.026-0.028 s in the run that followed).
+      ::sync();
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
     }
