@@ -27,7 +27,7 @@ namespace {
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 5.5;
+  double minutes = 6.0;
   // Measured for this network and budget: batch 1 on one thread (0.029 s a
   // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
   // of batch 1 or 2 on every metric; its ops are too small for a second thread.
