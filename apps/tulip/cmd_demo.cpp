@@ -136,9 +136,10 @@ int run(const DemoArgs& a) {
       // The host's speed drifts (epochs took 7.7-12 s in one run): a whole
       // run's average step was 0.75-1.2x the mean of steps 20-150 in two runs,
       // hence the median of more steps now; max_minutes caps an overrun.
-      // Flush what the build and the simulation wrote first: the kernel's writeback
-      // otherwise slows the calibration (fresh clones read 0.033-0.037 s a step
-      // against 0.026-0.028 s in the run that followed).
+      // Flush what the build and the simulation wrote first, so their writeback
+      // does not run during the calibration. Fresh clones still read 0.029-0.038 s
+      // a step against 0.026-0.028 s in the run: the first minute after a build is
+      // slow here. A wall-time schedule would make this moot (issue #8 note).
       ::sync();
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
