@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "apps/tulip/bench.h"
+#include "apps/tulip/demo_model.h"
 #include "model/config.h"
 #include "model/device.h"
 #include "model/tulip.h"
@@ -81,11 +82,9 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                                       torch::get_num_threads());
                           print_phases(s);
                         }
-                        // As `tulip demo` trains it: 256-column crops, batch 2.
-                        ModelConfig demo = preset("tulip_base", {16, 256}, {64, 256});
-                        demo.embed_dim = 16;
-                        demo.num_heads = {1, 2, 4, 8};
-                        demo.drop_path_rate = 0;
+                        // The demo's network on its 256-column crops, at batch 2 (the demo
+                        // itself trains batch 1 on one thread: compare with OMP_NUM_THREADS=1).
+                        const ModelConfig demo = demo_model(16, 256);
                         StepTimes s = time_steps(demo, 2, std::max(*repeat, 20), d);
                         std::printf("train demo network (C=16) on 256-column crops, batch 2, on %s: median %.4f s/step "
                                     "(min %.4f), %.1f samples/s\n",

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/demo_model.h"
 #include "infer/evaluate.h"
 #include "model/checkpoint.h"
 #include "model/device.h"
@@ -40,24 +41,12 @@ struct DemoArgs {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-// The demo's network: TULIP's structure, narrower, without drop path (a
-// short run learns faster without it), at `width` columns. Its weights do
-// not depend on the width, so it trains on crops of the scans (many more
-// steps in the time budget) and runs on whole 1024-column scans.
-ModelConfig demo_model(int embed_dim, int64_t width) {
-  ModelConfig c = preset("tulip_base", {16, width}, {64, width});
-  c.embed_dim = embed_dim;
-  c.num_heads = {1, 2, 4, 8};
-  c.drop_path_rate = 0;
-  return c;
-}
-
 // Seconds of one training step of `o`, measured by the trainer itself on
-// steps 20-320 of a throw-away run (median) (data loading and optimizer included).
+// steps 20-320 of a throw-away run: their median, data loading and optimizer included.
 double step_seconds(TrainOptions o, const fs::path& scratch) {
   o.out = scratch.string();
   o.resume.clear();
-  o.epochs = 1000;  // 60 steps, however small the epochs
+  o.epochs = 1000;  // max_steps ends it, however small the epochs
   o.max_steps = 320;
   o.eval_every = 0;
   o.quiet = true;
@@ -133,13 +122,11 @@ int run(const DemoArgs& a) {
       epochs = nlohmann::json::parse(in).value("epochs", 0);
     }
     if (epochs <= 0) {
-      // The host's speed drifts (epochs took 7.7-12 s in one run): a whole
-      // run's average step was 0.75-1.2x the mean of steps 20-150 in two runs,
-      // hence the median of more steps now; max_minutes caps an overrun.
-      // Flush what the build and the simulation wrote first, so their writeback
-      // does not run during the calibration. Fresh clones still read 0.029-0.038 s
-      // a step against 0.026-0.028 s in the run: the first minute after a build is
-      // slow here. A wall-time schedule would make this moot (issue #8 note).
+      // sync() keeps the build's and simulation's writeback out of the calibration.
+      // The host still drifts: fresh clones read 0.029-0.038 s a step against
+      // 0.026-0.028 s in the run that followed (the first minute after a build is
+      // slow here); max_minutes caps an overrun. A wall-time schedule would make
+      // the estimate moot (issue #8 note).
       ::sync();
       step = step_seconds(o, out / "calibration");
       epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
