@@ -160,6 +160,8 @@ void save_train_checkpoint(const std::string& path, TulipNet& net, torch::optim:
       {"epoch_loss_sum", P::floating(st.epoch_loss_sum)},
       {"epoch_loss_count", P::integer(st.epoch_loss_count)},
       {"first_loss", P::floating(st.first_loss)},
+      {"train_seconds", P::floating(st.train_seconds)},
+      {"finished", P::boolean(st.finished)},
   };
   if (st.rng_state.defined()) resume.emplace_back("rng_state", P::tensor(st.rng_state));
   // 'epoch' as the reference: the last finished epoch.
@@ -184,6 +186,8 @@ void load_train_checkpoint(const std::string& path, TulipNet& net, torch::optim:
     st.epoch_loss_sum = number(tr->get("epoch_loss_sum"), 0);
     st.epoch_loss_count = int64_t(number(tr->get("epoch_loss_count"), 0));
     st.first_loss = number(tr->get("first_loss"), -1);
+    st.train_seconds = number(tr->get("train_seconds"), 0);
+    if (auto f = tr->get("finished"); f && f->is(P::Kind::boolean)) st.finished = f->b;
     if (auto r = tr->get("rng_state"); r && r->is(P::Kind::tensor)) st.rng_state = r->tensor.clone();
   } else {
     // A reference checkpoint: 'epoch' is the last finished one.

@@ -30,6 +30,8 @@ struct TrainState {
   double epoch_loss_sum = 0;   // running sums of the unfinished epoch
   int64_t epoch_loss_count = 0;
   double first_loss = -1;
+  double train_seconds = 0;    // wall time of the training steps so far (the budget's clock)
+  bool finished = false;       // the schedule ran to its end
   torch::Tensor rng_state;     // CPU generator state at the save
   LossScaler scaler;
 };

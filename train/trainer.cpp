@@ -160,6 +160,9 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   configure_threads(opt.threads, dist.world_size());
   if (opt.batch < 1 || opt.accum_iter < 1 || opt.epochs < 1)
     throw UsageError("--batch, --accum-iter and --epochs must be at least 1");
+  if (opt.budget_minutes < 0 || opt.warmup_minutes < 0 ||
+      (opt.warmup_minutes > 0 && opt.warmup_minutes >= opt.budget_minutes))
+    throw UsageError("--warmup-minutes needs a larger --budget-minutes, and neither may be negative");
   const bool main = dist.is_main();
 
   // Data: the model's sizes must match what the dataset yields.
@@ -222,6 +225,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
                           {"lr", opt.lr},
                           {"min_lr", opt.min_lr},
                           {"warmup_epochs", opt.warmup_epochs},
+                          {"budget_minutes", opt.budget_minutes},
+                          {"warmup_minutes", opt.warmup_minutes},
                           {"weight_decay", opt.weight_decay},
                           {"crop_width", opt.crop_width},
                           {"roll", opt.roll},
@@ -245,7 +250,11 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const size_t steps_per_epoch = loader.batches();
   if (steps_per_epoch == 0) throw DataError(opt.data + ": no full batch per rank; lower --batch");
 
-  LrSchedule sched{opt.lr, opt.min_lr, opt.warmup_epochs, double(opt.epochs)};
+  // By time, the schedule's axis is minutes of training instead of epochs.
+  const bool by_time = opt.budget_minutes > 0;
+  const LrSchedule sched = by_time ? LrSchedule{opt.lr, opt.min_lr, opt.warmup_minutes, opt.budget_minutes}
+                                   : LrSchedule{opt.lr, opt.min_lr, opt.warmup_epochs, double(opt.epochs)};
+  const auto budget_spent = [&] { return by_time && st.train_seconds >= opt.budget_minutes * 60; };
   TrainResult res;
   const auto t_start = Clock::now();
   auto save = [&](const std::string& name) {
@@ -258,7 +267,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   int64_t steps_here = 0;
   std::vector<double> step_times;  // after this call's first 20 steps
 
-  while (st.epoch < opt.epochs && !stop) {
+  st.finished = st.epoch >= opt.epochs || budget_spent();
+  while (!st.finished && !stop) {
     const int epoch = st.epoch;
     if (st.step_in_epoch == 0) {
       // Per-epoch seeding makes a resumed run draw the same drop-path masks.
@@ -275,9 +285,12 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     const auto t_epoch = Clock::now();
     auto t_step = t_epoch;
     int64_t done_here = 0;
+    bool spent = false;  // the time budget ran out in this epoch
     while (loader.next(batch)) {
       const int64_t it = st.step_in_epoch;
-      if (it % opt.accum_iter == 0) set_lr(optim, sched.at(epoch + double(it) / double(steps_per_epoch)));
+      const double trained_before = st.train_seconds;
+      if (it % opt.accum_iter == 0)
+        set_lr(optim, sched.at(by_time ? st.train_seconds / 60 : epoch + double(it) / double(steps_per_epoch)));
       auto x = to_tensor(batch.input, batch.size, batch.input_rows, batch.cols, device);
       auto y = to_tensor(batch.target, batch.size, batch.target_rows, batch.cols, device);
       torch::Tensor loss;
@@ -317,22 +330,36 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       ++st.step_in_epoch;
       ++done_here;
       if (st.first_loss < 0) st.first_loss = loss_v;
-      if (++steps_here > 20) step_times.push_back(seconds_since(t_step));
+      const double dt = seconds_since(t_step);
+      if (++steps_here > 20) step_times.push_back(dt);
       t_step = Clock::now();
+      // The ranks' mean, so that every rank sees the same schedule.
+      st.train_seconds += by_time && dist.world_size() > 1 ? dist.sum(dt) / dist.world_size() : dt;
 
       const double el = seconds_since(t_epoch);
       const double sps = double(done_here) * batch.size * dist.world_size() / std::max(el, 1e-9);
       const double lr = static_cast<torch::optim::AdamWOptions&>(optim.param_groups()[0].options()).lr();
       log.write({{"type", "step"}, {"epoch", epoch}, {"step", it}, {"global_step", st.global_step},
-                 {"loss", loss_v}, {"lr", lr}, {"samples_per_s", sps}});
+                 {"loss", loss_v}, {"lr", lr}, {"samples_per_s", sps},
+                 {"train_seconds", trained_before}});
       if (main && !opt.quiet) {
         const double left_steps = double(steps_per_epoch - size_t(st.step_in_epoch)) +
                                   double(opt.epochs - epoch - 1) * double(steps_per_epoch);
-        const double eta = el / double(done_here) * left_steps;
-        std::fprintf(stderr, "\repoch %d/%d  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  ETA %s   ", epoch + 1,
-                     opt.epochs, (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
-                     fmt_duration(eta).c_str());
+        const double eta = by_time ? std::max(0.0, opt.budget_minutes * 60 - st.train_seconds)
+                                   : el / double(done_here) * left_steps;
+        if (by_time)
+          std::fprintf(stderr, "\repoch %d  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  left %s   ", epoch + 1,
+                       (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps, fmt_duration(eta).c_str());
+        else
+          std::fprintf(stderr, "\repoch %d/%d  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  ETA %s   ",
+                       epoch + 1, opt.epochs, (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
+                       fmt_duration(eta).c_str());
         std::fflush(stderr);
+      }
+      // The budget ends the run like a last epoch (validation, checkpoints).
+      if (boundary && budget_spent()) {
+        spent = true;
+        break;
       }
       const bool out_of_time = opt.max_minutes > 0 && seconds_since(t_start) > opt.max_minutes * 60;
       const bool out_of_steps = opt.max_steps > 0 && st.global_step >= opt.max_steps;
@@ -352,7 +379,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       if (res.epochs_done == 0 && st.epoch == 0) res.first_loss = train_loss;
       nlohmann::json ej = {{"type", "epoch"}, {"epoch", epoch}, {"train_loss", train_loss},
                            {"global_step", st.global_step}, {"seconds", seconds_since(t_epoch)}};
-      const bool last = epoch + 1 == opt.epochs;
+      const bool last = epoch + 1 == opt.epochs || spent;
       bool improved = false;
       if (val_set && opt.eval_every > 0 && ((epoch + 1) % opt.eval_every == 0 || last)) {
         ValResult v = main ? validate(net, *val_set, opt, device) : ValResult{};
@@ -377,6 +404,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       ++st.epoch;
       st.step_in_epoch = 0;
       st.rng_state = torch::Tensor();
+      st.finished = last;
       if ((opt.save_every > 0 && (epoch + 1) % opt.save_every == 0) || last) {
         save("checkpoint-" + std::to_string(epoch) + ".pth");
         if (opt.keep_checkpoints > 0 && main) {
@@ -400,6 +428,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   }
   dist.barrier();
   res.steps = st.global_step;
+  res.finished = st.finished;
+  res.train_seconds = st.train_seconds;
   if (!step_times.empty()) {
     // The median: a few steps stalled by another process do not move it.
     std::nth_element(step_times.begin(), step_times.begin() + step_times.size() / 2, step_times.end());

@@ -39,6 +39,12 @@ struct TrainOptions {
   int save_every = 1;           // checkpoint-<epoch>.pth every K epochs
   int keep_checkpoints = 0;     // 0 = keep all checkpoint-<epoch>.pth
   std::string resume;           // run folder (or .pth) to continue from
+  // Schedule by training time instead of epochs: warmup over warmup_minutes,
+  // then the half cosine down to min_lr at budget_minutes of training, where
+  // the run ends (epochs is then only an upper bound). Trained time is kept in
+  // the checkpoint, so a resumed run spends what is left. 0 = by epochs.
+  double budget_minutes = 0;
+  double warmup_minutes = 0;
   double max_minutes = 0;       // stop (and save) after this wall time, 0 = no limit
   int64_t max_steps = 0;        // stop after this many optimizer steps in total, 0 = no limit
   int val_frames = 0;           // validate on the first N val frames, 0 = all
@@ -52,6 +58,8 @@ struct TrainResult {
   double best_val_mae_m = 0;             // official-protocol MAE of the best epoch
   double last_val_mae_m = 0;
   bool interrupted = false;              // stopped by SIGINT/SIGTERM (after saving)
+  bool finished = false;                 // the schedule ran to its end (epochs or budget)
+  double train_seconds = 0;              // training wall time of the run so far, resumes included
   double step_seconds = 0;               // median wall time of a step (data included) after this
                                          // call's first 20, which allocate; 0 when fewer ran
   std::string last_checkpoint, best_checkpoint;

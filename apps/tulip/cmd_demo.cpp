@@ -41,22 +41,6 @@ struct DemoArgs {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-// Seconds of one training step of `o`, measured by the trainer itself on
-// steps 20-320 of a throw-away run: their median, data loading and optimizer included.
-double step_seconds(TrainOptions o, const fs::path& scratch) {
-  o.out = scratch.string();
-  o.resume.clear();
-  o.epochs = 1000;  // max_steps ends it, however small the epochs
-  o.max_steps = 320;
-  o.eval_every = 0;
-  o.quiet = true;
-  Distributed single(DistEnv{}, torch::kCPU);
-  const TrainResult r = train(o, single);
-  fs::remove_all(scratch);
-  if (r.step_seconds <= 0) throw DataError("demo: the calibration run in " + scratch.string() + " timed no steps");
-  return r.step_seconds;
-}
-
 int run(const DemoArgs& a) {
   const auto t0 = Clock::now();
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress in order with stderr's, also into a log file
@@ -93,7 +77,8 @@ int run(const DemoArgs& a) {
   if (fs::exists(last) && fs::exists(trained)) {
     Checkpoint ck = read_checkpoint(last.string());
     auto tr = ck.get("tulip_train");
-    have = tr && tr->get("step_in_epoch") && tr->get("step_in_epoch")->i == 0 && ck.config && *ck.config == cfg;
+    auto fin = tr ? tr->get("finished") : nullptr;
+    have = fin && fin->is(pickle::Kind::boolean) && fin->b && ck.config && *ck.config == cfg;
   }
   if (have) {
     std::printf("[2/4] reusing the trained network %s\n", trained.c_str());
@@ -113,33 +98,16 @@ int run(const DemoArgs& a) {
     o.workers = 1;
     o.threads = a.train_threads;
     o.quiet = a.quiet;
-    const int steps_per_epoch = a.train / a.batch;
-    int epochs = 0;
-    double step = 0;
-    if (fs::exists(last) && fs::exists(run_dir / "run.json")) {
-      // An interrupted run continues with its own schedule.
-      std::ifstream in(run_dir / "run.json");
-      epochs = nlohmann::json::parse(in).value("epochs", 0);
-    }
-    if (epochs <= 0) {
-      // sync() keeps the build's and simulation's writeback out of the calibration.
-      // The host still drifts: fresh clones read 0.029-0.038 s a step against
-      // 0.026-0.028 s in the run that followed (the first minute after a build is
-      // slow here); max_minutes caps an overrun. A wall-time schedule would make
-      // the estimate moot (issue #8 note).
-      ::sync();
-      step = step_seconds(o, out / "calibration");
-      epochs = std::max(1, int(a.minutes * 60 * 0.95 / (step * 1.05 * steps_per_epoch)));
-    }
-    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops for %d epochs of %d steps "
-                "(%.3f s a step expected from the first steps; budget %.1f min)\n",
-                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, epochs,
-                steps_per_epoch, step, a.minutes);
-    o.epochs = epochs;
-    o.warmup_epochs = std::min(1.0, epochs / 10.0);
-    o.eval_every = std::max(1, epochs / 4);
-    o.max_minutes = a.minutes * 1.2 + 0.3;  // a hard stop if the machine gets much busier than measured
-    if (fs::exists(last)) o.resume = run_dir.string();
+    // The schedule runs over the time budget, not a step count: whatever the
+    // machine's speed, the cosine ends when the budget does.
+    o.budget_minutes = a.minutes;
+    o.warmup_minutes = a.minutes / 40;
+    o.epochs = 1000000;  // an upper bound only
+    o.eval_every = 10;
+    if (fs::exists(last)) o.resume = run_dir.string();  // an interrupted run spends the time it has left
+    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops, batch %d, for %.1f min "
+                "(warmup + cosine over the time)\n",
+                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, a.batch, a.minutes);
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
     TrainResult r = train(o, single);

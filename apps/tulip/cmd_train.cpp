@@ -136,6 +136,9 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  app.add_option("--keep", o.keep_checkpoints, "Keep only the newest K checkpoint-<epoch>.pth (0 = all)");
                  app.add_option("--val-frames", o.val_frames, "Validate on the first N frames (0 = all)");
                  app.add_option("--resume", o.resume, "Run folder (its last.pth) or .pth to continue from");
+                 app.add_option("--budget-minutes", o.budget_minutes,
+                                "Schedule by training time: cosine over this many minutes, then stop (epochs = upper bound)");
+                 app.add_option("--warmup-minutes", o.warmup_minutes, "Linear warmup of a --budget-minutes schedule");
                  app.add_option("--max-minutes", o.max_minutes, "Stop and save after this wall time");
                  app.add_option("--max-steps", o.max_steps, "Stop and save after this many optimizer steps");
                  app.add_option("--nproc", a->nproc, "Start N local ranks (Gloo on CPU, NCCL on CUDA)")->capture_default_str();

@@ -242,3 +242,80 @@ TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
   EXPECT_GT(r.step_seconds, 0.0);
   EXPECT_LT(r.step_seconds * 20, wall) << "20 timed steps cannot take longer than the whole run";
 }
+
+namespace {
+TrainOptions budget_options(const fs::path& dir) {
+  TrainOptions o;
+  o.data = small_dataset();
+  o.out = (dir / "run").string();
+  o.profile = builtin_profile("kitti");
+  o.model = load_config(tiny_config(dir));
+  o.crop_width = 128;
+  o.batch = 2;
+  o.lr = 2e-3;
+  o.epochs = 100000;  // an upper bound only
+  o.budget_minutes = 0.04;
+  o.warmup_minutes = 0.004;
+  o.eval_every = 0;
+  o.save_every = 0;
+  o.workers = 1;
+  o.threads = 1;
+  o.quiet = true;
+  return o;
+}
+}  // namespace
+
+TEST(Train, TimeBudgetRunsTheCosineOverTrainedTimeAndEnds) {
+  auto dir = scratch("budget");
+  const TrainOptions o = budget_options(dir);
+  Distributed single(DistEnv{}, torch::kCPU);
+  const TrainResult r = train(o, single);
+  EXPECT_TRUE(r.finished);
+  EXPECT_FALSE(r.interrupted);
+  EXPECT_GE(r.train_seconds, o.budget_minutes * 60);
+  EXPECT_LT(r.train_seconds, o.budget_minutes * 60 + 2.0) << "it must stop at the first step past the budget";
+  const auto steps = log_lines(dir / "run", "step");
+  ASSERT_GT(steps.size(), 10u);
+  const LrSchedule s{o.lr, o.min_lr, o.warmup_minutes, o.budget_minutes};
+  double peak = 0;
+  for (auto& j : steps) {
+    EXPECT_NEAR(j["lr"].get<double>(), s.at(j["train_seconds"].get<double>() / 60), 1e-12);
+    peak = std::max(peak, j["lr"].get<double>());
+  }
+  EXPECT_LT(steps.front()["lr"].get<double>(), 0.5 * o.lr) << "warmup starts low";
+  EXPECT_GT(peak, 0.9 * o.lr);
+  EXPECT_LT(steps.back()["lr"].get<double>(), 0.05 * o.lr) << "the cosine has reached its end";
+  Checkpoint ck = read_checkpoint((dir / "run" / "last.pth").string());
+  EXPECT_TRUE(ck.get("tulip_train")->get("finished")->b);
+  EXPECT_EQ(ck.get("tulip_train")->get("step_in_epoch")->i, 0) << "the budget closes the epoch";
+  fs::remove_all(dir);
+}
+
+TEST(Train, TimeBudgetResumesWithTheTimeLeft) {
+  auto dir = scratch("budget_resume");
+  TrainOptions o = budget_options(dir);
+  Distributed single(DistEnv{}, torch::kCPU);
+  o.max_steps = 7;  // an interruption mid-budget
+  const TrainResult a = train(o, single);
+  EXPECT_FALSE(a.finished);
+  ASSERT_GT(a.train_seconds, 0.0);
+  ASSERT_LT(a.train_seconds, o.budget_minutes * 60);
+  const size_t steps_a = log_lines(dir / "run", "step").size();
+
+  o.max_steps = 0;
+  o.resume = (dir / "run").string();
+  const TrainResult b = train(o, single);
+  EXPECT_TRUE(b.finished);
+  EXPECT_GE(b.train_seconds, o.budget_minutes * 60);
+  const auto steps = log_lines(dir / "run", "step");
+  ASSERT_GT(steps.size(), steps_a);
+  EXPECT_DOUBLE_EQ(steps[steps_a]["train_seconds"].get<double>(), a.train_seconds)
+      << "the clock continues where the interrupted run stopped";
+
+  // A finished run trains no further.
+  const TrainResult c = train(o, single);
+  EXPECT_TRUE(c.finished);
+  EXPECT_EQ(c.steps, b.steps);
+  EXPECT_EQ(log_lines(dir / "run", "step").size(), steps.size());
+  fs::remove_all(dir);
+}
