@@ -1,8 +1,12 @@
 // `tulip bench train`: one training step (forward, backward, AdamW) of
 // tulip_base at 16x1024 -> 64x1024 and the demo's small network.
+#include <torch/csrc/autograd/profiler_legacy.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "apps/tulip/bench.h"
@@ -24,7 +28,8 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device) {
+StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device,
+                     const std::string& trace = "") {
   TulipNet net = make_tulip(cfg, 0);
   net->to(device);
   net->train();
@@ -39,7 +44,10 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
     return Clock::now();
   };
   auto secs = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
+  // Only the timed steps are traced: the warm-up allocates.
+  std::unique_ptr<torch::autograd::profiler::RecordProfile> profile;
   for (int i = 0; i < repeat + 1; ++i) {
+    if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = mark();
     optim.zero_grad();
     auto loss = mean_abs_error(net->forward(x), y);
@@ -54,6 +62,7 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
     tb.push_back(secs(t1, t2));
     to.push_back(secs(t2, t3));
   }
+  profile.reset();  // writes the trace
   return {median_of(t), *std::min_element(t.begin(), t.end()), median_of(tf), median_of(tb), median_of(to)};
 }
 
@@ -67,10 +76,17 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                       auto repeat = std::make_shared<int>(3);
                       auto device = std::make_shared<std::string>("cpu");
                       auto skip_base = std::make_shared<bool>(false);
+                      auto trace = std::make_shared<std::string>();
+                      auto demo_batch = std::make_shared<int>(1), demo_threads = std::make_shared<int>(1);
                       app.add_option("--batch", *batch, "Batch of the tulip_base step")->capture_default_str();
                       app.add_option("--repeat", *repeat, "Timed steps after one warm-up")->capture_default_str();
                       app.add_option("--device", *device)->capture_default_str();
                       app.add_flag("--demo-only", *skip_base, "Only the demo network");
+                      app.add_option("--demo-batch", *demo_batch, "Batch of the demo network's step (the demo's)")
+                          ->capture_default_str();
+                      app.add_option("--demo-threads", *demo_threads, "Threads of the demo network's step (the demo's)")
+                          ->capture_default_str();
+                      app.add_option("--trace", *trace, "Chrome trace (chrome://tracing) of the demo network's timed steps");
                       return std::function<int()>([=] {
                         const torch::Device d = parse_device(*device);
                         if (!*skip_base) {
@@ -82,13 +98,16 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                                       torch::get_num_threads());
                           print_phases(s);
                         }
-                        // The demo's network on its 256-column crops, at batch 2 (the demo
-                        // itself trains batch 1 on one thread: compare with OMP_NUM_THREADS=1).
+                        // The demo's network on its 256-column crops, as the demo trains it.
                         const ModelConfig demo = demo_model(16, 256);
-                        StepTimes s = time_steps(demo, 2, std::max(*repeat, 20), d);
-                        std::printf("train demo network (C=16) on 256-column crops, batch 2, on %s: median %.4f s/step "
-                                    "(min %.4f), %.1f samples/s\n",
-                                    device->c_str(), s.median, s.min, 2 / s.median);
+                        const int threads = torch::get_num_threads();
+                        if (*demo_threads > 0) torch::set_num_threads(*demo_threads);
+                        StepTimes s = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, *trace);
+                        std::printf("train demo network (C=16) on 256-column crops, batch %d, %d threads, on %s: median "
+                                    "%.4f s/step (min %.4f), %.1f samples/s\n",
+                                    *demo_batch, torch::get_num_threads(), device->c_str(), s.median, s.min,
+                                    *demo_batch / s.median);
+                        torch::set_num_threads(threads);
                         print_phases(s);
                         return 0;
                       });

@@ -1,5 +1,7 @@
 #include "model/blocks.h"
 
+#include "model/small_matmul.h"
+
 namespace tulip {
 
 torch::Tensor McDropoutImpl::forward(const torch::Tensor& x) {
@@ -88,7 +90,7 @@ torch::Tensor WindowAttentionImpl::forward(const torch::Tensor& x, const torch::
   int64_t bw = x.size(0), n = x.size(1), c = x.size(2);
   auto qkv_out = qkv(x).reshape({bw, n, 3, heads_, c / heads_}).permute({2, 0, 3, 1, 4});
   auto q = qkv_out[0] * scale_, k = qkv_out[1], v = qkv_out[2];
-  auto attn = torch::matmul(q, k.transpose(-2, -1));  // bw x heads x N x N
+  auto attn = small_matmul(q, k.transpose(-2, -1));  // bw x heads x N x N
   // Module::to(dtype) converts every buffer, the index included.
   auto index = relative_position_index.to(torch::kLong).view(-1);
   auto bias = relative_position_bias_table.index_select(0, index).view({n, n, -1}).permute({2, 0, 1});
@@ -99,7 +101,7 @@ torch::Tensor WindowAttentionImpl::forward(const torch::Tensor& x, const torch::
     attn = attn.view({bw, heads_, n, n});
   }
   attn = attn_drop(torch::softmax(attn, -1));
-  auto out = torch::matmul(attn, v).transpose(1, 2).reshape({bw, n, c});
+  auto out = small_matmul(attn, v).transpose(1, 2).reshape({bw, n, c});
   return proj_drop(proj(out));
 }
 
