@@ -14,6 +14,7 @@
 #include "model/config.h"
 #include "model/device.h"
 #include "model/tulip.h"
+#include "train/flat_adamw.h"
 
 namespace tulip::cli {
 namespace {
@@ -34,6 +35,7 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
   net->to(device);
   net->train();
   torch::optim::AdamW optim(net->parameters(), torch::optim::AdamWOptions(5e-4).betas({0.9, 0.95}));
+  FlatAdamW flat(optim);  // as the trainer steps
   auto opts = torch::TensorOptions().device(device);
   auto x = torch::rand({batch, 1, cfg.img_size[0], cfg.img_size[1]}, opts);
   auto y = torch::rand({batch, 1, cfg.target_img_size[0], cfg.target_img_size[1]}, opts);
@@ -49,12 +51,12 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
   for (int i = 0; i < repeat + 1; ++i) {
     if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = mark();
-    optim.zero_grad();
+    flat.zero_grad();
     auto loss = mean_abs_error(net->forward(x), y);
     const auto t1 = mark();
     loss.backward();
     const auto t2 = mark();
-    optim.step();
+    flat.step();
     const auto t3 = mark();
     if (i == 0) continue;
     t.push_back(secs(t0, t3));

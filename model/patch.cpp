@@ -3,8 +3,25 @@
 namespace tulip {
 
 namespace {
+constexpr double kSlope = 0.01;  // the reference head's LeakyReLU
+
 torch::nn::LayerNorm layer_norm(int64_t dim, double eps) {
   return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(eps));
+}
+
+// A 1x1 convolution of B x H x W x C tokens as the linear map of channels it
+// is, then the pixel shuffle as one rearrangement: every tensor stays
+// contiguous. The NCHW round trip made strided copies and a leaky-ReLU
+// backward over mismatched layouts, a quarter of a small network's step.
+// Channel k = c * rh * rw + i * rw + j goes to pixel (i, j) of channel c.
+torch::Tensor conv1x1_tokens(const torch::nn::Conv2dImpl& conv, const torch::Tensor& x) {
+  return torch::linear(x, conv.weight.flatten(1), conv.bias);
+}
+torch::Tensor shuffle_tokens(const torch::Tensor& y, int64_t rh, int64_t rw, bool channels_first) {
+  const int64_t b = y.size(0), h = y.size(1), w = y.size(2), c = y.size(3) / (rh * rw);
+  auto v = y.view({b, h, w, c, rh, rw});
+  if (channels_first) return v.permute({0, 3, 1, 4, 2, 5}).reshape({b, c, h * rh, w * rw});
+  return v.permute({0, 1, 4, 2, 5, 3}).reshape({b, h * rh, w * rw, c});
 }
 }  // namespace
 
@@ -55,18 +72,19 @@ PatchUpImpl::PatchUpImpl(int64_t dim, bool unmerging, double eps) {
 }
 
 torch::Tensor PatchUpImpl::forward(const torch::Tensor& x) {
-  if (conv_) return pixel_shuffle2d(conv_(x.permute({0, 3, 1, 2})), 2, 2).permute({0, 2, 3, 1});
+  if (conv_) return shuffle_tokens(conv1x1_tokens(*conv_, x), 2, 2, /*channels_first=*/false);
   return norm_(expand_rearrange(linear_(x), 2, 2));
 }
 
 PixelShuffleHeadImpl::PixelShuffleHeadImpl(int64_t dim, Size2 factors) : r_(factors) {
   conv_expand = register_module(
       "conv_expand", torch::nn::Sequential(torch::nn::Conv2d(torch::nn::Conv2dOptions(dim, dim * r_[0] * r_[1], 1)),
-                                           torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(0.01))));
+                                           torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(kSlope))));
 }
 
 torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x) {
-  return pixel_shuffle2d(conv_expand->forward(x.permute({0, 3, 1, 2})), r_[0], r_[1]);
+  auto y = torch::leaky_relu(conv1x1_tokens(*conv_expand[0]->as<torch::nn::Conv2d>(), x), kSlope);
+  return shuffle_tokens(y, r_[0], r_[1], /*channels_first=*/true);
 }
 
 FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps) : r_(factors) {

@@ -19,6 +19,7 @@
 #include "eval/metrics.h"
 #include "model/device.h"
 #include "model/tulip.h"
+#include "train/flat_adamw.h"
 #include "train/schedule.h"
 #include "train/state.h"
 #include "util/atomic_file.h"
@@ -210,6 +211,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
                 << st.step_in_epoch << "\n";
   }
 
+  FlatAdamW flat(optim);  // after the restore: it moves the restored state into its buffers
+
   if (main) {
     fs::create_directories(opt.out);
     nlohmann::json run = {{"data", opt.data},
@@ -308,9 +311,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       (loss * (st.scaler.enabled ? st.scaler.scale : 1.0) / opt.accum_iter).backward();
       const bool boundary = (it + 1) % opt.accum_iter == 0;
       if (boundary) {
-        std::vector<torch::Tensor> grads;
-        for (auto& p : net->parameters())
-          if (p.grad().defined()) grads.push_back(p.grad());
+        std::vector<torch::Tensor> grads = flat.gradients();
         dist.average(grads);
         bool step_ok = true;
         if (st.scaler.enabled) {
@@ -321,8 +322,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
           }
           step_ok = st.scaler.update(inf);
         }
-        if (step_ok) optim.step();
-        optim.zero_grad();
+        if (step_ok) flat.step();
+        flat.zero_grad();
         ++st.global_step;
       }
       st.epoch_loss_sum += loss_v;

@@ -1,0 +1,127 @@
+#include "train/flat_adamw.h"
+
+#include <cmath>
+
+namespace tulip {
+
+namespace {
+torch::optim::AdamWParamState* state_of(torch::optim::AdamW& optim, const torch::Tensor& p) {
+  auto& st = optim.state();
+  const auto key = c10::guts::to_string(p.unsafeGetTensorImpl());
+  auto it = st.find(key);
+  if (it == st.end()) {
+    // What AdamW creates at its first step for this parameter.
+    auto s = std::make_unique<torch::optim::AdamWParamState>();
+    s->step(0);
+    s->exp_avg(torch::zeros_like(p));
+    s->exp_avg_sq(torch::zeros_like(p));
+    it = st.emplace(key, std::move(s)).first;
+  }
+  return static_cast<torch::optim::AdamWParamState*>(it->second.get());
+}
+
+bool flattenable(torch::optim::AdamW& optim) {
+  for (auto& g : optim.param_groups()) {
+    if (static_cast<torch::optim::AdamWOptions&>(g.options()).amsgrad()) return false;
+    const auto& ps = g.params();
+    if (ps.empty()) continue;
+    int64_t step = -1;
+    for (auto& p : ps) {
+      if (p.device() != ps[0].device() || p.scalar_type() != ps[0].scalar_type() || p.is_sparse()) return false;
+      auto it = optim.state().find(c10::guts::to_string(p.unsafeGetTensorImpl()));
+      const int64_t s =
+          it == optim.state().end() ? 0 : static_cast<torch::optim::AdamWParamState&>(*it->second).step();
+      if (step >= 0 && s != step) return false;
+      step = s;
+    }
+  }
+  return true;
+}
+}  // namespace
+
+FlatAdamW::FlatAdamW(torch::optim::AdamW& optim) : optim_(optim) {
+  torch::NoGradGuard no_grad;
+  flat_ = flattenable(optim);
+  if (!flat_) return;
+  for (auto& g : optim.param_groups()) {
+    Group fg;
+    auto& ps = g.params();
+    if (ps.empty()) {
+      groups_.push_back(fg);
+      continue;
+    }
+    int64_t total = 0;
+    for (auto& p : ps) total += p.numel();
+    auto opts = ps[0].options().requires_grad(false);
+    fg.param = torch::empty({total}, opts);
+    fg.grad = torch::zeros({total}, opts);
+    fg.exp_avg = torch::empty({total}, opts);
+    fg.exp_avg_sq = torch::empty({total}, opts);
+    int64_t off = 0;
+    for (auto& p : ps) {
+      const int64_t n = p.numel();
+      auto view = [&](torch::Tensor& buf) { return buf.narrow(0, off, n).view(p.sizes()); };
+      auto* s = state_of(optim, p);
+      view(fg.param).copy_(p);
+      if (p.grad().defined()) view(fg.grad).copy_(p.grad());
+      view(fg.exp_avg).copy_(s->exp_avg());
+      view(fg.exp_avg_sq).copy_(s->exp_avg_sq());
+      p.set_data(view(fg.param));
+      p.mutable_grad() = view(fg.grad);
+      s->exp_avg(view(fg.exp_avg));
+      s->exp_avg_sq(view(fg.exp_avg_sq));
+      fg.states.push_back(s);
+      fg.step = s->step();
+      off += n;
+    }
+    groups_.push_back(std::move(fg));
+  }
+}
+
+void FlatAdamW::step() {
+  if (!flat_) {
+    optim_.step();
+    return;
+  }
+  torch::NoGradGuard no_grad;
+  for (size_t gi = 0; gi < groups_.size(); ++gi) {
+    Group& g = groups_[gi];
+    if (g.states.empty()) continue;
+    const auto& o = static_cast<torch::optim::AdamWOptions&>(optim_.param_groups()[gi].options());
+    // torch::optim::AdamW::step, in its order.
+    if (o.weight_decay() != 0) g.param.mul_(1 - o.lr() * o.weight_decay());
+    ++g.step;
+    for (auto* s : g.states) s->step(g.step);
+    const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
+    const double bias_correction1 = 1 - std::pow(beta1, g.step);
+    const double bias_correction2 = 1 - std::pow(beta2, g.step);
+    g.exp_avg.mul_(beta1).add_(g.grad, 1 - beta1);
+    g.exp_avg_sq.mul_(beta2).addcmul_(g.grad, g.grad, 1 - beta2);
+    auto denom = (g.exp_avg_sq.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
+    g.param.addcdiv_(g.exp_avg, denom, -o.lr() / bias_correction1);
+  }
+}
+
+void FlatAdamW::zero_grad() {
+  if (!flat_) {
+    optim_.zero_grad();
+    return;
+  }
+  for (auto& g : groups_)
+    if (g.grad.defined()) g.grad.zero_();
+}
+
+std::vector<torch::Tensor> FlatAdamW::gradients() {
+  std::vector<torch::Tensor> out;
+  if (flat_) {
+    for (auto& g : groups_)
+      if (g.grad.defined()) out.push_back(g.grad);
+    return out;
+  }
+  for (auto& g : optim_.param_groups())
+    for (auto& p : g.params())
+      if (p.grad().defined()) out.push_back(p.grad());
+  return out;
+}
+
+}  // namespace tulip
