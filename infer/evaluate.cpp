@@ -164,6 +164,23 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
   return j;
 }
 
+HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::string& b) {
+  auto index = [&](const std::string& m) {
+    auto it = std::find(r.methods.begin(), r.methods.end(), m);
+    if (it == r.methods.end()) throw UsageError("head_to_head: no method '" + m + "' in the evaluation");
+    return size_t(it - r.methods.begin());
+  };
+  const auto &fa = r.frames[index(a)], &fb = r.frames[index(b)];
+  HeadToHead h;
+  h.frames = std::min(fa.size(), fb.size());
+  for (size_t i = 0; i < h.frames; ++i) {
+    h.mae += fa[i].all.mae_m < fb[i].all.mae_m;
+    h.iou += fa[i].all.iou > fb[i].all.iou;
+    h.chamfer += fa[i].all.chamfer_sq_m2 < fb[i].all.chamfer_sq_m2;
+  }
+  return h;
+}
+
 std::string comparison_table(const EvalResult& r) {
   std::ostringstream os;
   char line[512];
@@ -208,6 +225,16 @@ std::string comparison_table(const EvalResult& r) {
       os << line;
     }
     os << "\n";
+  }
+  const bool have_tulip = std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end();
+  bool first = true;
+  for (const std::string& m : r.methods) {
+    if (!have_tulip || m == "tulip" || m == "untrained") continue;
+    const HeadToHead h = head_to_head(r, "tulip", m);
+    std::snprintf(line, sizeof line, "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu\n",
+                  m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames);
+    os << (first ? "\n" : "") << line;
+    first = false;
   }
   return os.str();
 }

@@ -62,8 +62,18 @@ std::string frames_jsonl(const EvalResult& r);
 // {"profile", "rows", "cols", "factor", "protocol", "frames", "mc", "methods": {m: summary}, ...}.
 nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt);
 // The paper-style table (MAE, IoU, CD, F1 as mean ± std per method; the
-// paper's own rows for its datasets at 4x), and IoU / CD per range bin.
+// paper's own rows for its datasets at 4x), IoU / CD per range bin, and
+// tulip's frame-by-frame wins against each baseline.
 std::string comparison_table(const EvalResult& r);
+
+// Frame by frame: on how many frames method `a` has the lower MAE, the
+// higher IoU and the lower chamfer distance than method `b`. A mean can hide
+// a few frames carrying it; this says how often a method wins. UsageError
+// when either method is not in `r`.
+struct HeadToHead {
+  size_t frames = 0, mae = 0, iou = 0, chamfer = 0;
+};
+HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::string& b);
 
 // What eval's write_report needs: every method's frames and the kept samples.
 ReportInput report_input(const EvalResult& r);

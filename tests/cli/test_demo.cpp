@@ -23,6 +23,11 @@ TEST(Demo, MiniatureRunWritesTheReportAndSummary) {
   for (auto protocol : {"official", "valid"})
     for (auto method : {"tulip", "bilinear", "nearest", "untrained"})
       EXPECT_TRUE(j[protocol]["methods"].contains(method)) << protocol << " " << method;
+  {
+    std::ifstream first(out.string() + ".log");
+    std::string text((std::istreambuf_iterator<char>(first)), {});
+    EXPECT_NE(text.find("bilinear frame by frame: tulip better on MAE"), std::string::npos) << text;
+  }
   // The second run reuses the dataset and the network.
   ASSERT_EQ(std::system(cmd.c_str()), 0);
   std::ifstream log(out.string() + ".log");
