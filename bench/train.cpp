@@ -13,6 +13,7 @@
 #include "apps/tulip/demo_model.h"
 #include "model/config.h"
 #include "model/device.h"
+#include "model/small_matmul.h"
 #include "model/tulip.h"
 #include "train/flat_adamw.h"
 
@@ -29,13 +30,17 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+// libtorch_ops: the step as LibTorch alone would run it (its bmm, its
+// per-parameter AdamW), the baseline of tulip's kernels in the same run.
 StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device,
-                     const std::string& trace = "") {
+                     bool libtorch_ops = false, const std::string& trace = "") {
+  set_small_matmul_enabled(!libtorch_ops);
   TulipNet net = make_tulip(cfg, 0);
   net->to(device);
   net->train();
   torch::optim::AdamW optim(net->parameters(), torch::optim::AdamWOptions(5e-4).betas({0.9, 0.95}));
-  FlatAdamW flat(optim);  // as the trainer steps
+  std::unique_ptr<FlatAdamW> flat;
+  if (!libtorch_ops) flat = std::make_unique<FlatAdamW>(optim);  // as the trainer steps
   auto opts = torch::TensorOptions().device(device);
   auto x = torch::rand({batch, 1, cfg.img_size[0], cfg.img_size[1]}, opts);
   auto y = torch::rand({batch, 1, cfg.target_img_size[0], cfg.target_img_size[1]}, opts);
@@ -51,12 +56,12 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
   for (int i = 0; i < repeat + 1; ++i) {
     if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = mark();
-    flat.zero_grad();
+    flat ? flat->zero_grad() : optim.zero_grad();
     auto loss = mean_abs_error(net->forward(x), y);
     const auto t1 = mark();
     loss.backward();
     const auto t2 = mark();
-    flat.step();
+    flat ? flat->step() : static_cast<void>(optim.step());
     const auto t3 = mark();
     if (i == 0) continue;
     t.push_back(secs(t0, t3));
@@ -65,6 +70,7 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
     to.push_back(secs(t2, t3));
   }
   profile.reset();  // writes the trace
+  set_small_matmul_enabled(true);
   return {median_of(t), *std::min_element(t.begin(), t.end()), median_of(tf), median_of(tb), median_of(to)};
 }
 
@@ -99,18 +105,26 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                                       *batch, device->c_str(), s.median, s.min, *batch / s.median,
                                       torch::get_num_threads());
                           print_phases(s);
+                          StepTimes l = time_steps(base, *batch, *repeat, d, /*libtorch_ops=*/true);
+                          std::printf("  with LibTorch's bmm and AdamW: median %.2f s/step (tulip's kernels %.2fx)\n",
+                                      l.median, l.median / s.median);
+                          print_phases(l);
                         }
                         // The demo's network on its 256-column crops, as the demo trains it.
                         const ModelConfig demo = demo_model(16, 256);
                         const int threads = torch::get_num_threads();
                         if (*demo_threads > 0) torch::set_num_threads(*demo_threads);
-                        StepTimes s = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, *trace);
+                        StepTimes s = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, false, *trace);
                         std::printf("train demo network (C=16) on 256-column crops, batch %d, %d threads, on %s: median "
                                     "%.4f s/step (min %.4f), %.1f samples/s\n",
                                     *demo_batch, torch::get_num_threads(), device->c_str(), s.median, s.min,
                                     *demo_batch / s.median);
-                        torch::set_num_threads(threads);
                         print_phases(s);
+                        StepTimes l = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, /*libtorch_ops=*/true);
+                        std::printf("  with LibTorch's bmm and AdamW: median %.4f s/step (tulip's kernels %.2fx)\n",
+                                    l.median, l.median / s.median);
+                        print_phases(l);
+                        torch::set_num_threads(threads);
                         return 0;
                       });
                     }});

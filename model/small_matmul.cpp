@@ -2,7 +2,7 @@
 
 #include <ATen/Parallel.h>
 
-#include <array>
+#include <atomic>
 #include <vector>
 
 namespace tulip {
@@ -142,10 +142,14 @@ bool applies(const torch::Tensor& a, const torch::Tensor& b) {
          a.numel() > 0 && b.numel() > 0;
 }
 
+std::atomic<bool> g_enabled{true};
+
 }  // namespace
 
+void set_small_matmul_enabled(bool on) { g_enabled = on; }
+
 torch::Tensor small_matmul(const torch::Tensor& a, const torch::Tensor& b) {
-  if (!applies(a, b)) return torch::matmul(a, b);
+  if (!g_enabled || !applies(a, b)) return torch::matmul(a, b);
   return SmallMatmul::apply(a, b);
 }
 

@@ -13,4 +13,8 @@ namespace tulip {
 // instead off the CPU, for dtypes other than float32 and for sides over 64.
 torch::Tensor small_matmul(const torch::Tensor& a, const torch::Tensor& b);
 
+// Off: small_matmul is torch::matmul everywhere (benchmarks compare both in
+// one run). On by default; process-wide.
+void set_small_matmul_enabled(bool on);
+
 }  // namespace tulip

@@ -1,10 +1,13 @@
 #include "train/flat_adamw.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace tulip {
 
 namespace {
+constexpr int64_t kChunk = 1 << 16;  // floats: above ATen's grain (32768), so each op still uses every thread
+
 torch::optim::AdamWParamState* state_of(torch::optim::AdamW& optim, const torch::Tensor& p) {
   auto& st = optim.state();
   const auto key = c10::guts::to_string(p.unsafeGetTensorImpl());
@@ -89,16 +92,25 @@ void FlatAdamW::step() {
     if (g.states.empty()) continue;
     const auto& o = static_cast<torch::optim::AdamWOptions&>(optim_.param_groups()[gi].options());
     // torch::optim::AdamW::step, in its order.
-    if (o.weight_decay() != 0) g.param.mul_(1 - o.lr() * o.weight_decay());
     ++g.step;
     for (auto* s : g.states) s->step(g.step);
     const double beta1 = std::get<0>(o.betas()), beta2 = std::get<1>(o.betas());
     const double bias_correction1 = 1 - std::pow(beta1, g.step);
     const double bias_correction2 = 1 - std::pow(beta2, g.step);
-    g.exp_avg.mul_(beta1).add_(g.grad, 1 - beta1);
-    g.exp_avg_sq.mul_(beta2).addcmul_(g.grad, g.grad, 1 - beta2);
-    auto denom = (g.exp_avg_sq.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
-    g.param.addcdiv_(g.exp_avg, denom, -o.lr() / bias_correction1);
+    // In chunks that stay in cache across the ops: over whole buffers each op
+    // would stream them from memory (12x slower than per-parameter AdamW on
+    // tulip_base's 36 MB buffers).
+    const int64_t n = g.param.numel();
+    for (int64_t off = 0; off < n; off += kChunk) {
+      const int64_t len = std::min(kChunk, n - off);
+      auto p = g.param.narrow(0, off, len), gr = g.grad.narrow(0, off, len);
+      auto m = g.exp_avg.narrow(0, off, len), v = g.exp_avg_sq.narrow(0, off, len);
+      if (o.weight_decay() != 0) p.mul_(1 - o.lr() * o.weight_decay());
+      m.mul_(beta1).add_(gr, 1 - beta1);
+      v.mul_(beta2).addcmul_(gr, gr, 1 - beta2);
+      auto denom = (v.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
+      p.addcdiv_(m, denom, -o.lr() / bias_correction1);
+    }
   }
 }
 

@@ -207,6 +207,7 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                    if (dist.is_main()) {
                      std::cout << "trained " << r.epochs_done << " epochs, " << r.steps << " steps; loss "
                                << r.first_loss << " -> " << r.last_loss;
+                     if (r.step_seconds > 0) std::cout << "; " << r.step_seconds << " s a step (median)";
                      if (r.best_val_mae_m >= 0) std::cout << "; best val MAE " << r.best_val_mae_m << " m";
                      std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
                    }

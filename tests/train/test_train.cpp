@@ -215,9 +215,10 @@ TEST(Train, SigkillWhileSavingLeavesALoadableCheckpoint) {
   EXPECT_NO_THROW(read_checkpoint(last.string()));
 }
 
-TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
-  // The demo sizes its run from this figure.
-  auto dir = scratch("steptime");
+namespace {
+// The tiny network on the small dataset, 128-column crops, no validation or
+// epoch checkpoints: a fast in-process run.
+TrainOptions tiny_run(const fs::path& dir) {
   TrainOptions o;
   o.data = small_dataset();
   o.out = (dir / "run").string();
@@ -225,11 +226,29 @@ TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
   o.model = load_config(tiny_config(dir));
   o.crop_width = 128;
   o.batch = 2;
-  o.epochs = 20;
   o.eval_every = 0;
   o.save_every = 0;
   o.workers = 1;
   o.quiet = true;
+  return o;
+}
+
+TrainOptions budget_options(const fs::path& dir) {
+  TrainOptions o = tiny_run(dir);
+  o.lr = 2e-3;
+  o.epochs = 100000;  // an upper bound only
+  o.budget_minutes = 0.04;
+  o.warmup_minutes = 0.004;
+  o.threads = 1;
+  return o;
+}
+}  // namespace
+
+TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
+  // What `tulip train` and the demo report as the time of a step.
+  auto dir = scratch("steptime");
+  TrainOptions o = tiny_run(dir);
+  o.epochs = 20;
   Distributed single(DistEnv{}, torch::kCPU);
   o.max_steps = 15;
   EXPECT_EQ(train(o, single).step_seconds, 0.0) << "fewer than 20 steps: nothing timed";
@@ -242,28 +261,6 @@ TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
   EXPECT_GT(r.step_seconds, 0.0);
   EXPECT_LT(r.step_seconds * 20, wall) << "20 timed steps cannot take longer than the whole run";
 }
-
-namespace {
-TrainOptions budget_options(const fs::path& dir) {
-  TrainOptions o;
-  o.data = small_dataset();
-  o.out = (dir / "run").string();
-  o.profile = builtin_profile("kitti");
-  o.model = load_config(tiny_config(dir));
-  o.crop_width = 128;
-  o.batch = 2;
-  o.lr = 2e-3;
-  o.epochs = 100000;  // an upper bound only
-  o.budget_minutes = 0.04;
-  o.warmup_minutes = 0.004;
-  o.eval_every = 0;
-  o.save_every = 0;
-  o.workers = 1;
-  o.threads = 1;
-  o.quiet = true;
-  return o;
-}
-}  // namespace
 
 TEST(Train, TimeBudgetRunsTheCosineOverTrainedTimeAndEnds) {
   auto dir = scratch("budget");
