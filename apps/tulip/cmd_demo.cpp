@@ -29,6 +29,7 @@ namespace {
 struct DemoArgs {
   std::string out = "demo";
   double minutes = 6.0;
+  double warmup_minutes = -1;  // < 0: minutes / 40
   // Measured for this network and budget: batch 1 on one thread (0.029 s a
   // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
   // of batch 1 or 2 on every metric; its ops are too small for a second thread.
@@ -101,7 +102,7 @@ int run(const DemoArgs& a) {
     // The schedule runs over the time budget, not a step count: whatever the
     // machine's speed, the cosine ends when the budget does.
     o.budget_minutes = a.minutes;
-    o.warmup_minutes = a.minutes / 40;
+    o.warmup_minutes = a.warmup_minutes >= 0 ? a.warmup_minutes : a.minutes / 40;
     o.epochs = 1000000;  // an upper bound only
     o.eval_every = 10;
     if (fs::exists(last)) o.resume = run_dir.string();  // an interrupted run spends the time it has left
@@ -171,6 +172,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--val", a->val, "Held-out scans")->capture_default_str();
                  app.add_option("--batch", a->batch, "Training batch")->capture_default_str();
                  app.add_option("--lr", a->lr, "Peak learning rate")->capture_default_str();
+                 app.add_option("--warmup-minutes", a->warmup_minutes, "Linear warmup (default: --minutes / 40)");
                  app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
                  app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
