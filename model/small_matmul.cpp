@@ -8,16 +8,16 @@
 namespace tulip {
 namespace {
 
-// Unaligned vectors of 8 and 4 floats (GCC/Clang vector extensions).
-typedef float v8 __attribute__((vector_size(32), aligned(4)));
-typedef float v4 __attribute__((vector_size(16), aligned(4)));
-
 // C (m x N, contiguous) = A (m x k, strides sam, sak) @ B (k x N, contiguous),
-// N = lanes of Vec x V, two rows of C at a time held in registers.
-template <typename Vec, int V>
+// N = L lanes x V vectors, two rows of C at a time held in registers.
+template <int L, int V>
 inline void gemm_fixed(int64_t m, int64_t k, const float* __restrict a, int64_t sam, int64_t sak,
                        const float* __restrict b, float* __restrict c) {
-  constexpr int N = int(sizeof(Vec) / sizeof(float)) * V;
+  // Unaligned (GCC/Clang vector extension): B and C rows may start anywhere.
+  // Declared here, not passed as a template argument, which would drop the
+  // alignment attribute.
+  typedef float Vec __attribute__((vector_size(sizeof(float) * L), aligned(4)));
+  constexpr int N = L * V;
   for (int64_t i = 0; i < m; i += 2) {
     const bool pair = i + 1 < m;
     Vec acc0[V] = {}, acc1[V] = {};
@@ -52,19 +52,22 @@ void gemm_any(int64_t m, int64_t n, int64_t k, const float* a, int64_t sam, int6
 }
 
 // The AVX2 versions are compiled for AVX2+FMA and called only where the CPU
-// has both; the build itself stays portable.
+// has both; the build itself stays portable (other architectures use the
+// 4-lane version, which GCC and Clang map to NEON on ARM).
+#if defined(__x86_64__) || defined(__i386__)
 __attribute__((target("avx2,fma"))) void gemm_avx2(int64_t m, int64_t n, int64_t k, const float* a, int64_t sam,
                                                    int64_t sak, const float* b, float* c) {
-  if (n == 16) return gemm_fixed<v8, 2>(m, k, a, sam, sak, b, c);
-  if (n == 32) return gemm_fixed<v8, 4>(m, k, a, sam, sak, b, c);
-  if (n == 8) return gemm_fixed<v8, 1>(m, k, a, sam, sak, b, c);
+  if (n == 16) return gemm_fixed<8, 2>(m, k, a, sam, sak, b, c);
+  if (n == 32) return gemm_fixed<8, 4>(m, k, a, sam, sak, b, c);
+  if (n == 8) return gemm_fixed<8, 1>(m, k, a, sam, sak, b, c);
   gemm_any(m, n, k, a, sam, sak, b, c);
 }
+#endif
 
-void gemm_sse(int64_t m, int64_t n, int64_t k, const float* a, int64_t sam, int64_t sak, const float* b, float* c) {
-  if (n == 16) return gemm_fixed<v4, 4>(m, k, a, sam, sak, b, c);
-  if (n == 32) return gemm_fixed<v4, 8>(m, k, a, sam, sak, b, c);
-  if (n == 8) return gemm_fixed<v4, 2>(m, k, a, sam, sak, b, c);
+void gemm_4lane(int64_t m, int64_t n, int64_t k, const float* a, int64_t sam, int64_t sak, const float* b, float* c) {
+  if (n == 16) return gemm_fixed<4, 4>(m, k, a, sam, sak, b, c);
+  if (n == 32) return gemm_fixed<4, 8>(m, k, a, sam, sak, b, c);
+  if (n == 8) return gemm_fixed<4, 2>(m, k, a, sam, sak, b, c);
   gemm_any(m, n, k, a, sam, sak, b, c);
 }
 
@@ -73,7 +76,7 @@ GemmFn pick_gemm() {
 #if defined(__x86_64__) || defined(__i386__)
   if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return gemm_avx2;
 #endif
-  return gemm_sse;
+  return gemm_4lane;
 }
 
 // Leading (batch) sizes and strides of a 3-D or 4-D tensor as two dims.

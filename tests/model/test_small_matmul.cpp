@@ -68,3 +68,14 @@ TEST(SmallMatmul, FallsBackWhereTheKernelDoesNotApply) {
   EXPECT_TRUE(torch::equal(small_matmul(ad, bd), torch::matmul(ad, bd)));
   EXPECT_THROW(small_matmul(torch::randn({2, 16, 8}), torch::randn({2, 16, 8})), c10::Error);
 }
+
+TEST(SmallMatmul, RowsThatStartAnywhereInMemory) {
+  // Views one float into a buffer: the kernel's vector loads must not assume alignment.
+  torch::manual_seed(5);
+  for (int64_t n : {8, 16, 32}) {
+    auto buf_a = torch::randn({4 * 16 * 16 + 3}), buf_b = torch::randn({4 * 16 * n + 3});
+    auto a = buf_a.narrow(0, 3, 4 * 16 * 16).view({4, 16, 16});
+    auto b = buf_b.narrow(0, 1, 4 * 16 * n).view({4, 16, n});
+    EXPECT_LT((small_matmul(a, b) - torch::matmul(a, b)).abs().max().item<double>(), 1e-4) << "n=" << n;
+  }
+}
