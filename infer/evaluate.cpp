@@ -226,16 +226,16 @@ std::string comparison_table(const EvalResult& r) {
     }
     os << "\n";
   }
-  const bool have_tulip = std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end();
   bool first = true;
-  for (const std::string& m : r.methods) {
-    if (!have_tulip || m == "tulip" || m == "untrained") continue;
-    const HeadToHead h = head_to_head(r, "tulip", m);
-    std::snprintf(line, sizeof line, "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu\n",
-                  m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames);
-    os << (first ? "\n" : "") << line;
-    first = false;
-  }
+  if (std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end())
+    for (const std::string& m : r.methods) {
+      if (m == "tulip" || m == "untrained") continue;  // baselines only
+      const HeadToHead h = head_to_head(r, "tulip", m);
+      std::snprintf(line, sizeof line, "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu\n",
+                    m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames);
+      os << (first ? "\n" : "") << line;
+      first = false;
+    }
   return os.str();
 }
 

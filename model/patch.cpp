@@ -10,24 +10,19 @@ torch::nn::LayerNorm layer_norm(int64_t dim, double eps) {
 }
 
 // A 1x1 convolution of B x H x W x C tokens as the linear map of channels it
-// is, then the pixel shuffle as one rearrangement: every tensor stays
-// contiguous. The NCHW round trip made strided copies and a leaky-ReLU
-// backward over mismatched layouts, a quarter of a small network's step.
-// Channel k = c * rh * rw + i * rw + j goes to pixel (i, j) of channel c.
+// is, followed by pixel_shuffle_tokens: every tensor stays contiguous. The
+// NCHW round trip made strided copies and a leaky-ReLU backward over
+// mismatched layouts, a quarter of a small network's step.
 torch::Tensor conv1x1_tokens(const torch::nn::Conv2dImpl& conv, const torch::Tensor& x) {
   return torch::linear(x, conv.weight.flatten(1), conv.bias);
 }
-torch::Tensor shuffle_tokens(const torch::Tensor& y, int64_t rh, int64_t rw, bool channels_first) {
-  const int64_t b = y.size(0), h = y.size(1), w = y.size(2), c = y.size(3) / (rh * rw);
-  auto v = y.view({b, h, w, c, rh, rw});
-  if (channels_first) return v.permute({0, 3, 1, 4, 2, 5}).reshape({b, c, h * rh, w * rw});
-  return v.permute({0, 1, 4, 2, 5, 3}).reshape({b, h * rh, w * rw, c});
-}
 }  // namespace
 
-torch::Tensor pixel_shuffle2d(const torch::Tensor& x, int64_t rh, int64_t rw) {
-  int64_t b = x.size(0), c = x.size(1) / (rh * rw), h = x.size(2), w = x.size(3);
-  return x.reshape({b, c, rh, rw, h, w}).permute({0, 1, 4, 2, 5, 3}).reshape({b, c, h * rh, w * rw});
+torch::Tensor pixel_shuffle_tokens(const torch::Tensor& y, int64_t rh, int64_t rw, bool channels_first) {
+  const int64_t b = y.size(0), h = y.size(1), w = y.size(2), c = y.size(3) / (rh * rw);
+  auto v = y.reshape({b, h, w, c, rh, rw});
+  if (channels_first) return v.permute({0, 3, 1, 4, 2, 5}).reshape({b, c, h * rh, w * rw});
+  return v.permute({0, 1, 4, 2, 5, 3}).reshape({b, h * rh, w * rw, c});
 }
 
 torch::Tensor expand_rearrange(const torch::Tensor& x, int64_t rh, int64_t rw) {
@@ -72,7 +67,7 @@ PatchUpImpl::PatchUpImpl(int64_t dim, bool unmerging, double eps) {
 }
 
 torch::Tensor PatchUpImpl::forward(const torch::Tensor& x) {
-  if (conv_) return shuffle_tokens(conv1x1_tokens(*conv_, x), 2, 2, /*channels_first=*/false);
+  if (conv_) return pixel_shuffle_tokens(conv1x1_tokens(*conv_, x), 2, 2, /*channels_first=*/false);
   return norm_(expand_rearrange(linear_(x), 2, 2));
 }
 
@@ -84,7 +79,7 @@ PixelShuffleHeadImpl::PixelShuffleHeadImpl(int64_t dim, Size2 factors) : r_(fact
 
 torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x) {
   auto y = torch::leaky_relu(conv1x1_tokens(*conv_expand[0]->as<torch::nn::Conv2d>(), x), kSlope);
-  return shuffle_tokens(y, r_[0], r_[1], /*channels_first=*/true);
+  return pixel_shuffle_tokens(y, r_[0], r_[1], /*channels_first=*/true);
 }
 
 FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps) : r_(factors) {

@@ -7,9 +7,11 @@
 
 namespace tulip {
 
-// Pixel shuffle with separate height and width factors on B x (C*rh*rw) x H x W;
-// equal to PixelShuffle(r) when rh == rw == r.
-torch::Tensor pixel_shuffle2d(const torch::Tensor& x, int64_t rh, int64_t rw);
+// Pixel shuffle with separate height and width factors, read from channels-last
+// tokens B x H x W x (C*rh*rw): channel c*rh*rw + i*rw + j goes to pixel (i, j)
+// of channel c, as PixelShuffle(r) does when rh == rw == r. Returns
+// B x C x H*rh x W*rw (channels_first) or B x H*rh x W*rw x C.
+torch::Tensor pixel_shuffle_tokens(const torch::Tensor& y, int64_t rh, int64_t rw, bool channels_first);
 // Channels-last 'b h w (rh rw c) -> b (h rh) (w rw) c'.
 torch::Tensor expand_rearrange(const torch::Tensor& x, int64_t rh, int64_t rw);
 

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "data/dataset.h"
@@ -344,17 +345,15 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
                  {"loss", loss_v}, {"lr", lr}, {"samples_per_s", sps},
                  {"train_seconds", trained_before}});
       if (main && !opt.quiet) {
+        // By time: the budget left; by epochs: the steps left at this epoch's pace.
         const double left_steps = double(steps_per_epoch - size_t(st.step_in_epoch)) +
                                   double(opt.epochs - epoch - 1) * double(steps_per_epoch);
         const double eta = by_time ? std::max(0.0, opt.budget_minutes * 60 - st.train_seconds)
                                    : el / double(done_here) * left_steps;
-        if (by_time)
-          std::fprintf(stderr, "\repoch %d  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  left %s   ", epoch + 1,
-                       (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps, fmt_duration(eta).c_str());
-        else
-          std::fprintf(stderr, "\repoch %d/%d  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  ETA %s   ",
-                       epoch + 1, opt.epochs, (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
-                       fmt_duration(eta).c_str());
+        const std::string of_epochs = by_time ? "" : "/" + std::to_string(opt.epochs);
+        std::fprintf(stderr, "\repoch %d%s  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  %s %s   ", epoch + 1,
+                     of_epochs.c_str(), (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
+                     by_time ? "left" : "ETA", fmt_duration(eta).c_str());
         std::fflush(stderr);
       }
       // The budget ends the run like a last epoch (validation, checkpoints).

@@ -6,9 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
-#include <unistd.h>
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/demo_model.h"
@@ -30,9 +28,10 @@ struct DemoArgs {
   std::string out = "demo";
   double minutes = 6.0;
   double warmup_minutes = -1;  // < 0: minutes / 40
-  // Measured for this network and budget: batch 1 on one thread (0.029 s a
-  // step) beat batch 2 (0.054 s on one thread, 0.068 s on two) and two ranks
-  // of batch 1 or 2 on every metric; its ops are too small for a second thread.
+  // Measured for this network and budget (issue #8): batch 1 on one thread
+  // beat batch 2 on one or two threads and two ranks of batch 1 or 2 on every
+  // metric, its ops being too small for a second thread; lr 2e-3 trained
+  // worse and 4e-3 collapsed in warmup.
   double lr = 3e-3;
   int train = 320, val = 16, batch = 1, threads = 0, train_threads = 1, report_frames = 3, embed_dim = 16, crop = 256;
   uint64_t seed = 2024;

@@ -87,8 +87,10 @@ TEST(GeneralShapes, UpsamplingFactors) {
 
 TEST(GeneralShapes, RectangularPixelShuffleEqualsPixelShuffleForSquare) {
   auto x = torch::rand({2, 3 * 16, 5, 7});
-  EXPECT_TRUE(torch::equal(pixel_shuffle2d(x, 4, 4), torch::pixel_shuffle(x, 4)));
-  auto y = pixel_shuffle2d(torch::arange(6).view({1, 6, 1, 1}).to(torch::kFloat), 3, 2);
+  auto tokens = x.permute({0, 2, 3, 1});  // channels last, as the network holds them
+  EXPECT_TRUE(torch::equal(pixel_shuffle_tokens(tokens, 4, 4, true), torch::pixel_shuffle(x, 4)));
+  EXPECT_TRUE(torch::equal(pixel_shuffle_tokens(tokens, 4, 4, false), torch::pixel_shuffle(x, 4).permute({0, 2, 3, 1})));
+  auto y = pixel_shuffle_tokens(torch::arange(6).view({1, 1, 1, 6}).to(torch::kFloat), 3, 2, true);
   // channel c*rh*rw + i*rw + j -> (c, i, j)
   EXPECT_EQ(y.sizes(), (std::vector<int64_t>{1, 1, 3, 2}));
   EXPECT_EQ(y[0][0][2][1].item<float>(), 5.0f);
