@@ -34,6 +34,8 @@ struct DemoArgs {
   // worse and 4e-3 collapsed in warmup.
   double lr = 3e-3;
   int train = 320, val = 16, batch = 1, threads = 0, train_threads = 1, report_frames = 3, embed_dim = 16, crop = 256;
+  double drop_path = 0;  // > 0 lets --mc sample sub-networks
+  int mc = 0;            // Monte-Carlo dropout passes of an extra "tulip MC" row (0: none)
   uint64_t seed = 2024;
   bool quiet = false;
 };
@@ -70,7 +72,8 @@ int run(const DemoArgs& a) {
   }
 
   // 2. Training on crops, sized to the time budget from a measured step.
-  const ModelConfig cfg = demo_model(a.embed_dim, a.crop), full = demo_model(a.embed_dim, profile.cols);
+  const ModelConfig cfg = demo_model(a.embed_dim, a.crop, a.drop_path),
+                    full = demo_model(a.embed_dim, profile.cols, a.drop_path);
   const fs::path untrained = out / "untrained.pth", last = run_dir / "last.pth", trained = out / "tulip.pth";
   if (!fs::exists(untrained)) save_checkpoint(untrained.string(), *make_tulip(full, a.seed));
   bool have = false;
@@ -143,6 +146,11 @@ int run(const DemoArgs& a) {
       if (!a.quiet) std::fprintf(stderr, "\r  %s: %zu/%zu frames", protocol_name(p), d, n);
     });
     e.methods = {"tulip"};
+    if (a.mc > 0) {
+      EvalOptions m = e;
+      m.model.mc_passes = a.mc;
+      append_method(r, evaluate_split(m), "tulip", "tulip MC" + std::to_string(a.mc));
+    }
     e.model.checkpoint = untrained.string();
     EvalResult u = evaluate_split(e);
     append_method(r, u, "tulip", "untrained");
@@ -173,6 +181,9 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--lr", a->lr, "Peak learning rate")->capture_default_str();
                  app.add_option("--warmup-minutes", a->warmup_minutes, "Linear warmup (default: --minutes / 40)");
                  app.add_option("--embed-dim", a->embed_dim, "Channels of the demo network")->capture_default_str();
+                 app.add_option("--drop-path", a->drop_path, "Drop path rate of the demo network")->capture_default_str();
+                 app.add_option("--mc", a->mc, "Also evaluate tulip with N Monte-Carlo dropout passes (needs --drop-path > 0)")
+                     ->capture_default_str();
                  app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
                  app.add_option("--threads", a->threads, "Compute threads of simulation and evaluation (0 = all)");
@@ -184,6 +195,10 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  return std::function<int()>([a] {
                    if (a->minutes <= 0 || a->lr <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
                      throw UsageError("--minutes > 0, --lr > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");
+                   if (a->drop_path < 0 || a->drop_path >= 1 || a->mc < 0)
+                     throw UsageError("--drop-path must be in [0, 1) and --mc >= 0");
+                   // The demo network has no dropout: without drop path every pass is the same.
+                   if (a->mc > 0 && a->drop_path == 0) throw UsageError("--mc needs --drop-path > 0");
                    if (a->crop < 256 || a->crop > 1024 || a->crop % 256 != 0)
                      throw UsageError("--crop must be 256, 512, 768 or 1024 (whole 2x8 windows at every stage)");
                    return run(*a);

@@ -23,8 +23,22 @@ namespace tulip::testing {
 
 namespace fs = std::filesystem;
 
+// Scratch folders of this test process, removed when it exits.
+inline fs::path remove_at_exit(const fs::path& p) {
+  struct Folders {
+    std::vector<fs::path> paths;
+    ~Folders() {
+      std::error_code ec;
+      for (const auto& q : paths) fs::remove_all(q, ec);
+    }
+  };
+  static Folders folders;
+  folders.paths.push_back(p);
+  return p;
+}
+
 inline fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("tulip_train_" + name + "_" + std::to_string(::getpid()));
+  fs::path p = remove_at_exit(fs::temp_directory_path() / ("tulip_train_" + name + "_" + std::to_string(::getpid())));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -34,7 +48,7 @@ inline fs::path scratch(const std::string& name) {
 inline std::string small_dataset(int train = 8, int val = 2) {
   static std::string root;
   if (!root.empty()) return root;
-  fs::path p = fs::temp_directory_path() / ("tulip_train_data_" + std::to_string(::getpid()));
+  fs::path p = remove_at_exit(fs::temp_directory_path() / ("tulip_train_data_" + std::to_string(::getpid())));
   fs::remove_all(p);
   DatasetSpec spec;
   spec.out_dir = p.string();
