@@ -43,6 +43,16 @@ function(tulip_skip_pch_without_torch target)
   endforeach()
 endfunction()
 
+# Every LibTorch source pays ~10 s to load the precompiled header, even an
+# empty one: compiling them in a few batches (unity build) saves most of that,
+# a large part of a fresh build on a small machine.
+option(TULIP_UNITY_BUILD "Compile LibTorch sources in batches" ON)
+function(tulip_unity target batch)
+  if(TULIP_UNITY_BUILD)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE ${batch})
+  endif()
+endfunction()
+
 # tulip_base: plain C++ (no LibTorch): util, lidar, sim, data, eval.
 file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
   util/*.cpp lidar/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
@@ -56,6 +66,7 @@ file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
+tulip_unity(tulip 9)
 # oneDNN's sgemm for the fast CPU path (Debian: libdnnl-dev; LibTorch links
 # the same libdnnl). Without it the fast path uses torch::mm.
 find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
@@ -63,7 +74,8 @@ find_library(DNNL_LIBRARY dnnl)
 if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
   # On the one source that uses it: a target-wide definition would differ from
   # the targets that reuse tulip's precompiled header.
-  set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1)
+  set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1
+                              SKIP_UNITY_BUILD_INCLUSION ON)
   if(NOT DNNL_INCLUDE_DIR STREQUAL "/usr/include")
     set_source_files_properties(infer/fast_tulip.cpp PROPERTIES INCLUDE_DIRECTORIES ${DNNL_INCLUDE_DIR})
   endif()
@@ -82,6 +94,7 @@ set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRE
 target_link_libraries(tulip_cli PRIVATE tulip)
 target_precompile_headers(tulip_cli REUSE_FROM tulip)
 tulip_skip_pch_without_torch(tulip_cli)
+tulip_unity(tulip_cli 9)
 if(TARGET CLI11::CLI11)
   target_link_libraries(tulip_cli PRIVATE CLI11::CLI11)
 endif()

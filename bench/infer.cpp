@@ -25,7 +25,7 @@
 #include "model/tulip.h"
 
 namespace tulip {
-namespace {
+namespace bench_infer {  // named per file: the CLI is a unity build
 
 struct Options {
   std::string preset = "tulip_base";
@@ -269,5 +269,5 @@ cli::BenchRegistrar reg(
        };
      }});
 
-}  // namespace
+}  // namespace bench_infer
 }  // namespace tulip

@@ -16,7 +16,7 @@
 #include "lidar/scan_io.h"
 
 namespace tulip::cli {
-namespace {
+namespace bench_lidar {  // named per file: the CLI is a unity build
 
 // An HDL-64E-like scan: elevations in the KITTI field of view, ranges 2-80 m.
 PointCloud synthetic_scan(size_t n) {
@@ -107,5 +107,5 @@ BenchRegistrar reg({"lidar", "projection / unprojection throughput (points/s) on
                       return [=] { return run_bench(*scan, *seconds, *threads); };
                     }});
 
-}  // namespace
+}  // namespace bench_lidar
 }  // namespace tulip::cli

@@ -14,7 +14,7 @@
 #include "lidar/projection.h"
 
 namespace tulip {
-namespace {
+namespace bench_metrics {  // named per file: the CLI is a unity build
 
 // A street-like normalized image: smooth walls and ground with noise and
 // no-return gaps, so the clouds have the structure (and origin copies) of real ones.
@@ -83,5 +83,5 @@ cli::BenchRegistrar reg({"metrics", "Chamfer distance (KD-tree) and frame metric
                            return [repeat] { return run(std::max(1, *repeat)); };
                          }});
 
-}  // namespace
+}  // namespace bench_metrics
 }  // namespace tulip

@@ -9,7 +9,7 @@
 #include "sim/dataset.h"
 
 namespace tulip::cli {
-namespace {
+namespace bench_sim {  // named per file: the CLI is a unity build
 
 // Scans per second over `threads` workers, each simulating fresh scenes for ~`seconds`.
 double scans_per_second(const RayTable& rays, const SceneConfig& scene, const SimConfig& sim, int threads,
@@ -66,5 +66,5 @@ BenchRegistrar reg({"sim", "LiDAR simulator throughput (scans/s) on fresh proced
                       return [=] { return run_bench(*profile, *seconds, *threads); };
                     }});
 
-}  // namespace
+}  // namespace bench_sim
 }  // namespace tulip::cli

@@ -18,7 +18,7 @@
 #include "train/flat_adamw.h"
 
 namespace tulip::cli {
-namespace {
+namespace bench_train {  // named per file: the CLI is a unity build
 
 struct StepTimes {
   double median = 0, min = 0;
@@ -129,5 +129,5 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                       });
                     }});
 
-}  // namespace
+}  // namespace bench_train
 }  // namespace tulip::cli

@@ -11,7 +11,7 @@ std::vector<Bench>& bench_registry() {
   return r;
 }
 
-namespace {
+namespace cmd_bench {  // named per file: the CLI is a unity build
 Registrar reg({"bench", "Built-in benchmarks (lidar, sim, metrics, infer, train, all)", [](CLI::App& app) {
                  auto runners = std::make_shared<std::map<CLI::App*, std::function<int()>>>();
                  auto& benches = bench_registry();
@@ -34,5 +34,5 @@ Registrar reg({"bench", "Built-in benchmarks (lidar, sim, metrics, infer, train,
                    return rc;
                  });
                }});
-}  // namespace
+}  // namespace cmd_bench
 }  // namespace tulip::cli

@@ -8,7 +8,7 @@
 #include "util/error.h"
 
 namespace tulip::cli {
-namespace {
+namespace cmd_convert {  // named per file: the CLI is a unity build
 
 struct ConvertArgs {
   std::string in, out, profile;
@@ -104,5 +104,5 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                  return [a] { return run_convert(*a); };
                }});
 
-}  // namespace
+}  // namespace cmd_convert
 }  // namespace tulip::cli

@@ -22,7 +22,7 @@
 namespace fs = std::filesystem;
 
 namespace tulip::cli {
-namespace {
+namespace cmd_demo {  // named per file: the CLI is a unity build
 
 struct DemoArgs {
   std::string out = "demo";
@@ -205,5 +205,5 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  });
                }});
 
-}  // namespace
+}  // namespace cmd_demo
 }  // namespace tulip::cli

@@ -12,7 +12,7 @@
 #include "util/error.h"
 
 namespace tulip {
-namespace {
+namespace cmd_eval {  // named per file: the CLI is a unity build
 
 namespace fs = std::filesystem;
 
@@ -86,5 +86,5 @@ cli::Registrar reg(
        return [a] { return run(*a); };
      }});
 
-}  // namespace
+}  // namespace cmd_eval
 }  // namespace tulip

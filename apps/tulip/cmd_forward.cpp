@@ -7,7 +7,7 @@
 #include "model/device.h"
 #include "util/error.h"
 
-namespace {
+namespace cmd_forward {  // named per file: the CLI is a unity build
 
 struct Options {
   std::string checkpoint, config, input, output, device = "cpu";
@@ -55,4 +55,4 @@ tulip::cli::Registrar reg(
        return [o] { return run(*o); };
      }});
 
-}  // namespace
+}  // namespace cmd_forward

@@ -8,7 +8,7 @@
 #include "model/summary.h"
 #include "util/error.h"
 
-namespace {
+namespace cmd_info {  // named per file: the CLI is a unity build
 
 struct Options {
   std::string checkpoint, config, preset;
@@ -96,4 +96,4 @@ tulip::cli::Registrar reg(
        return [o] { return run(*o); };
      }});
 
-}  // namespace
+}  // namespace cmd_info

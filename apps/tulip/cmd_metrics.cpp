@@ -10,7 +10,7 @@
 #include "util/error.h"
 
 namespace tulip {
-namespace {
+namespace cmd_metrics {  // named per file: the CLI is a unity build
 
 struct Args {
   std::string gt, pred, profile, protocol = "official", json;
@@ -92,5 +92,5 @@ cli::Registrar reg({"metrics", "Upsampling metrics (MAE, chamfer, voxel IoU/F1, 
                       return [a] { return run(*a); };
                     }});
 
-}  // namespace
+}  // namespace cmd_metrics
 }  // namespace tulip

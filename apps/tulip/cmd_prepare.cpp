@@ -8,7 +8,7 @@
 #include "util/error.h"
 
 namespace tulip::cli {
-namespace {
+namespace cmd_prepare {  // named per file: the CLI is a unity build
 
 struct PrepareArgs {
   std::string raw, out;
@@ -69,5 +69,5 @@ Registrar reg({"prepare", "Build a train/val dataset of range images from raw KI
                  };
                }});
 
-}  // namespace
+}  // namespace cmd_prepare
 }  // namespace tulip::cli

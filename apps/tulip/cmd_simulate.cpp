@@ -9,7 +9,7 @@
 #include "util/error.h"
 
 namespace tulip::cli {
-namespace {
+namespace cmd_simulate {  // named per file: the CLI is a unity build
 
 struct SimulateArgs {
   std::string profile = "kitti", out, format = "npy", style = "any";
@@ -72,5 +72,5 @@ Registrar reg({"simulate", "Simulate a LiDAR dataset of procedural street scenes
                  return [a] { return run_simulate(*a); };
                }});
 
-}  // namespace
+}  // namespace cmd_simulate
 }  // namespace tulip::cli

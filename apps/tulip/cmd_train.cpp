@@ -19,7 +19,7 @@
 #include "util/error.h"
 
 namespace tulip::cli {
-namespace {
+namespace cmd_train {  // named per file: the CLI is a unity build
 
 // A free TCP port on loopback for the local rendezvous.
 int free_port() {
@@ -215,5 +215,5 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  });
                }});
 
-}  // namespace
+}  // namespace cmd_train
 }  // namespace tulip::cli

@@ -16,7 +16,7 @@
 #include "util/png.h"
 
 namespace tulip {
-namespace {
+namespace cmd_upsample {  // named per file: the CLI is a unity build
 
 namespace fs = std::filesystem;
 
@@ -192,5 +192,5 @@ cli::Registrar reg(
        return [a] { return run(*a); };
      }});
 
-}  // namespace
+}  // namespace cmd_upsample
 }  // namespace tulip

@@ -2,7 +2,7 @@
 
 #include "apps/tulip/command.h"
 
-namespace {
+namespace cmd_version {  // named per file: the CLI is a unity build
 tulip::cli::Registrar reg({"version", "Print the version and the LibTorch build it uses",
                            [](CLI::App&) -> std::function<int()> {
                              return [] {
@@ -10,4 +10,4 @@ tulip::cli::Registrar reg({"version", "Print the version and the LibTorch build 
                                return 0;
                              };
                            }});
-}  // namespace
+}  // namespace cmd_version

@@ -20,7 +20,7 @@
 using namespace tulip;
 namespace fs = std::filesystem;
 
-namespace {
+namespace cli_infer_test {  // named: a fixture type in an anonymous namespace warns in a unity build
 
 
 bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
@@ -60,7 +60,8 @@ fs::path EndToEnd::root_;
 std::string EndToEnd::data_, EndToEnd::ck_;
 std::vector<std::string> EndToEnd::bins_;
 
-}  // namespace
+}  // namespace cli_infer_test
+using namespace cli_infer_test;
 
 TEST_F(EndToEnd, UpsampleBinScanToPly) {
   tulip_infer_test::Scratch out;
