@@ -26,7 +26,9 @@ namespace cmd_demo {  // named per file: the CLI is a unity build
 
 struct DemoArgs {
   std::string out = "demo";
-  double minutes = 6.0;
+  // The issue's ~10 minutes: with the unity build a fresh `make demo` still ends
+  // within 15 (IoU keeps growing with steps: 0.454 after 6 min, 0.510 after 30).
+  double minutes = 10.0;
   double warmup_minutes = -1;  // < 0: minutes / 40
   // Measured for this network and budget (issue #8): batch 1 on one thread
   // beat batch 2 on one or two threads and two ranks of batch 1 or 2 on every
