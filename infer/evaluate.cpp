@@ -173,11 +173,18 @@ HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::st
   const auto &fa = r.frames[index(a)], &fb = r.frames[index(b)];
   HeadToHead h;
   h.frames = std::min(fa.size(), fb.size());
+  double sum = 0, sum_sq = 0;
   for (size_t i = 0; i < h.frames; ++i) {
     h.mae += fa[i].all.mae_m < fb[i].all.mae_m;
     h.iou += fa[i].all.iou > fb[i].all.iou;
     h.chamfer += fa[i].all.chamfer_sq_m2 < fb[i].all.chamfer_sq_m2;
+    const double d = fa[i].all.iou - fb[i].all.iou;
+    sum += d;
+    sum_sq += d * d;
   }
+  if (h.frames > 0) h.iou_gain = sum / double(h.frames);
+  if (h.frames > 1)
+    h.iou_gain_sd = std::sqrt(std::max(0.0, (sum_sq - sum * h.iou_gain) / double(h.frames - 1)));
   return h;
 }
 
@@ -231,8 +238,9 @@ std::string comparison_table(const EvalResult& r) {
     for (const std::string& m : r.methods) {
       if (m == "tulip" || m == "untrained") continue;  // baselines only
       const HeadToHead h = head_to_head(r, "tulip", m);
-      std::snprintf(line, sizeof line, "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu\n",
-                    m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames);
+      std::snprintf(line, sizeof line,
+                    "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",
+                    m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames, h.iou_gain, h.iou_gain_sd);
       os << (first ? "\n" : "") << line;
       first = false;
     }

@@ -71,7 +71,8 @@ std::string comparison_table(const EvalResult& r);
 // a few frames carrying it; this says how often a method wins. UsageError
 // when either method is not in `r`.
 struct HeadToHead {
-  size_t frames = 0, mae = 0, iou = 0, chamfer = 0;
+  size_t frames = 0, mae = 0, iou = 0, chamfer = 0;  // frames where a is better
+  double iou_gain = 0, iou_gain_sd = 0;              // a's IoU - b's per frame: mean, sample sd
 };
 HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::string& b);
 
