@@ -164,13 +164,20 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
   return j;
 }
 
+namespace {
+// Position of method `m` in `r`; UsageError(error) when it is not there.
+size_t method_index(const EvalResult& r, const std::string& m, const std::string& error) {
+  auto it = std::find(r.methods.begin(), r.methods.end(), m);
+  if (it == r.methods.end()) throw UsageError(error);
+  return size_t(it - r.methods.begin());
+}
+}  // namespace
+
 HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::string& b) {
-  auto index = [&](const std::string& m) {
-    auto it = std::find(r.methods.begin(), r.methods.end(), m);
-    if (it == r.methods.end()) throw UsageError("head_to_head: no method '" + m + "' in the evaluation");
-    return size_t(it - r.methods.begin());
+  auto frames_of = [&](const std::string& m) -> const std::vector<FrameMetrics>& {
+    return r.frames[method_index(r, m, "head_to_head: no method '" + m + "' in the evaluation")];
   };
-  const auto &fa = r.frames[index(a)], &fb = r.frames[index(b)];
+  const auto &fa = frames_of(a), &fb = frames_of(b);
   HeadToHead h;
   h.frames = std::min(fa.size(), fb.size());
   double sum = 0, sum_sq = 0;
@@ -265,11 +272,9 @@ ReportInput report_input(const EvalResult& r) {
 }
 
 void append_method(EvalResult& into, const EvalResult& from, const std::string& name, const std::string& as) {
-  auto it = std::find(from.methods.begin(), from.methods.end(), name);
-  if (it == from.methods.end()) throw UsageError("no method '" + name + "' to append");
+  const size_t m = method_index(from, name, "no method '" + name + "' to append");
   if (from.frame_names != into.frame_names || from.samples.size() != into.samples.size())
     throw UsageError("append_method: the two evaluations ran on different frames");
-  const size_t m = size_t(it - from.methods.begin());
   into.methods.push_back(as);
   into.frames.push_back(from.frames[m]);
   into.summaries.push_back(from.summaries[m]);
