@@ -10,7 +10,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 add_compile_options(-Wall -Wextra)
 
 option(TULIP_BUILD_TESTS "Build the test suite" ON)
-set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/../shared/fixtures" CACHE PATH "Reference fixtures")
+set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/tests/fixtures" CACHE PATH "Reference fixtures (produced by the reference implementation)")
 
 find_package(Threads REQUIRED)
 find_package(PNG REQUIRED)
@@ -55,10 +55,14 @@ endfunction()
 
 # tulip_base: plain C++ (no LibTorch): util, lidar, sim, data, eval.
 file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
-  util/*.cpp lidar/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
+  util/*.cpp lidar/*.cpp lidar/formats/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
 add_library(tulip_base STATIC ${TULIP_BASE_SRC})
 target_include_directories(tulip_base PUBLIC ${CMAKE_SOURCE_DIR})
-target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json yaml-cpp)
+# libpcap reads sensor captures (lidar/formats/pcap.cpp; Debian: libpcap-dev).
+find_library(PCAP_LIBRARY pcap REQUIRED)
+find_path(PCAP_INCLUDE_DIR pcap/pcap.h REQUIRED)
+target_include_directories(tulip_base PRIVATE ${PCAP_INCLUDE_DIR})
+target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json yaml-cpp ${PCAP_LIBRARY})
 target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 
 # tulip: the network, training and inference (LibTorch).
@@ -68,10 +72,14 @@ target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
 tulip_unity(tulip 9)
 # oneDNN's sgemm for the fast CPU path (Debian: libdnnl-dev; LibTorch links
-# the same libdnnl). Without it the fast path uses torch::mm.
-find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
-find_library(DNNL_LIBRARY dnnl)
-if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
+# the same libdnnl). Without it the fast path uses LibTorch's GEMM.
+option(TULIP_WITH_DNNL "Fast CPU inference through oneDNN's sgemm" ON)
+if(TULIP_WITH_DNNL)
+  find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
+  find_library(DNNL_LIBRARY dnnl)
+  if(NOT DNNL_INCLUDE_DIR OR NOT DNNL_LIBRARY)
+    message(FATAL_ERROR "oneDNN not found (Debian: libdnnl-dev); configure with -DTULIP_WITH_DNNL=OFF to build without it")
+  endif()
   # On the one source that uses it: a target-wide definition would differ from
   # the targets that reuse tulip's precompiled header.
   set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1
@@ -81,7 +89,7 @@ if(DNNL_INCLUDE_DIR AND DNNL_LIBRARY)
   endif()
   target_link_libraries(tulip PUBLIC ${DNNL_LIBRARY})
 else()
-  message(STATUS "oneDNN not found: fast CPU inference uses torch::mm")
+  message(STATUS "TULIP_WITH_DNNL=OFF: fast CPU inference uses LibTorch's GEMM")
 endif()
 # CUDA builds of LibTorch carry c10d's NCCL process group.
 if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)

@@ -5,7 +5,7 @@ CMAKE_FLAGS ?=
 
 # Debian packages the project needs (see README).
 PACKAGES = cmake g++ make libtorch-dev libopenblas0-openmp libnanoflann-dev libpng-dev libyaml-cpp-dev \
-           libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev libdnnl-dev
+           libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev libdnnl-dev pcl-tools libpcap-dev
 
 .PHONY: deps build test demo bench clean format
 

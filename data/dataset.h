@@ -1,7 +1,7 @@
 // Reference-layout datasets: which files form a split, and how one file
 // becomes a (low-res input, high-res target) pair.
 //
-// Layouts (SPEC §1):
+// Layouts (docs/reference.md, Data layout):
 //   reference: ROOT/train/*.npy, ROOT/val/*.npy (KITTI, DurLAR, simulated sets;
 //              float32 H x W x 2 range+intensity, or H x W range)
 //   carla:     ROOT/Town0N/<H>_<W>/*.rimg; Town01..Town06 train, Town07 and

@@ -1,6 +1,6 @@
 // The reference's per-sample transforms, on single-channel row-major images.
 //
-// What the reference does per profile (SPEC §1; input and target get the same
+// What the reference does per profile (docs/reference.md, Profiles; input and target get the same
 // chain, the input then keeps rows 0, f, 2f, ...):
 //   kitti:  r / 80, no filter (values as stored), log1p
 //   durlar: r / 120, values outside [0.3/120, 1] -> 0, log1p

@@ -1,4 +1,4 @@
-// Classical upsampling baselines between the kept rows (SPEC §5 table rows).
+// Classical upsampling baselines between the kept rows (the baseline rows of the evaluation tables).
 #pragma once
 #include <string>
 #include <vector>

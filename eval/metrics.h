@@ -1,4 +1,4 @@
-// Per-frame upsampling metrics (SPEC §5) and their range-bin breakdown.
+// Per-frame upsampling metrics (docs/reference.md, Evaluation protocol) and their range-bin breakdown.
 //
 // Protocols:
 //  official  exactly the reference: predictions outside the profile's valid
@@ -58,7 +58,7 @@ struct FrameMetrics {
 };
 
 // Predictions outside the valid interval -> 0: the profile's [valid_min,
-// valid_max], except kitti after MC dropout, which keeps [0, 1] (SPEC §5).
+// valid_max], except kitti after MC dropout, which keeps [0, 1] (docs/reference.md, Evaluation protocol).
 std::vector<float> clip_prediction(const float* pred_norm, const SensorProfile& high, bool mc);
 // Rows 0, f, 2f, ... of `pred` replaced by the same rows of `input_high`.
 void restore_input_rows(std::vector<float>& pred, const float* input_high, const SensorProfile& high, int factor);
@@ -67,7 +67,7 @@ std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_no
                                       int factor, bool mc);
 
 // Index in unproject_normalized()'s output of pixel (row, col): the pixel
-// index, except for the Ouster model, whose points come out destaggered (SPEC §1).
+// index, except for the Ouster model, whose points come out destaggered (docs/reference.md, Projections).
 size_t point_index(const SensorProfile& profile, int row, int col);
 
 // gt_norm, pred_norm: normalized high.rows x high.cols images (row-major);

@@ -1,4 +1,4 @@
-// Voxel occupancy agreement of two clouds (SPEC §5, after Kwon et al. ILN).
+// Voxel occupancy agreement of two clouds (docs/reference.md, Evaluation protocol; after Kwon et al. ILN).
 #pragma once
 #include <cstddef>
 

@@ -39,7 +39,7 @@ struct PaperRow {
   const char* method;
   double mae, iou, cd;
 };
-// SPEC §7: the paper's 4x results (official protocol).
+// The paper's 4x results (docs/reference.md) (official protocol).
 const PaperRow kPaper[] = {
     {"kitti", 64, 1024, "bilinear", 2.0892, 0.1063, 0.6000}, {"kitti", 64, 1024, "TULIP", 0.4185, 0.4174, 0.1207},
     {"kitti", 64, 1024, "TULIP-L", 0.3708, 0.4329, 0.0992},  {"carla", 128, 2048, "bilinear", 1.8128, 0.1382, 0.7262},
@@ -212,13 +212,21 @@ std::string comparison_table(const EvalResult& r) {
                   pm(find_stat(s, "f1"), 4).c_str());
     os << line;
   }
-  if (r.factor == 4 && r.protocol == Protocol::Official)
+  if (r.factor == 4 && r.protocol == Protocol::Official) {
+    bool any = false;
     for (const PaperRow& p : kPaper)
       if (r.profile.name == p.set && r.profile.rows == p.rows && r.profile.cols == p.cols) {
         std::snprintf(line, sizeof line, "%-10s %-20.4f %-20.4f %-20.5g   (paper, %s)\n", p.method, p.mae, p.iou, p.cd,
                       p.set);
         os << line;
+        any = true;
       }
+    // The printed bilinear rows are far below what the reference's own metric
+    // code gives bilinear on real frames; say so next to them.
+    if (any)
+      os << "(paper) rows are the paper's numbers, not measured here; its bilinear rows do not reproduce:\n"
+            "the reference's own metric code gives bilinear IoU ~0.28-0.32 on real KITTI frames.\n";
+  }
   os << "\nper range bin (IoU / CD m^2, by ground-truth range):\n";
   std::snprintf(line, sizeof line, "%-10s", "method");
   os << line;

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "util/error.h"
+#include "model/window_geometry.h"
 
 #if TULIP_HAVE_DNNL
 #include <oneapi/dnnl/dnnl.h>
@@ -267,12 +268,6 @@ void run_attention(const AttnArgs& a, int64_t lo, int64_t hi) {
   attention_units(a, lo, hi);
 }
 
-// Swin region of coordinate i on an axis cut at -window and -shift.
-int64_t region(int64_t i, int64_t len, int64_t window, int64_t shift) {
-  if (shift == 0) return 0;
-  return i < len - window ? 0 : (i < len - shift ? 1 : 2);
-}
-
 Index inverse(const Index& perm) {
   Index pos(perm.size());
   for (size_t r = 0; r < perm.size(); ++r) pos[static_cast<size_t>(perm[r])] = static_cast<int64_t>(r);
@@ -410,7 +405,7 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
       for (int64_t win = 0; win < lv.nw; ++win) {
         for (int64_t t = 0; t < lv.n; ++t) {
           const int64_t y = (win / wpr) * mh + t / mw, x = (win % wpr) * mw + t % mw;
-          reg[t] = region(y, lv.h, mh, lv.shift[0]) * 3 + region(x, lv.w, mw, lv.shift[1]);
+          reg[t] = swin_region(y, lv.h, mh, lv.shift[0]) * 3 + swin_region(x, lv.w, mw, lv.shift[1]);
         }
         for (int64_t a = 0; a < lv.n; ++a)
           for (int64_t b = 0; b < lv.n; ++b) m[(win * lv.n + a) * lv.n + b] = reg[a] == reg[b] ? 0.f : -100.f;

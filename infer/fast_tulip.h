@@ -1,4 +1,4 @@
-// FastTulip: the inference engine of a TulipNet (issue 7), built from the
+// FastTulip: the inference engine of a TulipNet built from the
 // network's state dict (the reference's names) and its ModelConfig only.
 //
 //   TulipNet net = load_tulip(ckpt, "", torch::kCPU);

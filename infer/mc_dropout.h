@@ -1,5 +1,5 @@
 // Network calls of inference: the plain forward and Monte-Carlo dropout
-// (SPEC §4, but real: Dropout and DropPath sample in every pass).
+// (docs/reference.md, Monte-Carlo dropout; but real: Dropout and DropPath sample in every pass).
 //
 // MC statistics are taken on the normalized range (range / max_range, i.e.
 // after expm1 when the model works in log space): the prediction is the mean

@@ -9,10 +9,16 @@ struct Point {
   float x = 0, y = 0, z = 0, intensity = 0;
 };
 
+// Optional per-point channels are parallel to `points`: empty when the
+// source had none, else exactly one entry per point.
 struct PointCloud {
   std::vector<Point> points;
   bool has_intensity = true;  // false: files we write carry x y z only
+  std::vector<int> ring;      // the sensor's beam index of each point (PCD/bin `ring`, captures)
+  std::vector<float> time;    // per-point time in seconds from the file, when it has one
   size_t size() const { return points.size(); }
+  bool has_ring() const { return !ring.empty(); }
+  bool has_time() const { return !time.empty(); }
 };
 
 // Row-major rows x cols image, two channels. range in metres, 0 = no return.

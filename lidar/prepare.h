@@ -1,5 +1,5 @@
 // Building the reference dataset layout (ROOT/train, ROOT/val of H x W x 2
-// float32 .npy named %08d.npy) from raw KITTI / DurLAR drives (SPEC §1).
+// float32 .npy named %08d.npy) from raw KITTI / DurLAR drives (docs/reference.md, Projections).
 #pragma once
 #include <cstdint>
 #include <functional>

@@ -1,6 +1,7 @@
 #include "model/blocks.h"
 
 #include "model/small_matmul.h"
+#include "model/window_geometry.h"
 
 namespace tulip {
 
@@ -43,13 +44,6 @@ torch::Tensor relative_position_index(Size2 window) {
 
 namespace {
 
-// Region of coordinate i on an axis of length len cut at -window and -shift;
-// with no shift the axis is one region (what the reference's slices give).
-int64_t region(int64_t i, int64_t len, int64_t window, int64_t shift) {
-  if (shift == 0) return 0;
-  return i < len - window ? 0 : (i < len - shift ? 1 : 2);
-}
-
 torch::Tensor partition(const torch::Tensor& x, Size2 w) {
   int64_t b = x.size(0), h = x.size(1), wd = x.size(2), c = x.size(3);
   return x.view({b, h / w[0], w[0], wd / w[1], w[1], c}).permute({0, 1, 3, 2, 4, 5}).reshape({-1, w[0] * w[1], c});
@@ -67,8 +61,8 @@ torch::Tensor shifted_window_mask(Size2 grid, Size2 window, Size2 shift) {
   auto a = img.accessor<float, 4>();
   for (int64_t i = 0; i < grid[0]; ++i)
     for (int64_t j = 0; j < grid[1]; ++j)
-      a[0][i][j][0] = static_cast<float>(region(i, grid[0], window[0], shift[0]) * 3 +
-                                         region(j, grid[1], window[1], shift[1]));
+      a[0][i][j][0] = static_cast<float>(swin_region(i, grid[0], window[0], shift[0]) * 3 +
+                                         swin_region(j, grid[1], window[1], shift[1]));
   auto w = partition(img, window).squeeze(-1);  // nW x N
   auto diff = w.unsqueeze(1) - w.unsqueeze(2);
   return torch::zeros_like(diff).masked_fill(diff != 0, -100.0);

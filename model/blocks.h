@@ -1,4 +1,4 @@
-// Swin Transformer pieces of SPEC §2.3-2.4: dropout and drop path that can
+// Swin Transformer pieces (docs/reference.md, Network): dropout and drop path that can
 // sample in eval mode (Monte-Carlo dropout), the MLP, window attention with
 // relative position bias, and the (shifted-)window block.
 // Tensors are channels-last B x H x W x C.
@@ -45,7 +45,7 @@ class MlpImpl : public torch::nn::Module {
 };
 TORCH_MODULE(Mlp);
 
-// Relative position index of a window (SPEC §2.4): N x N, N = Mh*Mw.
+// Relative position index of a window (docs/reference.md, Network): N x N, N = Mh*Mw.
 torch::Tensor relative_position_index(Size2 window);
 // Standard Swin region mask for a shifted window on an H x W grid:
 // nW x N x N with 0 inside a region and -100 across regions.

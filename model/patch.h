@@ -1,4 +1,4 @@
-// Patch operations of SPEC §2.1, 2.2, 2.5, 2.7: embedding, merging (down),
+// Patch operations (docs/reference.md, Network): embedding, merging (down),
 // unmerging/expanding (up), and the two output heads. Channels-last tensors.
 #pragma once
 #include <torch/torch.h>

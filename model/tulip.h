@@ -1,4 +1,4 @@
-// The TULIP network (SPEC §2): a Swin U-Net over range images with row
+// The TULIP network (docs/reference.md, Network): a Swin U-Net over range images with row
 // patches, rectangular windows, patch unmerging and a pixel-shuffle head.
 // Submodule names give the reference's state-dict keys.
 #pragma once
@@ -32,7 +32,7 @@ using NamedTensors = std::vector<std::pair<std::string, torch::Tensor>>;
 class TulipNetImpl : public torch::nn::Module {
  public:
   // Validates `cfg` (UsageError with the rule and nearest working sizes) and
-  // initializes weights per SPEC §2.9 from torch's global generator: call
+  // initializes weights as the reference (docs/reference.md, Network) from torch's global generator: call
   // torch::manual_seed(seed) first (or use make_tulip) for a fixed init.
   explicit TulipNetImpl(const ModelConfig& cfg);
   // B x in_chans x H x W -> B x 1 x Ht x Wt (UsageError on a wrong shape).
@@ -66,7 +66,7 @@ TORCH_MODULE(TulipNet);
 // torch::manual_seed(seed), then construct: the same seed gives the same weights.
 TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed);
 
-// SPEC §2.9 init: Linear weights and bias tables truncated normal (std 0.02,
+// The reference's init: Linear weights and bias tables truncated normal (std 0.02,
 // cut at ±2), Linear biases 0, LayerNorm 1/0, convolutions left at PyTorch's default.
 void init_weights(torch::nn::Module& net);
 void trunc_normal_(torch::Tensor t, double std, double lo = -2.0, double hi = 2.0);

@@ -4,6 +4,10 @@ include(GoogleTest)
 # One test binary per library folder: tests/<module>/*.cpp -> test_<module>.
 # Plain modules link tulip_base only; torch modules link tulip.
 set(PLAIN_MODULES util lidar sim data eval)
+# The slow tier per module, as gtest filters: training runs, data parallel
+# ranks, signals, the demo and whole-scan end-to-end runs.
+set(SLOW_TESTS_train "Train.*")
+set(SLOW_TESTS_cli "*")
 set(TORCH_MODULES model train infer cli)
 foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${m}/*.cpp)
@@ -23,5 +27,11 @@ foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
   else()
     target_link_libraries(test_${m} PRIVATE tulip_base GTest::gtest_main)
   endif()
-  gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${m})
+  # Two tiers: `fast` (ctest -L fast, a couple of minutes) and `slow`.
+  if(SLOW_TESTS_${m})
+    gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${SLOW_TESTS_${m}}" PROPERTIES LABELS fast)
+    gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 TEST_FILTER "${SLOW_TESTS_${m}}" PROPERTIES LABELS slow)
+  else()
+    gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS fast)
+  endif()
 endforeach()

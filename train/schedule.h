@@ -1,4 +1,4 @@
-// Learning-rate schedule of the reference (SPEC §3): per iteration, linear
+// Learning-rate schedule of the reference (docs/reference.md, Training): per iteration, linear
 // warmup then half-cycle cosine down to min_lr.
 #pragma once
 

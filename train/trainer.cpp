@@ -25,6 +25,7 @@
 #include "train/state.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/progress.h"
 
 namespace fs = std::filesystem;
 
@@ -240,6 +241,11 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     write_atomic((fs::path(opt.out) / "run.json").string(), run.dump(2) + "\n");
   }
   JsonlLog log((fs::path(opt.out) / "log.jsonl").string(), main);
+  // Step records after the checkpoint of a killed run were lost with it: this
+  // record says where the resumed run starts again.
+  if (!opt.resume.empty())
+    log.write({{"type", "resume"}, {"from", resume_path(opt.resume)}, {"epoch", st.epoch},
+               {"step", st.step_in_epoch}, {"global_step", st.global_step}});
 
   LoaderOptions lo;
   lo.batch = size_t(opt.batch);
@@ -270,6 +276,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   bool stop = false;
   int64_t steps_here = 0;
   std::vector<double> step_times;  // after this call's first 20 steps
+  Progress progress;
 
   st.finished = st.epoch >= opt.epochs || budget_spent();
   while (!st.finished && !stop) {
@@ -351,10 +358,9 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
         const double eta = by_time ? std::max(0.0, opt.budget_minutes * 60 - st.train_seconds)
                                    : el / double(done_here) * left_steps;
         const std::string of_epochs = by_time ? "" : "/" + std::to_string(opt.epochs);
-        std::fprintf(stderr, "\repoch %d%s  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  %s %s   ", epoch + 1,
-                     of_epochs.c_str(), (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
-                     by_time ? "left" : "ETA", fmt_duration(eta).c_str());
-        std::fflush(stderr);
+        progress.update(strprintf("epoch %d%s  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  %s %s", epoch + 1,
+                                  of_epochs.c_str(), (long long)st.step_in_epoch, steps_per_epoch, loss_v, lr, sps,
+                                  by_time ? "left" : "ETA", fmt_duration(eta).c_str()));
       }
       // The budget ends the run like a last epoch (validation, checkpoints).
       if (boundary && budget_spent()) {
@@ -373,7 +379,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     }
     const bool epoch_done = !stop;
     const double train_loss = st.epoch_loss_count ? st.epoch_loss_sum / double(st.epoch_loss_count) : 0.0;
-    if (main && !opt.quiet) std::fprintf(stderr, "\n");
+    progress.finish();
     if (epoch_done) {
       res.last_loss = train_loss;
       if (res.epochs_done == 0 && st.epoch == 0) res.first_loss = train_loss;
@@ -421,6 +427,8 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
         std::lock_guard<std::mutex> lock(g.mutex());
         st.rng_state = g.get_state();
       }
+      // The mean of the steps this partial epoch ran, not 0.
+      if (st.epoch_loss_count > 0) res.last_loss = train_loss;
       res.last_checkpoint = save("last.pth");
       if (main) std::fprintf(stderr, "stopped at epoch %d step %lld; saved %s\n", epoch + 1,
                              (long long)st.step_in_epoch, res.last_checkpoint.c_str());

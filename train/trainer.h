@@ -1,4 +1,4 @@
-// The training loop of the reference (SPEC §3) on a reference-layout dataset:
+// The training loop of the reference (docs/reference.md, Training) on a reference-layout dataset:
 // AdamW with the reference's groups, per-iteration warmup + cosine, gradient
 // accumulation, AMP with loss scaling on CUDA, data parallel over c10d,
 // atomic checkpoints and exact resume.
@@ -54,7 +54,7 @@ struct TrainOptions {
 struct TrainResult {
   int epochs_done = 0;
   int64_t steps = 0;
-  double first_loss = 0, last_loss = 0;  // mean train loss of the first / last epoch
+  double first_loss = 0, last_loss = 0;  // mean train loss of the first / last (possibly partial) epoch
   double best_val_mae_m = 0;             // official-protocol MAE of the best epoch
   double last_val_mae_m = 0;
   bool interrupted = false;              // stopped by SIGINT/SIGTERM (after saving)

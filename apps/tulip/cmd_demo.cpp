@@ -18,6 +18,7 @@
 #include "train/trainer.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/progress.h"
 
 namespace fs = std::filesystem;
 
@@ -26,11 +27,11 @@ namespace cmd_demo {  // named per file: the CLI is a unity build
 
 struct DemoArgs {
   std::string out = "demo";
-  // The issue's ~10 minutes: with the unity build a fresh `make demo` still ends
-  // within 15 (IoU keeps growing with steps: 0.454 after 6 min, 0.510 after 30).
+  // About 10 minutes of training: a fresh `make demo` then ends within 15
+  // (IoU keeps growing with steps: 0.454 after 6 min, 0.510 after 30).
   double minutes = 10.0;
   double warmup_minutes = -1;  // < 0: minutes / 40
-  // Measured for this network and budget (issue #8): batch 1 on one thread
+  // Measured for this network and budget: batch 1 on one thread
   // beat batch 2 on one or two threads and two ranks of batch 1 or 2 on every
   // metric, its ops being too small for a second thread; lr 2e-3 trained
   // worse and 4e-3 collapsed in warmup.
@@ -67,10 +68,11 @@ int run(const DemoArgs& a) {
     spec.val = a.val;
     spec.seed = a.seed;
     spec.previews = 2;
+    Progress line;
     simulate_dataset(spec, [&](const DatasetProgress& p) {
-      if (!a.quiet) std::fprintf(stderr, "\r  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s);
+      if (!a.quiet) line.update(strprintf("  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));
     });
-    if (!a.quiet) std::fprintf(stderr, "\n");
+    line.finish();
   }
 
   // 2. Training on crops, sized to the time budget from a measured step.
@@ -144,9 +146,11 @@ int run(const DemoArgs& a) {
     e.methods = {"tulip", "bilinear", "nearest"};
     e.keep_samples = p == Protocol::Official ? a.report_frames : 0;
     e.model.checkpoint = trained.string();
+    Progress line;
     EvalResult r = evaluate_split(e, [&](size_t d, size_t n) {
-      if (!a.quiet) std::fprintf(stderr, "\r  %s: %zu/%zu frames", protocol_name(p), d, n);
+      if (!a.quiet) line.update(strprintf("  %s: %zu/%zu frames", protocol_name(p), d, n));
     });
+    line.finish();
     e.methods = {"tulip"};
     if (a.mc > 0) {
       EvalOptions m = e;

@@ -10,6 +10,7 @@
 #include "infer/evaluate.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/progress.h"
 
 namespace tulip {
 namespace cmd_eval {  // named per file: the CLI is a unity build
@@ -30,10 +31,11 @@ int run(Args& a) {
   if (a.e.model.checkpoint.empty() && (a.e.model.mc_passes > 0 || !a.e.model.config.empty()))
     throw UsageError("--mc and --config need --checkpoint");
   a.e.keep_samples = a.report ? a.report_frames : 0;
+  Progress line;
   const EvalResult r = evaluate_split(a.e, [&](size_t done, size_t total) {
-    if (!a.quiet) std::fprintf(stderr, "\reval: %zu/%zu frames", done, total);
+    if (!a.quiet) line.update(strprintf("eval: %zu/%zu frames", done, total));
   });
-  if (!a.quiet) std::fprintf(stderr, "\n");
+  line.finish();
   std::printf("%s", comparison_table(r).c_str());
   if (a.out.empty()) return 0;
   std::error_code ec;

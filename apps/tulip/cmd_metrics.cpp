@@ -1,4 +1,4 @@
-// `tulip metrics`: the SPEC §5 metrics of one ground-truth / prediction pair.
+// `tulip metrics`: the metrics of docs/reference.md (Evaluation protocol) of one ground-truth / prediction pair.
 #include <cstdio>
 #include <iostream>
 

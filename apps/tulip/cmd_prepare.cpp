@@ -6,6 +6,7 @@
 #include "apps/tulip/command.h"
 #include "lidar/prepare.h"
 #include "util/error.h"
+#include "util/progress.h"
 
 namespace tulip::cli {
 namespace cmd_prepare {  // named per file: the CLI is a unity build
@@ -22,15 +23,16 @@ int run(const PrepareArgs& a, const PreparePlan& plan, const SensorProfile& prof
             << " val frames -> " << a.out << " (" << a.threads << " threads)\n";
   const auto t0 = std::chrono::steady_clock::now();
   double last = -1;
+  Progress line;
   auto progress = [&](size_t done, size_t total) {
     if (a.quiet) return;
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (done != total && s - last < 0.25) return;  // a line 4 times a second is plenty
+    if (done != total && s - last < 0.25) return;  // a terminal redraw 4 times a second is plenty
     last = s;
-    std::fprintf(stderr, "\r  %zu/%zu frames, %.1f frames/s", done, total, s > 0 ? double(done) / s : 0.0);
-    if (done == total) std::fputc('\n', stderr);
+    line.update(strprintf("  %zu/%zu frames, %.1f frames/s", done, total, s > 0 ? double(done) / s : 0.0));
   };
   const PrepareResult r = build_dataset(plan, profile, a.out, a.threads, a.force, progress);
+  line.finish();
   std::printf("prepared %zu frames (%zu train, %zu val) in %.2f s: %.1f frames/s\n", r.frames, plan.train.size(),
               plan.val.size(), r.seconds, r.seconds > 0 ? double(r.frames) / r.seconds : 0.0);
   return 0;

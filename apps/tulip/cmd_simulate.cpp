@@ -7,6 +7,7 @@
 #include "apps/tulip/command.h"
 #include "sim/dataset.h"
 #include "util/error.h"
+#include "util/progress.h"
 
 namespace tulip::cli {
 namespace cmd_simulate {  // named per file: the CLI is a unity build
@@ -38,12 +39,12 @@ int run_simulate(const SimulateArgs& a) {
   spec.out_dir = a.out, spec.format = a.format, spec.train = a.train, spec.val = a.val;
   spec.seed = a.seed, spec.previews = a.preview, spec.threads = a.threads, spec.overwrite = a.force;
   DatasetProgress last;
+  Progress line;
   simulate_dataset(spec, [&](const DatasetProgress& p) {
     last = p;
-    if (!a.quiet)
-      std::fprintf(stderr, "\rsimulate: %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s);
+    if (!a.quiet) line.update(strprintf("simulate: %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));
   });
-  if (!a.quiet) std::fprintf(stderr, "\n");
+  line.finish();
   std::printf("wrote %d train + %d val %s scans (%s %dx%d%s) to %s in %.1f s, %.1f scans/s\n", a.train, a.val,
               a.format.c_str(), spec.profile.name.c_str(), spec.profile.rows, spec.profile.cols,
               a.noise_free ? ", noise-free" : "", a.out.c_str(), last.seconds, last.scans_per_s);

@@ -46,7 +46,7 @@ TEST(Baselines, NearestCopiesClosestKeptRow) {
 }
 
 TEST(Baselines, BilinearMatchesReferenceFixtureBitForBit) {
-  const std::string dir = std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/";
+  const std::string dir = std::string(TULIP_FIXTURES) + "/metrics/simulated_bilinear/";
   const NpyArray gt = read_npy(dir + "gt_64x1024.npy"), pred = read_npy(dir + "pred_64x1024.npy");
   const auto up = upsample_rows(kept_rows(gt.data, 64, 1024, 4), 16, 1024, 4, Interp::Bilinear);
   ASSERT_EQ(up.size(), pred.data.size());

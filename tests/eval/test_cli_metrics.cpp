@@ -15,7 +15,7 @@ namespace fs = std::filesystem;
 using namespace tulip;
 
 namespace {
-const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/";
+const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/simulated_bilinear/";
 
 struct CliResult {
   int rc;

@@ -13,7 +13,7 @@
 using namespace tulip;
 
 namespace {
-const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/kitti_bilinear/";
+const std::string kDir = std::string(TULIP_FIXTURES) + "/metrics/simulated_bilinear/";
 
 void expect_rel(double got, double want, const char* name) {
   EXPECT_NEAR(got, want, 1e-4 * std::fabs(want)) << name;

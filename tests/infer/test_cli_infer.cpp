@@ -193,6 +193,7 @@ TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
   EXPECT_EQ(j["method_order"], (std::vector<std::string>{"bilinear"}));
   EXPECT_EQ(j["frames"], 1);
   EXPECT_TRUE(contains(r.out, "2.0892")) << r.out;  // the paper's kitti bilinear row printed beside
+  EXPECT_TRUE(contains(r.out, "its bilinear rows do not reproduce")) << r.out;  // with the warning
   r = tulip_cli("eval --data " + data_ + " --profile kitti --method tulip");
   EXPECT_EQ(r.code, 2) << r.out;
   r = tulip_cli("eval --data " + data_ + " --profile kitti --method cubic");

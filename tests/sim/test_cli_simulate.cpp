@@ -25,7 +25,7 @@ fs::path fresh_dir(const std::string& name) {
 }  // namespace
 
 TEST(SimCli, SimulateWritesADataset) {
-  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
   const fs::path out = fresh_dir("ok");
   ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 2 --val 1 --seed 3 --preview 1 --quiet"), 0);
   EXPECT_TRUE(fs::exists(out / "train/00000001.npy"));
@@ -41,7 +41,7 @@ TEST(SimCli, SimulateWritesADataset) {
 }
 
 TEST(SimCli, BadArgumentsExitTwoAndWriteNothing) {
-  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
   const fs::path out = fresh_dir("bad");
   EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --format xyz"), 2);
   EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --profile nosuch"), 2);
@@ -52,7 +52,7 @@ TEST(SimCli, BadArgumentsExitTwoAndWriteNothing) {
 }
 
 TEST(SimCli, UnwritableOutputIsADataError) {
-  if (!fs::exists(TULIP_BINARY)) GTEST_SKIP() << "tulip binary not built: " << TULIP_BINARY;
+  ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
   const fs::path file = fresh_dir("file");
   { std::FILE* f = std::fopen(file.c_str(), "w"); std::fputs("x", f); std::fclose(f); }
   EXPECT_EQ(run("simulate --out " + file.string() + " --train 1"), 1);

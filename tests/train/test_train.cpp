@@ -155,8 +155,9 @@ TEST(Train, ResumeEqualsUninterrupted) {
   full.insert(full.end(), {"--epochs", "3", "--eval-every", "0"});
   ASSERT_EQ(run_tulip(full, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
 
-  // Stop mid-epoch (4 steps per epoch), then resume twice.
+  // Stop mid-epoch (4 steps per epoch), then resume; with progress on, into a file.
   auto part = base_args(cfg, dir / "part");
+  part.erase(std::find(part.begin(), part.end(), "--quiet"));
   part.insert(part.end(), {"--epochs", "3", "--eval-every", "0", "--max-steps", "6"});
   ASSERT_EQ(run_tulip(part, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
   auto resumed = base_args(cfg, dir / "part");
@@ -164,6 +165,21 @@ TEST(Train, ResumeEqualsUninterrupted) {
   ASSERT_EQ(run_tulip(resumed, (dir / "c.txt").string()), 0) << slurp((dir / "c.txt").string());
 
   EXPECT_EQ(max_diff(weights(dir / "full" / "last.pth"), weights(dir / "part" / "last.pth")), 0.0);
+
+  // Not a terminal: whole lines, no carriage returns.
+  const std::string out = slurp((dir / "b.txt").string());
+  EXPECT_NE(out.find("epoch 2/3  step"), std::string::npos) << out;
+  EXPECT_EQ(out.find('\r'), std::string::npos) << out;
+  // The run stopped mid-epoch reports the loss of the steps it ran, not 0.
+  const size_t arrow = out.find("-> ");
+  ASSERT_NE(arrow, std::string::npos) << out;
+  EXPECT_GT(std::stod(out.substr(arrow + 3)), 0.0) << out;
+  // The resume is marked in the log, before the step records it repeats.
+  const auto resumes = log_lines(dir / "part", "resume");
+  ASSERT_EQ(resumes.size(), 1u);
+  EXPECT_EQ(resumes[0]["global_step"], 6);
+  EXPECT_EQ(resumes[0]["epoch"], 1);
+  EXPECT_EQ(resumes[0]["step"], 2);
 }
 
 TEST(Train, TwoRanksEqualOneRankWithTwiceTheBatch) {
