@@ -10,6 +10,13 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 add_compile_options(-Wall -Wextra)
 
 option(TULIP_BUILD_TESTS "Build the test suite" ON)
+# `make test SANITIZE=1 BUILD=build-san`: our code under ASan and UBSan
+# (LibTorch itself stays uninstrumented).
+option(TULIP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(TULIP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/tests/fixtures" CACHE PATH "Reference fixtures (produced by the reference implementation)")
 
 find_package(Threads REQUIRED)
@@ -37,7 +44,7 @@ function(tulip_skip_pch_without_torch target)
   get_target_property(srcs ${target} SOURCES)
   foreach(src ${srcs})
     file(READ ${src} text)
-    if(NOT text MATCHES "#include [<\"](torch/|model/|train/|infer/|tests/infer/|tests/train/|train_fixture|infer_test_util)")
+    if(NOT text MATCHES "#include [<\"](torch/|serialize/|model/|train/|infer/|tests/infer/|tests/train/|train_fixture|infer_test_util)")
       set_source_files_properties(${src} TARGET_DIRECTORY ${target} PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
     endif()
   endforeach()
@@ -66,7 +73,7 @@ target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json:
 target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 
 # tulip: the network, training and inference (LibTorch).
-file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS model/*.cpp train/*.cpp infer/*.cpp)
+file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS serialize/*.cpp model/*.cpp train/*.cpp infer/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)

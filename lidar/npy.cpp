@@ -153,6 +153,7 @@ NpyArray parse_npy(const std::string& b, const std::string& name) {
     if (s != 0 && n > std::numeric_limits<size_t>::max() / s) throw file_error(name, "npy shape overflows");
     n *= s;
   }
+  if (n > std::numeric_limits<size_t>::max() / size_t(width)) throw file_error(name, "npy shape overflows");
   const size_t data_start = hstart + hlen;
   const size_t need = n * size_t(width);
   if (b.size() - data_start < need)

@@ -11,19 +11,11 @@
 #include <vector>
 
 #include "model/config.h"
-#include "model/pickle.h"
+#include "serialize/archive.h"
+#include "serialize/pickle.h"
 #include "model/tulip.h"
 
 namespace tulip {
-
-// The unpickled root of a torch.save archive. DataError naming `path` for a
-// missing, corrupt, truncated or unsupported file.
-pickle::Value read_torch_archive(const std::string& path);
-// Parse an archive held in memory (`name` is used in messages).
-pickle::Value parse_torch_archive(const std::string& bytes, const std::string& name);
-// Atomic write (temporary + rename) of `root` as a torch.save archive.
-void write_torch_archive(const std::string& path, const pickle::Value& root);
-std::string encode_torch_archive(const pickle::Value& root, const std::string& archive_name = "archive");
 
 struct Checkpoint {
   NamedTensors model;                 // state dict, reference names, file order

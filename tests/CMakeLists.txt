@@ -8,6 +8,8 @@ set(PLAIN_MODULES util lidar sim data eval)
 # ranks, signals, the demo and whole-scan end-to-end runs.
 set(SLOW_TESTS_train "Train.*")
 set(SLOW_TESTS_cli "*")
+set(SLOW_TESTS_infer "EndToEnd.*")
+set(SLOW_TESTS_model "Presets.ParameterCountsMatchSpec:CliInfo.*")
 set(TORCH_MODULES model train infer cli)
 foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${m}/*.cpp)

@@ -21,12 +21,20 @@ std::string temp_name(const std::string& path) {
   return path + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
 }
 
-void fsync_path(const std::string& p) {
-  int fd = ::open(p.c_str(), O_RDONLY);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
-  }
+// fsync of a file or folder; false with errno set when it fails.
+bool fsync_path(const std::string& p) {
+  const int fd = ::open(p.c_str(), O_RDONLY);
+  if (fd < 0) return false;
+  const bool ok = ::fsync(fd) == 0;
+  const int err = errno;
+  ::close(fd);
+  errno = err;
+  return ok;
+}
+
+std::string parent_of(const std::string& path) {
+  const auto slash = path.find_last_of('/');
+  return slash == std::string::npos ? "." : slash == 0 ? "/" : path.substr(0, slash);
 }
 }  // namespace
 
@@ -38,11 +46,16 @@ void write_atomic(const std::string& path, const std::function<void(std::ostream
       if (!out) throw file_error(path, std::string("cannot open for writing: ") + std::strerror(errno));
       fill(out);
       out.flush();
-      if (!out) throw file_error(path, "write failed (disk full?)");
+      if (!out) throw file_error(path, std::string("write failed: ") + std::strerror(errno));
+      out.close();
+      if (!out) throw file_error(path, std::string("write failed on close: ") + std::strerror(errno));
     }
-    fsync_path(tmp);
+    // The data must be on disk before the rename makes it the file: a crash
+    // in between would otherwise leave an empty file under the old name.
+    if (!fsync_path(tmp)) throw file_error(path, std::string("write failed on fsync: ") + std::strerror(errno));
     if (std::rename(tmp.c_str(), path.c_str()) != 0)
       throw file_error(path, std::string("cannot rename temporary file: ") + std::strerror(errno));
+    fsync_path(parent_of(path));  // the rename itself; best effort (some filesystems refuse)
   } catch (...) {
     std::remove(tmp.c_str());
     throw;

@@ -25,39 +25,45 @@ namespace cli_infer_test {  // named: a fixture type in an anonymous namespace w
 
 bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
-// One dataset and one trained checkpoint for the whole suite.
+// One dataset and one trained checkpoint for the whole suite. A failure while
+// making them fails every test (gtest would otherwise report them skipped).
 class EndToEnd : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
+  static void SetUpTestSuite() { setup_error_ = prepare(); }
+  void SetUp() override { ASSERT_TRUE(setup_error_.empty()) << setup_error_; }
+  static void TearDownTestSuite() { fs::remove_all(root_); }
+
+  // "" when the dataset, the scans and the checkpoint are ready, else what failed.
+  static std::string prepare() {
     root_ = fs::temp_directory_path() / ("tulip_infer_e2e_" + std::to_string(getpid()));
     fs::remove_all(root_);
     fs::create_directories(root_);
     data_ = (root_ / "sim").string();
     CliRun r = tulip_cli("simulate --profile kitti --out " + data_ + " --train 2 --val 2 --seed 3 --quiet");
-    ASSERT_EQ(r.code, 0) << r.out;
+    if (r.code != 0) return "simulate: " + r.out;
     r = tulip_cli("simulate --profile kitti --out " + (root_ / "bin").string() +
                   " --val 2 --format bin --seed 4 --quiet");
-    ASSERT_EQ(r.code, 0) << r.out;
+    if (r.code != 0) return "simulate --format bin: " + r.out;
     for (const auto& e : fs::recursive_directory_iterator(root_ / "bin"))
       if (e.path().extension() == ".bin") bins_.push_back(e.path().string());
     std::sort(bins_.begin(), bins_.end());
-    ASSERT_EQ(bins_.size(), 2u);
+    if (bins_.size() != 2u) return "expected 2 .bin scans, found " + std::to_string(bins_.size());
     const std::string cfg = (root_ / "tiny.json").string();
     write_atomic(cfg, config_to_json(tulip_infer_test::tiny_config()).dump());
     r = tulip_cli("train --data " + data_ + " --profile kitti --config " + cfg + " --out " + (root_ / "run").string() +
                   " --epochs 1 --batch 2 --warmup-epochs 0 --lr 0.001 --eval-every 0 --workers 1 --quiet");
-    ASSERT_EQ(r.code, 0) << r.out;
+    if (r.code != 0) return "train: " + r.out;
     ck_ = (root_ / "run" / "last.pth").string();
-    ASSERT_TRUE(fs::exists(ck_)) << r.out;
+    if (!fs::exists(ck_)) return "train wrote no " + ck_ + ": " + r.out;
+    return "";
   }
-  static void TearDownTestSuite() { fs::remove_all(root_); }
 
   static fs::path root_;
-  static std::string data_, ck_;
+  static std::string data_, ck_, setup_error_;
   static std::vector<std::string> bins_;
 };
 fs::path EndToEnd::root_;
-std::string EndToEnd::data_, EndToEnd::ck_;
+std::string EndToEnd::data_, EndToEnd::ck_, EndToEnd::setup_error_;
 std::vector<std::string> EndToEnd::bins_;
 
 }  // namespace cli_infer_test

@@ -182,6 +182,38 @@ TEST(Pickle, MalformedPicklesAreDataErrors) {
   EXPECT_EQ(parse_only(fits)->tensor.numel(), 4);
 }
 
+// Hostile shapes: nesting that would exhaust the stack of any recursive
+// walker (and of the destructors), cycles, and floods of values.
+TEST(Pickle, DeepNestingCyclesAndFloodsAreDataErrors) {
+  auto message = [](const std::string& bytes) {
+    try {
+      parse_only(bytes);
+    } catch (const DataError& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  const size_t n = 200000;
+  const std::string lists = "\x80\x02" + std::string(n, ']') + std::string(n - 1, 'a') + ".";
+  EXPECT_NE(message(lists).find("nested deeper than"), std::string::npos) << message(lists);
+  const std::string tuples = "\x80\x02" + std::string(n, '(') + ")" + std::string(n, 't') + ".";
+  EXPECT_NE(message(tuples).find("nested deeper than"), std::string::npos) << message(tuples);
+  std::string dicts = "\x80\x02}";
+  for (size_t k = 1; k < n; ++k) dicts += "K\x00}";
+  dicts += std::string(n - 1, 's') + ".";
+  EXPECT_NE(message(dicts).find("nested deeper than"), std::string::npos) << message(dicts);
+  EXPECT_NE(message("\x80\x02]2a."s).find("inside itself"), std::string::npos);  // DUP, APPEND to itself
+  // A inside B, then B appended to A through the memo.
+  EXPECT_NE(message("\x80\x02]q\x00]h\x00aa."s).find("already inside"), std::string::npos);
+  std::string flood = "\x80\x02";
+  for (int k = 0; k < (5 << 20); ++k) flood += "N0";  // 5 M values, pushed and popped
+  flood += "N.";
+  EXPECT_NE(message(flood).find("values"), std::string::npos) << message(flood);
+  // 900 levels are fine: the bounds leave room for real data.
+  const std::string ok = "\x80\x02" + std::string(900, ']') + std::string(899, 'a') + ".";
+  EXPECT_EQ(message(ok), "accepted");
+}
+
 TEST(Archive, TruncatedAndFlippedCopiesGiveDataErrors) {
   std::string bytes = read_file(fixture("tulip_plain"));
   auto reference = read_checkpoint(fixture("tulip_plain")).model;

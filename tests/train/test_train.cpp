@@ -1,6 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <sys/resource.h>
+#include <sys/statvfs.h>
+
 #include <chrono>
+#include <csignal>
+#include <random>
 #include <nlohmann/json.hpp>
 #include <thread>
 
@@ -229,6 +234,102 @@ TEST(Train, SigkillWhileSavingLeavesALoadableCheckpoint) {
   wait_exit(pid);
   EXPECT_TRUE(saw_tmp);
   EXPECT_NO_THROW(read_checkpoint(last.string()));
+}
+
+namespace {
+int64_t global_step(const fs::path& ck) { return read_checkpoint(ck.string()).get("tulip_train")->get("global_step")->i; }
+
+bool has_temporary(const fs::path& dir) {
+  for (auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().find(".tmp-") != std::string::npos) return true;
+  return false;
+}
+}  // namespace
+
+// SIGKILL at 20 moments of a run that saves after every 4-step epoch: after
+// each kill last.pth loads, and the next run resumes from it.
+TEST(Train, SigkillAtTwentyMomentsAlwaysLeavesAResumableCheckpoint) {
+  auto dir = scratch("kill20");
+  auto args = base_args(tiny_config(dir), dir / "run");
+  args.insert(args.end(), {"--epochs", "100000", "--eval-every", "0", "--save-every", "1", "--keep", "2"});
+  const fs::path last = dir / "run" / "last.pth";
+  std::mt19937 rng(20);
+  std::uniform_int_distribution<int> wait_ms(300, 3000);
+  int64_t step = 0;
+  int during_write = 0;
+  for (int k = 0; k < 20; ++k) {
+    auto a = args;
+    if (fs::exists(last)) a.insert(a.end(), {"--resume", (dir / "run").string()});
+    pid_t pid = spawn_tulip(a, (dir / ("log" + std::to_string(k) + ".txt")).string());
+    std::this_thread::sleep_for(std::chrono::milliseconds(wait_ms(rng)));
+    ::kill(pid, SIGKILL);
+    wait_exit(pid);
+    if (!fs::exists(last)) continue;  // killed before the first save
+    during_write += has_temporary(dir / "run");
+    int64_t now = -1;
+    EXPECT_NO_THROW(now = global_step(last)) << "kill " << k;
+    EXPECT_GE(now, step) << "kill " << k << ": the checkpoint went backwards";
+    step = std::max(step, now);
+  }
+  std::printf("20 kills: last.pth at global step %lld, %d kills left a temporary file (mid-write)\n",
+              (long long)step, during_write);
+  ASSERT_GT(step, 0) << "no kill came after the first save";
+  // A final resume continues from the last kept step and finishes its steps.
+  auto a = args;
+  a.insert(a.end(), {"--resume", (dir / "run").string(), "--max-steps", std::to_string(step + 3)});
+  ASSERT_EQ(run_tulip(a, (dir / "final.txt").string()), 0) << slurp((dir / "final.txt").string());
+  EXPECT_EQ(global_step(last), step + 3);
+}
+
+// A run whose disk fills up stops with a clear error naming the file, and
+// the checkpoint it had stays whole. As root the disk is a small tmpfs
+// filled to the brim; otherwise a file size limit makes the writes fail.
+TEST(Train, FullDiskStopsWithAClearErrorAndKeepsTheCheckpoint) {
+  auto dir = scratch("fulldisk");
+  const fs::path disk = dir / "disk";
+  fs::create_directories(disk);
+  const bool root = ::geteuid() == 0;
+  if (root) ASSERT_EQ(std::system(("mount -t tmpfs -o size=8m tmpfs " + disk.string()).c_str()), 0);
+  struct Unmount {
+    fs::path p;
+    bool on;
+    ~Unmount() {
+      if (on) (void)!std::system(("umount " + p.string()).c_str());
+    }
+  } unmount{disk, root};
+  auto args = base_args(tiny_config(dir), disk / "run");
+  args.insert(args.end(), {"--epochs", "1", "--eval-every", "0"});
+  ASSERT_EQ(run_tulip(args, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
+  const fs::path last = disk / "run" / "last.pth";
+  const int64_t step = global_step(last);
+  const std::string before = read_file(last.string());
+
+  args[std::find(args.begin(), args.end(), "--epochs") - args.begin() + 1] = "3";
+  args.insert(args.end(), {"--resume", (disk / "run").string()});
+  struct rlimit old {};
+  if (root) {
+    // Room for the run's small files, not for another checkpoint.
+    struct statvfs st {};
+    ASSERT_EQ(::statvfs(disk.c_str(), &st), 0);
+    const uint64_t free_bytes = uint64_t(st.f_bavail) * st.f_frsize;
+    ASSERT_GT(free_bytes, before.size());
+    std::ofstream(disk / "filler", std::ios::binary) << std::string(free_bytes - before.size() / 2, 'x');
+  } else {
+    ::getrlimit(RLIMIT_FSIZE, &old);
+    struct rlimit small = old;
+    small.rlim_cur = before.size() / 2;
+    std::signal(SIGXFSZ, SIG_IGN);  // inherited: writes fail with EFBIG instead of a signal
+    ::setrlimit(RLIMIT_FSIZE, &small);
+  }
+  const int code = run_tulip(args, (dir / "b.txt").string());
+  if (!root) ::setrlimit(RLIMIT_FSIZE, &old);
+  const std::string out = slurp((dir / "b.txt").string());
+  EXPECT_EQ(code, 1) << out;
+  EXPECT_NE(out.find("write failed"), std::string::npos) << out;
+  EXPECT_NE(out.find(".pth"), std::string::npos) << out;  // names the file
+  EXPECT_EQ(read_file(last.string()), before) << "the previous checkpoint changed";
+  EXPECT_EQ(global_step(last), step);
+  EXPECT_FALSE(has_temporary(disk / "run")) << "a temporary file was left behind";
 }
 
 namespace {

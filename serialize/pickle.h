@@ -36,6 +36,8 @@ struct Node {
   Value state;                                 // object/dict: what BUILD set (Namespace attributes)
   torch::Tensor tensor;                        // tensor; storage: 1-D, all elements
   std::string storage_key;                     // storage: archive record data/<key>
+  int depth = 0;                               // reader: levels of containers below this one
+  bool placed = false;                         // reader: already inside another value
 
   bool is(Kind k) const { return kind == k; }
   // dict lookup by string key; nullptr when absent or not a dict.

@@ -1,5 +1,6 @@
-#include "model/pickle.h"
+#include "serialize/pickle.h"
 
+#include <algorithm>
 #include <cstring>
 #include <map>
 #include <unordered_map>
@@ -129,9 +130,15 @@ bool storage_dtype(const std::string& cls, torch::ScalarType* out) {
 
 namespace {
 
-constexpr size_t kMaxStack = size_t{1} << 22;
+constexpr size_t kMaxStack = size_t{1} << 20;
 constexpr size_t kMaxMemo = size_t{1} << 22;
 constexpr int64_t kMaxDims = 64;
+// Checkpoints nest a few levels and hold tens of thousands of values; these
+// bounds stop a hostile pickle from exhausting the stack (every consumer and
+// the destructors walk the tree recursively) or memory (a 1-byte opcode
+// makes a node of a few hundred bytes).
+constexpr int kMaxDepth = 1000;
+constexpr size_t kMaxPushes = size_t{1} << 22;
 
 class Reader {
  public:
@@ -202,12 +209,12 @@ class Reader {
         case ')': push(tuple()); break;
         case '}': push(dict()); break;
         case 0x8f: push(list()); break;  // EMPTY_SET, read as a list of items
-        case 'l': push(list(pop_mark())); break;
-        case 't': push(tuple(pop_mark())); break;
-        case 0x91: push(list(pop_mark())); break;  // FROZENSET
-        case 0x85: push(tuple(popn(1))); break;
-        case 0x86: push(tuple(popn(2))); break;
-        case 0x87: push(tuple(popn(3))); break;
+        case 'l': push(holding(list(pop_mark()))); break;
+        case 't': push(holding(tuple(pop_mark()))); break;
+        case 0x91: push(holding(list(pop_mark()))); break;  // FROZENSET
+        case 0x85: push(holding(tuple(popn(1)))); break;
+        case 0x86: push(holding(tuple(popn(2)))); break;
+        case 0x87: push(holding(tuple(popn(3)))); break;
         case 'd': {
           auto items = pop_mark();
           push(set_items(dict(), items));
@@ -276,7 +283,11 @@ class Reader {
         case 'b': {  // BUILD
           Value state = pop();
           Value obj = top();
-          if (obj->is(Kind::object) || obj->is(Kind::dict)) obj->state = state;
+          if (obj->is(Kind::object) || obj->is(Kind::dict)) {
+            check_unplaced(obj, "BUILD");
+            adopt(*obj, state);
+            obj->state = state;
+          }
           break;
         }
         case 'Q': {  // BINPERSID
@@ -364,7 +375,24 @@ class Reader {
 
   void push(Value v) {
     if (stack_.size() >= kMaxStack) fail("stack too deep");
+    if (++pushes_ > kMaxPushes) fail("more than " + std::to_string(kMaxPushes) + " values");
     stack_.push_back(std::move(v));
+  }
+  // `child` goes inside `parent`. Values are never changed once inside
+  // another, and none inside itself, so the tree has no cycles and `depth`
+  // stays exact.
+  void adopt(Node& parent, const Value& child) {
+    if (child.get() == &parent) fail("a " + parent.describe() + " inside itself");
+    child->placed = true;
+    parent.depth = std::max(parent.depth, child->depth + 1);
+    if (parent.depth > kMaxDepth) fail("values nested deeper than " + std::to_string(kMaxDepth) + " levels");
+  }
+  Value holding(Value c) {
+    for (const Value& v : c->items) adopt(*c, v);
+    return c;
+  }
+  void check_unplaced(const Value& target, const char* op) {
+    if (target->placed) fail(std::string(op) + " on a " + target->describe() + " already inside another value");
   }
   Value pop() {
     if (stack_.empty() || (!marks_.empty() && stack_.size() <= marks_.back())) fail("stack underflow");
@@ -401,11 +429,15 @@ class Reader {
 
   void append(const Value& target, const std::vector<Value>& items) {
     if (!target->is(Kind::list)) fail("APPEND to a " + target->describe());
+    check_unplaced(target, "APPEND");
+    for (const Value& v : items) adopt(*target, v);
     target->items.insert(target->items.end(), items.begin(), items.end());
   }
   Value set_items(const Value& target, const std::vector<Value>& items) {
     if (!target->is(Kind::dict)) fail("SETITEM on a " + target->describe());
     if (items.size() % 2) fail("odd number of items for SETITEMS");
+    check_unplaced(target, "SETITEM");
+    for (const Value& v : items) adopt(*target, v);
     for (size_t k = 0; k < items.size(); k += 2) {
       // A later value replaces an earlier one with an equal simple key.
       bool replaced = false;
@@ -441,6 +473,7 @@ class Reader {
       v->name = "<" + cls->describe() + ">";
     }
     if (args->is(Kind::tuple)) v->items = args->items;
+    holding(v);
     v->newobj = true;
     return v;
   }
@@ -536,7 +569,7 @@ class Reader {
   const std::string& buf_;
   const StorageLoader& load_;
   const std::string& name_;
-  size_t pos_ = 0, op_pos_ = 0;
+  size_t pos_ = 0, op_pos_ = 0, pushes_ = 0;
   std::vector<Value> stack_;
   std::vector<size_t> marks_;
   std::unordered_map<size_t, Value> memo_;
