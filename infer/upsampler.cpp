@@ -6,6 +6,7 @@
 #include "eval/metrics.h"
 #include "infer/mc_dropout.h"
 #include "lidar/projection.h"
+#include "lidar/rings.h"
 #include "lidar/scan_io.h"
 #include "model/checkpoint.h"
 #include "model/device.h"
@@ -73,14 +74,21 @@ void Upsampler::init() {
   if (opt_.mc_batch < 1) throw UsageError("--mc-batch must be >= 1, got " + std::to_string(opt_.mc_batch));
 }
 
-RangeImage Upsampler::low_image(const PointCloud& scan, const std::string& source) const {
+RangeImage Upsampler::low_image(const PointCloud& scan, const std::string& source, std::string* rows_from) const {
   for (size_t i = 0; i < scan.size(); ++i) {
     const Point& q = scan.points[i];
     if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z))
       throw file_error(source, "point " + std::to_string(i) + " of " + std::to_string(scan.size()) +
                                    " has a non-finite coordinate");
   }
-  return project(scan, low_);
+  LowResProjection p;
+  try {
+    p = project_low_res(scan, low_);
+  } catch (const DataError& e) {
+    throw file_error(source, e.what());
+  }
+  if (rows_from) *rows_from = p.rows_from;
+  return std::move(p.image);
 }
 
 RangeImage Upsampler::low_image(const RangeImage& image, const std::string& source) const {
@@ -102,9 +110,12 @@ RangeImage Upsampler::low_image(const RangeImage& image, const std::string& sour
   return low;
 }
 
-RangeImage Upsampler::read_input(const std::string& path) const {
-  if (is_range_image_file(path)) return low_image(read_range_image(path), path);
-  return low_image(read_scan(path), path);
+RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from) const {
+  if (is_range_image_file(path)) {
+    if (rows_from) *rows_from = "range image";
+    return low_image(read_range_image(path), path);
+  }
+  return low_image(read_scan(path), path, rows_from);
 }
 
 std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {

@@ -6,8 +6,9 @@
 //   UpsampleResult r = up.upsample(read_scan("000042.bin"));
 //   write_scan("dense.ply", r.cloud);
 //
-// Per scan: project with the low-res profile (the high-res profile's rows 0,
-// f, 2f, ...), normalize as the training data (data/transforms.h), run the
+// Per scan: project onto the low-res grid (the high-res profile's rows 0, f,
+// 2f, ...) with the scan's own rings when it has them (lidar/rings.h:
+// project_low_res), normalize as the training data (data/transforms.h), run the
 // network (log1p / expm1 per the model's config), optionally Monte-Carlo
 // dropout (infer/mc_dropout.h), drop predictions outside the profile's valid
 // interval (eval's clip_prediction), put the measured rows back exactly, and
@@ -71,15 +72,19 @@ class Upsampler {
   const UpsamplerOptions& options() const { return opt_; }
   TulipNet& net() { return net_; }
 
-  // The network's low-res input of a scan: projected with the low-res
-  // profile. DataError naming `source` for non-finite points.
-  RangeImage low_image(const PointCloud& scan, const std::string& source = "scan") const;
+  // The network's low-res input of a scan: its rings (ring field, or the
+  // ring order of a ring-major file) on the low-res rows in elevation order,
+  // a full scan's rows 0, f, 2f, ..., else the low-res profile's own rows.
+  // DataError naming `source` for non-finite points and for ring counts that
+  // fit neither grid. `rows_from` (optional) says how rows were placed.
+  RangeImage low_image(const PointCloud& scan, const std::string& source = "scan",
+                       std::string* rows_from = nullptr) const;
   // A range image (m) as the network's input: low-res images pass, a
   // full-resolution one is reduced to rows 0, f, 2f, ...; other sizes and
   // non-finite values are a DataError naming `source`.
   RangeImage low_image(const RangeImage& image, const std::string& source = "range image") const;
   // A scan or range-image file (lidar/scan_io.h formats) -> low_image.
-  RangeImage read_input(const std::string& path) const;
+  RangeImage read_input(const std::string& path, std::string* rows_from = nullptr) const;
 
   UpsampleResult upsample(const PointCloud& scan);
   UpsampleResult upsample(const RangeImage& image);

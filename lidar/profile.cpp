@@ -5,7 +5,9 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "lidar/formats/ouster.h"
 #include "lidar/npy.h"
+#include "lidar/sensor_tables.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -30,7 +32,9 @@ double linspace_at(double start, double stop, int n, int i) {
 SensorProfile kitti_profile() {
   SensorProfile p;
   p.name = "kitti";
+  p.sensor = "Velodyne HDL-64E (KITTI)";
   p.model = BeamModel::Kitti;
+  p.row_source = RowSource::Elevation;
   p.rows = p.full_rows = 64;
   p.cols = 1024;
   p.max_range = 80.f;
@@ -47,7 +51,10 @@ SensorProfile kitti_profile() {
 SensorProfile durlar_profile() {
   SensorProfile p;
   p.name = "durlar";
+  p.sensor = "Ouster OS1-128 (DurLAR)";
   p.model = BeamModel::Ouster;
+  p.row_source = RowSource::PointOrder;  // DurLAR's .bin files are whole staggered frames
+  p.ring0_is_top = true;
   p.rows = p.full_rows = 128;
   p.cols = 2048;
   p.max_range = 120.f;
@@ -68,7 +75,9 @@ SensorProfile durlar_profile() {
 SensorProfile carla_profile(int rows, int cols) {
   SensorProfile p;
   p.name = "carla";
+  p.sensor = "CARLA (ILN's set)";
   p.model = BeamModel::Carla;
+  p.row_source = RowSource::Elevation;
   p.rows = p.full_rows = rows;
   p.cols = cols;
   p.max_range = 80.f;
@@ -89,6 +98,38 @@ SensorProfile with_rows(SensorProfile p, int rows, int cols, const std::string& 
   if (rows < p.full_rows && p.full_rows % rows == 0) return p.downsampled(p.full_rows / rows);
   throw UsageError(p.name + " profile has " + std::to_string(p.full_rows) + " rows (or " + allowed +
                    " for low-res inputs), not " + std::to_string(rows));
+}
+
+// "32, 16 or 8": the low-res row counts (every 2nd, 4th, 8th row) of a full grid.
+std::string low_res_rows(int full) {
+  std::string s;
+  for (int f : {2, 4, 8})
+    if (full % f == 0 && full / f >= 1) s += (s.empty() ? "" : f == 8 ? " or " : ", ") + std::to_string(full / f);
+  return s.empty() ? "none" : s;
+}
+
+// The JSON keys only an Ouster sensor metadata file has (any firmware's layout).
+bool is_ouster_metadata(const nlohmann::json& j) {
+  for (const char* k : {"beam_altitude_angles", "lidar_data_format", "data_format", "beam_intrinsics"})
+    if (j.contains(k)) return true;
+  return false;
+}
+
+// Optional "row_source" / "ring0" keys of a custom profile.
+void read_row_keys(const nlohmann::json& j, const std::string& path, SensorProfile& p) {
+  auto text = [&](const char* key, std::initializer_list<const char*> allowed) -> std::string {
+    if (!j.contains(key)) return "";
+    const std::string v = j[key].is_string() ? j[key].get<std::string>() : "";
+    for (const char* a : allowed)
+      if (v == a) return v;
+    std::string list;
+    for (const char* a : allowed) list += std::string(list.empty() ? "" : " or ") + "'" + a + "'";
+    throw file_error(path, std::string("profile field '") + key + "' must be " + list);
+  };
+  const std::string rows = text("row_source", {"elevation", "ring"});
+  if (!rows.empty()) p.row_source = rows == "ring" ? RowSource::Ring : RowSource::Elevation;
+  const std::string ring0 = text("ring0", {"top", "bottom"});
+  if (!ring0.empty()) p.ring0_is_top = ring0 == "top";
 }
 
 std::vector<float> read_elevation_file(const std::string& path) {
@@ -149,8 +190,38 @@ int SensorProfile::shift_of_row(int row) const {
   return pixel_shift.at(size_t(row) * size_t(row_stride));
 }
 
+const char* row_source_name(RowSource s) {
+  switch (s) {
+    case RowSource::Elevation: return "elevation";
+    case RowSource::Ring: return "ring";
+    case RowSource::PointOrder: return "point order";
+  }
+  return "?";
+}
+
+bool SensorProfile::rows_ascend() const {
+  return full_rows > 1 && elevation_of_full_row(0) < elevation_of_full_row(full_rows - 1);
+}
+
+int SensorProfile::full_row_of_ring(int ring) const {
+  if (ring < 0 || ring >= full_rows) return -1;
+  const bool ring_order_is_row_order = ring0_is_top != rows_ascend();
+  return ring_order_is_row_order ? ring : full_rows - 1 - ring;
+}
+
+std::string builtin_profile_names() {
+  std::string s = "kitti, hdl64, durlar, carla";
+  for (const std::string& n : sensor_table_names()) s += ", " + n;
+  return s;
+}
+
 SensorProfile builtin_profile(const std::string& name, int rows, int cols) {
   if (name == "kitti") return with_rows(kitti_profile(), rows, cols, "16 or 32");
+  if (name == "hdl64") {  // the reference's KITTI geometry under the sensor's name
+    SensorProfile p = with_rows(kitti_profile(), rows, cols, "16 or 32");
+    p.name = "hdl64";
+    return p;
+  }
   if (name == "durlar") return with_rows(durlar_profile(), rows, cols, "32 or 64");
   if (name == "carla") {
     const int r = rows > 0 ? rows : 128, c = cols > 0 ? cols : 2048;
@@ -160,7 +231,9 @@ SensorProfile builtin_profile(const std::string& name, int rows, int cols) {
       throw UsageError("carla profile columns must be 1024, 2048 or 4096, not " + std::to_string(c));
     return carla_profile(r, c);
   }
-  throw UsageError("unknown profile '" + name + "' (builtin: kitti, durlar, carla; or a .json file)");
+  SensorProfile p;
+  if (sensor_table_profile(name, cols, p)) return with_rows(p, rows, 0, low_res_rows(p.full_rows));
+  throw UsageError("unknown profile '" + name + "' (builtin: " + builtin_profile_names() + "; or a .json file)");
 }
 
 SensorProfile load_profile(const std::string& path) {
@@ -171,6 +244,10 @@ SensorProfile load_profile(const std::string& path) {
     throw file_error(path, std::string("not valid JSON: ") + e.what());
   }
   if (!j.is_object()) throw file_error(path, "profile must be a JSON object");
+  if (is_ouster_metadata(j)) {
+    const std::string stem = path.substr(path.find_last_of('/') + 1);
+    return ouster_profile(parse_ouster_metadata(j.dump(), path), stem.substr(0, stem.rfind('.')));
+  }
 
   auto number = [&](const char* key, bool required, double fallback) -> double {
     if (!j.contains(key)) {
@@ -232,6 +309,43 @@ SensorProfile load_profile(const std::string& path) {
       throw file_error(path, "profile needs fov_up > fov_down");
     if (p.fov_up_deg > 90 || p.fov_down_deg < -90) throw file_error(path, "profile field of view must lie in [-90, 90]");
   }
+  read_row_keys(j, path, p);
+  return p;
+}
+
+SensorProfile ouster_profile(const OusterMetadata& m, const std::string& name) {
+  const int H = m.pixels_per_column, W = m.columns_per_frame;
+  if (H < 1 || W < 1 || m.altitude_deg.size() != size_t(H) || m.azimuth_deg.size() != size_t(H) ||
+      m.pixel_shift_by_row.size() != size_t(H))
+    throw file_error(m.path, "metadata does not give one beam altitude, azimuth and pixel shift per row");
+  SensorProfile p;
+  p.name = name;
+  p.sensor = "Ouster (" + m.path + ")";
+  p.model = BeamModel::Ouster;
+  p.row_source = RowSource::Ring;
+  p.ring0_is_top = true;
+  p.rows = p.full_rows = H;
+  p.cols = W;
+  p.max_range = 120.f;  // DurLAR's normalization for the same sensor family
+  p.min_range = 0.3f;
+  p.valid_min = 0.3f / 120.f;
+  p.valid_max = 1.f;
+  p.mc_threshold = 0.0005f;
+  double offset = 0;
+  for (int v = 0; v < H; ++v) {
+    if (v > 0 && !(m.altitude_deg[size_t(v)] < m.altitude_deg[size_t(v) - 1]))
+      throw file_error(m.path, "beam altitudes must decrease strictly from beam 0 (the top beam)");
+    p.elevation_deg.push_back(static_cast<float>(m.altitude_deg[size_t(v)]));
+    p.pixel_shift.push_back(m.pixel_shift_by_row[size_t(v)]);
+    // Destaggered column u of beam v looks at encoder(u) + shift*360/W - azimuth:
+    // one common offset, the mean, leaves each beam within a few hundredths of a degree.
+    offset += m.pixel_shift_by_row[size_t(v)] * 360.0 / W - m.azimuth_deg[size_t(v)];
+  }
+  p.fov_up_deg = p.elevation_deg.front();
+  p.fov_down_deg = p.elevation_deg.back();
+  p.beam_azimuth_offset_deg = static_cast<float>(offset / H);
+  p.origin_offset_m = static_cast<float>(m.beam_origin_mm / 1000.0);
+  p.sensor_z_m = static_cast<float>(m.lidar_to_sensor[11] / 1000.0);
   return p;
 }
 

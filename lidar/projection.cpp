@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -11,6 +13,54 @@
 #include "util/error.h"
 
 namespace tulip {
+
+namespace {
+
+float bits_to_float(uint32_t u) {
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+}
+
+// numpy's AVX-512 kernel runs on |x|, |y| within [2^-125, 2^123); zeros,
+// infinities and NaNs go to an exact slow path, as std::atan2 here.
+bool svml_fast_range(float v) {
+  uint32_t b;
+  std::memcpy(&b, &v, 4);
+  b &= 0x7fffffffu;
+  return b >= 0x01000000u && b < 0x7D000000u;
+}
+
+}  // namespace
+
+// Intel's SVML atan2f16 (BSD-3), scalar: reduce to s = min/max of |y|, |x|
+// (negated for the pi/2 branch), atan(s) = s * P(s^2) with the kernel's
+// coefficients in its fma order, then the quadrant. Its reciprocal estimate
+// (rcp14) plus one Newton step gives the correctly rounded quotient, as here.
+float reference_atan2f(float y, float x) {
+  if (!svml_fast_range(x) || !svml_fast_range(y)) return std::atan2(y, x);
+  static const float c[9] = {bits_to_float(993144000u),  bits_to_float(3162449457u), bits_to_float(1026278276u),
+                             bits_to_float(3180885545u), bits_to_float(1037657204u), bits_to_float(3188810232u),
+                             bits_to_float(1045215135u), bits_to_float(3198855753u), 1.f};
+  const float pio2 = bits_to_float(0x3FC90FDBu), pi = bits_to_float(0x40490FDBu);
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const bool below = ay < ax;
+  const float num = below ? ay : -ax, den = below ? ax : ay, base = below ? 0.f : pio2;
+  const float r0 = 1.f / den;
+  const float r1 = std::fma(std::fma(-den, r0, 1.f), r0, r0);
+  const float q0 = r1 * num;
+  const float s = std::fma(std::fma(-den, q0, num), r1, q0);
+  const float s2 = s * s, s4 = s2 * s2;
+  float a = std::fma(c[0], s4, c[2]), b = std::fma(c[1], s4, c[3]);
+  a = std::fma(s4, a, c[4]);
+  b = std::fma(s4, b, c[5]);
+  a = std::fma(s4, a, c[6]);
+  b = std::fma(s4, b, c[7]);
+  a = std::fma(s4, a, c[8]);
+  float r = std::fma(s, std::fma(s2, b, a), base);
+  if (x < 0.f) r = -r + pi;
+  return y < 0.f ? -r : r;
+}
 
 namespace {
 
@@ -40,7 +90,7 @@ void fill_table(BeamTable& t, const SensorProfile& p) {
   for (int v = 0; v < H; ++v) {
     const float deg = p.elevation_of_row(v);
     t.shift[v] = p.shift_of_row(v);
-    if (p.model == BeamModel::Kitti) {  // degrees /180*pi in float32 (SPEC §5)
+    if (p.model == BeamModel::Kitti) {  // degrees /180*pi in float32
       const float rad = deg / 180.f * kPiF;
       t.cv[v] = std::cos(rad);
       t.sv[v] = std::sin(rad);
@@ -170,20 +220,32 @@ int nearest_row(const std::vector<float>& elev, float deg) {
 
 bool finite(const Point& q) { return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z); }
 
-// The reference's KITTI raw-.bin rule (SPEC §1). Its angles are computed in
-// float64 and stored as float32 degrees, the bin arithmetic is float32; any
-// other mix moves points across column edges (checked on the fixture).
-// Returns the full-grid row (or -1) and sets col and range.
-inline int kitti_pixel_exact(const Point& q, const SensorProfile& p, int& col) {
-  const int W = p.cols;
-  const float res_y = static_cast<float>(26.8 / (p.full_rows - 1)), res_x = static_cast<float>(360.0 / W);
-  const double x = q.x, y = q.y, z = q.z;
-  const float va = static_cast<float>(std::atan2(z, std::sqrt(x * x + y * y)) * 180.0 / kPi);
-  const float rowf = std::nearbyint((va + 24.8f) / res_y);  // half to even, as numpy.round
-  const float ha = static_cast<float>(std::atan2(x, y) * 180.0 / kPi);
-  col = -static_cast<int>(std::trunc((ha - 90.f) / res_x)) + W / 2;
+// The reference's KITTI raw-.bin rule, in numpy's float32 arithmetic: every
+// operation of the reference on its float32 arrays rounds to float32, arctan2
+// included (reference_atan2f), and the degrees come from `* 180.0 / pi` in
+// that order. Float64 angles put about one pixel per scan in the neighbouring
+// column. (Built without FMA contraction, as x86-64's default: a fused x*x + y*y
+// would round differently from numpy.)
+inline float degrees_f32(float rad) {
+  const float d = rad * 180.f;
+  return d / kPiF;
+}
+
+inline int kitti_col_exact(const Point& q, int W) {
+  const float ha = degrees_f32(reference_atan2f(q.x, q.y));
+  int col = -static_cast<int>(std::trunc((ha - 90.f) / static_cast<float>(360.0 / W))) + W / 2;  // np.int_ truncates
   if (col >= W) col -= W;
-  if (!(rowf >= 0.f && rowf < float(p.full_rows)) || col < 0 || col >= W) return -1;
+  return col >= 0 && col < W ? col : -1;
+}
+
+// Returns the full-grid row (or -1) and sets col.
+inline int kitti_pixel_exact(const Point& q, const SensorProfile& p, int& col) {
+  const float res_y = static_cast<float>(26.8 / (p.full_rows - 1));
+  const float xy = std::sqrt(q.x * q.x + q.y * q.y);
+  const float va = degrees_f32(reference_atan2f(q.z, xy));
+  const float rowf = std::nearbyint((va + 24.8f) / res_y);  // half to even, as numpy.round
+  col = kitti_col_exact(q, p.cols);
+  if (!(rowf >= 0.f && rowf < float(p.full_rows)) || col < 0) return -1;
   return static_cast<int>(rowf);
 }
 
@@ -201,38 +263,81 @@ inline float fast_atan2(float y, float x) {
 // The same bins from a fast approximate angle; points whose bin coordinate
 // lies within kEdge of a bin edge (a few percent) take the exact path, so the
 // result is always the exact rule's.
+constexpr float kEdge = 0.02f;  // in bins; the approximation errs by < 1e-3 bins
+
+inline int kitti_column(const Point& q, int W) {
+  const float colc = (fast_atan2(q.x, q.y) * (180.f / kPiF) - 90.f) * (float(W) / 360.f);
+  const float cf = colc - std::floor(colc);
+  if (cf < kEdge || cf > 1.f - kEdge || !(std::fabs(colc) < 1e6f)) return kitti_col_exact(q, W);
+  int col = -int(std::trunc(colc)) + W / 2;
+  if (col >= W) col -= W;
+  return col >= 0 && col < W ? col : -1;
+}
+
 inline int kitti_pixel(const Point& q, const SensorProfile& p, int& col, float& range) {
-  constexpr float kEdge = 0.02f;  // in bins; the approximation errs by < 1e-3 bins
   const float xy2 = q.x * q.x + q.y * q.y;
   range = std::sqrt(xy2 + q.z * q.z);
-  const int W = p.cols;
-  const float to_deg = 180.f / kPiF;
-  const float rowc = (fast_atan2(q.z, std::sqrt(xy2)) * to_deg + 24.8f) * (float(p.full_rows - 1) / 26.8f);
-  const float colc = (fast_atan2(q.x, q.y) * to_deg - 90.f) * (float(W) / 360.f);
-  const float rf = rowc - std::floor(rowc), cf = colc - std::floor(colc);
-  if (std::fabs(rf - 0.5f) < kEdge || cf < kEdge || cf > 1.f - kEdge || !(std::fabs(rowc) < 1e6f))
-    return kitti_pixel_exact(q, p, col);
+  const float rowc = (fast_atan2(q.z, std::sqrt(xy2)) * (180.f / kPiF) + 24.8f) * (float(p.full_rows - 1) / 26.8f);
+  const float rf = rowc - std::floor(rowc);
+  if (std::fabs(rf - 0.5f) < kEdge || !(std::fabs(rowc) < 1e6f)) return kitti_pixel_exact(q, p, col);
+  col = kitti_column(q, p.cols);
   const int row = int(std::floor(rowc + 0.5f));
-  col = -int(std::trunc(colc)) + W / 2;
-  if (col >= W) col -= W;
-  if (row < 0 || row >= p.full_rows || col < 0 || col >= W) return -1;
+  if (row < 0 || row >= p.full_rows || col < 0) return -1;
   return row;
 }
 
-// Nearest beam by elevation and the column of that profile's unprojection.
-inline int geometric_pixel(const Point& q, const SensorProfile& p, const BeamTable& t, int& col, float& range) {
+// Column of the profile's unprojection nearest to the point's azimuth
+// (carla: h = atan2(x, y) from -180; custom: Eq. 1).
+inline int geometric_column(const Point& q, const SensorProfile& p) {
   const int W = p.cols;
-  const double xy = std::sqrt(double(q.x) * q.x + double(q.y) * q.y);
-  const float deg = static_cast<float>(std::atan2(double(q.z), xy) * 180.0 / kPi);
-  range = static_cast<float>(std::sqrt(xy * xy + double(q.z) * q.z));
   double c;
-  if (p.model == BeamModel::Carla) {  // h = atan2(x, y), column j at -180 + j*360/W
+  if (p.model == BeamModel::Carla) {
     c = (std::atan2(double(q.x), double(q.y)) * 180.0 / kPi + 180.0) * W / 360.0;
-  } else {  // Eq. 1
+  } else {
     c = W / 2.0 - W * std::atan2(double(q.y), double(q.x)) / (2 * kPi);
   }
-  col = static_cast<int>(std::lround(c)) % W;
-  if (col < 0) col += W;
+  int col = static_cast<int>(std::lround(c)) % W;
+  return col < 0 ? col + W : col;
+}
+
+// The Ouster model inverted: the point (-x', -y') looks along encoder + a
+// from an origin o*(cos e, sin e); one refinement of e removes that offset.
+inline int ouster_column(const Point& q, const SensorProfile& p) {
+  const double a = double(p.beam_azimuth_offset_deg) * kPi / 180.0, o = p.origin_offset_m;
+  const double x = -double(q.x), y = -double(q.y);
+  double e = std::atan2(y, x) - a;
+  e = std::atan2(y - o * std::sin(e), x - o * std::cos(e)) - a;
+  const double u = (2 * kPi - e) * p.cols / (2 * kPi);
+  int col = static_cast<int>(std::lround(u)) % p.cols;
+  return col < 0 ? col + p.cols : col;
+}
+
+// Elevation (degrees) of the point seen from the beams' origin, and its range
+// as the profile measures it.
+inline float point_elevation(const Point& q, const SensorProfile& p, float& range) {
+  const double xy = std::sqrt(double(q.x) * q.x + double(q.y) * q.y);
+  if (p.model == BeamModel::Ouster) {
+    const double a = xy - p.origin_offset_m, b = double(q.z) - p.sensor_z_m;
+    range = static_cast<float>(std::sqrt(a * a + b * b) + p.origin_offset_m);
+    return static_cast<float>(std::atan2(b, a) * 180.0 / kPi);
+  }
+  range = static_cast<float>(std::sqrt(xy * xy + double(q.z) * q.z));
+  return static_cast<float>(std::atan2(double(q.z), xy) * 180.0 / kPi);
+}
+
+inline int azimuth_column(const Point& q, const SensorProfile& p) {
+  switch (p.model) {
+    case BeamModel::Kitti: return kitti_column(q, p.cols);
+    case BeamModel::Ouster: return ouster_column(q, p);
+    default: return geometric_column(q, p);
+  }
+}
+
+// Row by elevation (full grid, -1 outside), column by azimuth.
+inline int elevation_pixel(const Point& q, const SensorProfile& p, const BeamTable& t, int& col, float& range) {
+  if (p.model == BeamModel::Kitti) return kitti_pixel(q, p, col, range);
+  const float deg = point_elevation(q, p, range);
+  col = azimuth_column(q, p);
   return nearest_row(t.full_elev, deg);
 }
 
@@ -253,7 +358,8 @@ RangeImage project_ouster(const PointCloud& cloud, const SensorProfile& p, const
   if (!full && n != size_t(H) * W)
     throw DataError("an Ouster scan for profile " + p.name + " needs " + std::to_string(size_t(p.full_rows) * W) +
                     " points in the sensor's staggered order (or " + std::to_string(size_t(H) * W) +
-                    " for this low-res grid), got " + std::to_string(n));
+                    " for this low-res grid), got " + std::to_string(n) +
+                    (cloud.has_ring() ? "" : " and no ring field to place them by"));
   RangeImage img(H, W);
   const float o = p.origin_offset_m, z0 = p.sensor_z_m;
   for (int v = 0; v < H; ++v) {
@@ -280,36 +386,112 @@ RangeImage project_ouster(const PointCloud& cloud, const SensorProfile& p, const
   return img;
 }
 
+// Where the rows come from for this cloud: the asked source, or the
+// profile's; an Ouster profile's whole staggered frame without ring field
+// goes by point order, a partial one with ring field by ring.
+RowSource resolve_rows(const PointCloud& c, const SensorProfile& p, const ProjectOptions& opt) {
+  const RowSource asked = opt.row_source.value_or(p.row_source);
+  const size_t frame = size_t(p.full_rows) * p.cols, low_frame = size_t(p.rows) * p.cols;
+  const bool whole = c.size() == frame || c.size() == low_frame;
+  if (asked == RowSource::PointOrder) {
+    if (p.model != BeamModel::Ouster)
+      throw UsageError("profile " + p.name + " has no point order for rows (only Ouster profiles do)");
+    return !whole && c.has_ring() && !opt.row_source ? RowSource::Ring : RowSource::PointOrder;
+  }
+  if (asked == RowSource::Ring && !c.has_ring()) {
+    if (p.model == BeamModel::Ouster && whole && !opt.row_source) return RowSource::PointOrder;
+    throw DataError("the cloud has no ring field, and profile " + p.name + " takes rows from it (" +
+                    (p.sensor.empty() ? p.name : p.sensor) + "); give a cloud with a ring per point, or rows by elevation");
+  }
+  return asked;
+}
+
+// Image row of `ring` (or -1: not on this grid); DataError when the ring is
+// not one of the sensor's (or of ring_rows).
+int ring_row(int ring, size_t index, const SensorProfile& p, const std::vector<int>& ring_rows) {
+  if (!ring_rows.empty()) {
+    if (ring < 0 || size_t(ring) >= ring_rows.size())
+      throw DataError("point " + std::to_string(index) + " has ring " + std::to_string(ring) + ", outside the " +
+                      std::to_string(ring_rows.size()) + " rings given for profile " + p.name);
+    return ring_rows[size_t(ring)] < p.rows ? ring_rows[size_t(ring)] : -1;
+  }
+  const int full = p.full_row_of_ring(ring);
+  if (full < 0)
+    throw DataError("point " + std::to_string(index) + " has ring " + std::to_string(ring) + ", outside 0.." +
+                    std::to_string(p.full_rows - 1) + " of profile " + p.name);
+  return full % p.row_stride == 0 ? full / p.row_stride : -1;
+}
+
+inline float point_range(const Point& q, const SensorProfile& p) {
+  if (p.model == BeamModel::Kitti) return std::sqrt(q.x * q.x + q.y * q.y + q.z * q.z);  // float32, as the reference
+  float range;
+  point_elevation(q, p, range);
+  return range;
+}
+
+void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std::vector<int>& ring_rows, RangeImage& img,
+                     ProjectStats& st) {
+  if (cloud.ring.size() != cloud.size())
+    throw DataError("the ring field has " + std::to_string(cloud.ring.size()) + " entries for " +
+                    std::to_string(cloud.size()) + " points");
+  std::vector<char> written(img.size(), 0);
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Point& q = cloud.points[i];
+    const int row = ring_row(cloud.ring[i], i, p, ring_rows);
+    if (!finite(q)) {
+      ++st.non_finite;
+      continue;
+    }
+    const int col = row < 0 ? -1 : azimuth_column(q, p);
+    if (col < 0) {
+      ++st.out_of_view;
+      continue;
+    }
+    store(img, written, st, size_t(row) * p.cols + col, point_range(q, p), q.intensity, p);
+  }
+}
+
+void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t, RangeImage& img,
+                          ProjectStats& st) {
+  std::vector<char> written(img.size(), 0);
+  for (const Point& q : cloud.points) {
+    if (!finite(q)) {
+      ++st.non_finite;
+      continue;
+    }
+    int col;
+    float range;
+    const int full_row = elevation_pixel(q, p, t, col, range);
+    if (full_row < 0 || full_row % p.row_stride != 0 || full_row / p.row_stride >= p.rows) {
+      ++st.out_of_view;
+      continue;
+    }
+    store(img, written, st, size_t(full_row / p.row_stride) * p.cols + col, range, q.intensity, p);
+  }
+}
+
 }  // namespace
 
-RangeImage project(const PointCloud& cloud, const SensorProfile& p, ProjectStats* stats) {
+RangeImage project(const PointCloud& cloud, const SensorProfile& p, const ProjectOptions& opt, ProjectStats* stats) {
   const auto tp = beam_table(p);
   const BeamTable& t = *tp;
   ProjectStats st;
   st.input = cloud.size();
+  st.rows_from = resolve_rows(cloud, p, opt);
   RangeImage img;
-  if (p.model == BeamModel::Ouster) {
+  if (st.rows_from == RowSource::PointOrder) {
     img = project_ouster(cloud, p, t, st);
   } else {
     img = RangeImage(p.rows, p.cols);
-    std::vector<char> written(img.size(), 0);
-    for (const Point& q : cloud.points) {
-      if (!finite(q)) {
-        ++st.non_finite;
-        continue;
-      }
-      int col;
-      float range;
-      const int full_row = p.model == BeamModel::Kitti ? kitti_pixel(q, p, col, range) : geometric_pixel(q, p, t, col, range);
-      if (full_row < 0 || full_row % p.row_stride != 0 || full_row / p.row_stride >= p.rows) {
-        ++st.out_of_view;
-        continue;
-      }
-      store(img, written, st, size_t(full_row / p.row_stride) * p.cols + col, range, q.intensity, p);
-    }
+    if (st.rows_from == RowSource::Ring) project_by_ring(cloud, p, opt.ring_rows, img, st);
+    else project_by_elevation(cloud, p, t, img, st);
   }
   if (stats) *stats = st;
   return img;
+}
+
+RangeImage project(const PointCloud& cloud, const SensorProfile& p, ProjectStats* stats) {
+  return project(cloud, p, ProjectOptions{}, stats);
 }
 
 PointCloud unproject(const RangeImage& image, const SensorProfile& p) {

@@ -87,6 +87,40 @@ void append_points(std::string& s, const PointCloud& c, bool binary) {
   }
 }
 
+int checked_ring(double v, size_t k, const std::string& path) {
+  if (!(v >= 0 && v <= kMaxRing && v == std::floor(v))) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.9g", v);
+    throw file_error(path, "bad ring value " + std::string(buf) + " at point " + std::to_string(k) +
+                               " (need a whole number 0.." + std::to_string(kMaxRing) + ")");
+  }
+  return int(v);
+}
+
+std::vector<float> time_in_seconds(const std::vector<double>& raw, bool nanoseconds) {
+  const double scale = nanoseconds ? 1e-9 : 1.0;
+  double lo = 0, hi = 0;
+  if (!raw.empty()) lo = hi = raw[0] * scale;
+  for (double t : raw) lo = std::min(lo, t * scale), hi = std::max(hi, t * scale);
+  const double base = std::max(std::fabs(lo), std::fabs(hi)) > 1000.0 ? lo : 0.0;
+  std::vector<float> out(raw.size());
+  for (size_t k = 0; k < raw.size(); ++k) out[k] = float(raw[k] * scale - base);
+  return out;
+}
+
+void check_channels(const PointCloud& c, const std::string& path) {
+  if (c.has_ring() && c.ring.size() != c.size())
+    throw file_error(path, "cloud has " + std::to_string(c.ring.size()) + " ring values for " +
+                               std::to_string(c.size()) + " points");
+  if (c.has_time() && c.time.size() != c.size())
+    throw file_error(path, "cloud has " + std::to_string(c.time.size()) + " time values for " +
+                               std::to_string(c.size()) + " points");
+  for (size_t k = 0; k < c.ring.size(); ++k)
+    if (c.ring[k] < 0 || c.ring[k] > kMaxRing)
+      throw file_error(path, "ring " + std::to_string(c.ring[k]) + " of point " + std::to_string(k) +
+                                 " is outside 0.." + std::to_string(kMaxRing));
+}
+
 namespace {
 
 std::string extension(const std::string& path) {
@@ -100,27 +134,6 @@ std::string extension(const std::string& path) {
 
 [[noreturn]] void unknown_format(const std::string& path) {
   throw UsageError(path + ": unknown scan format (expected .bin, .pcd, .ply, .npy or .rimg)");
-}
-
-PointCloud parse_bin(const std::string& b, const std::string& path) {
-  if (b.empty()) throw file_error(path, "empty point cloud (0 bytes)");
-  if (b.size() % 16 != 0)
-    throw file_error(path, "size " + std::to_string(b.size()) +
-                               " bytes is not a multiple of 16 (float32 x y z intensity): truncated or oversized");
-  PointCloud c;
-  c.points.resize(b.size() / 16);
-  std::memcpy(c.points.data(), b.data(), b.size());
-  return c;
-}
-
-std::string encode_bin(const PointCloud& c) {
-  PointCloud full = c;
-  if (!c.has_intensity)
-    for (Point& q : full.points) q.intensity = 0.f;
-  full.has_intensity = true;
-  std::string s;
-  append_points(s, full, true);
-  return s;
 }
 
 // Which layout a .npy range image has; false for point arrays.
@@ -225,13 +238,15 @@ ScanFormat format_from_extension(const std::string& path) {
   return ScanFormat::Unknown;
 }
 
-PointCloud read_scan(const std::string& path) {
+PointCloud read_scan(const std::string& path, const ReadOptions& opt) {
   const ScanFormat f = format_from_extension(path);
   if (f == ScanFormat::Unknown) unknown_format(path);
   if (f == ScanFormat::Rimg) throw file_error(path, "is a range image, not a point cloud");
+  const std::string layout = f == ScanFormat::Bin ? bin_layout(path, opt.bin_fields) : "";
   const std::string b = read_file(path);
   switch (f) {
-    case ScanFormat::Bin: return parse_bin(b, path);
+    case ScanFormat::Bin:
+      return parse_bin(b, path, layout);
     case ScanFormat::Pcd: return parse_pcd(b, path);
     case ScanFormat::Ply: return parse_ply(b, path);
     default: return npy_points(parse_npy(b, path), path);
@@ -244,8 +259,16 @@ void write_scan(const std::string& path, const PointCloud& cloud, const WriteOpt
   if (f == ScanFormat::Rimg) throw UsageError(path + ": .rimg holds range images, not point clouds");
   if (cloud.size() == 0) throw file_error(path, "refusing to write an empty point cloud");
   switch (f) {
-    case ScanFormat::Bin: write_atomic(path, encode_bin(cloud)); break;
-    case ScanFormat::Pcd: write_atomic(path, encode_pcd(cloud, opt.binary)); break;
+    case ScanFormat::Bin:
+      write_atomic(path, encode_bin(cloud, path, bin_layout(path, opt.bin_fields)));
+      break;
+    case ScanFormat::Pcd: {
+      if (opt.compress && !opt.binary)
+        throw UsageError(path + ": PCD binary_compressed cannot also be ascii");
+      const PcdData d = opt.compress ? PcdData::Compressed : opt.binary ? PcdData::Binary : PcdData::Ascii;
+      write_atomic(path, encode_pcd(cloud, d, path));
+      break;
+    }
     case ScanFormat::Ply: write_atomic(path, encode_ply(cloud, opt.binary)); break;
     default: {
       const size_t k = cloud.has_intensity ? 4 : 3;

@@ -1,8 +1,9 @@
 // `tulip convert IN OUT`: scan files to scan files, scans to range images and
-// back, chosen by extension (SPEC §1 projection through --profile).
+// back, chosen by extension (the projections of docs/reference.md through --profile).
 #include <iostream>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/convert_capture.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "util/error.h"
@@ -14,7 +15,29 @@ struct ConvertArgs {
   std::string in, out, profile;
   bool ascii = false, normalized = false, points = false;
   int rows = 0, cols = 0;
+  bool compress = false;  // PCD output as binary_compressed
+  std::string fields;     // raw .bin layout of the input and of a .bin output
+  CaptureConvertArgs capture;  // .pcap input: apps/tulip/convert_capture.h
 };
+
+// The layout options, checked against the formats they apply to.
+void check_layout_options(const ConvertArgs& a, ScanFormat in_fmt, ScanFormat out_fmt) {
+  if (a.compress && out_fmt != ScanFormat::Pcd)
+    throw UsageError("--compress applies to .pcd output, not " + a.out);
+  if (a.compress && a.ascii)
+    throw UsageError("--compress and --ascii exclude each other (compressed PCD is binary)");
+  if (!a.fields.empty() && in_fmt != ScanFormat::Bin && out_fmt != ScanFormat::Bin)
+    throw UsageError("--fields applies to raw .bin files, and neither " + a.in + " nor " + a.out + " is one");
+  if (!a.fields.empty()) bin_layout(a.in, a.fields);  // UsageError on a bad string, before any work
+}
+
+// How a scan file is laid out, for the summary line.
+std::string layout_words(const std::string& path, ScanFormat f, const ConvertArgs& a, bool output) {
+  if (f == ScanFormat::Bin) return bin_layout_name(bin_layout(path, a.fields));
+  if (f == ScanFormat::Pcd && output)
+    return a.compress ? "PCD binary_compressed" : a.ascii ? "PCD ascii" : "PCD binary";
+  return f == ScanFormat::Pcd ? "PCD" : f == ScanFormat::Ply ? "PLY" : "npy";
+}
 
 // The profile for an image of rows x cols; a shape that does not fit is the
 // input file's fault (exit 1), an unknown profile name the caller's (exit 2).
@@ -29,12 +52,15 @@ SensorProfile profile_for_image(const ConvertArgs& a, const RangeImage& img) {
 }
 
 int run_convert(const ConvertArgs& a) {
+  if (is_capture_path(a.in) || a.capture.given())
+    return run_convert_capture(a.capture, a.in, a.out, WriteOptions{!a.ascii, a.compress, a.fields}, a.points, a.cols);
   const ScanFormat in_fmt = format_from_extension(a.in), out_fmt = format_from_extension(a.out);
   if (in_fmt == ScanFormat::Unknown)
     throw UsageError(a.in + ": unknown input format (expected .bin, .pcd, .ply, .npy or .rimg)");
   if (out_fmt == ScanFormat::Unknown)
     throw UsageError(a.out + ": unknown output format (expected .bin, .pcd, .ply, .npy or .rimg)");
-  const WriteOptions wo{!a.ascii};
+  check_layout_options(a, in_fmt, out_fmt);
+  const WriteOptions wo{!a.ascii, a.compress, out_fmt == ScanFormat::Bin ? a.fields : ""};
   const bool in_image = is_range_image_file(a.in);
   const bool out_image = out_fmt == ScanFormat::Rimg || (out_fmt == ScanFormat::Npy && !a.points &&
                                                          (in_image || !a.profile.empty()));
@@ -60,10 +86,11 @@ int run_convert(const ConvertArgs& a) {
     return 0;
   }
 
-  const PointCloud cloud = read_scan(a.in);
+  const PointCloud cloud = read_scan(a.in, ReadOptions{in_fmt == ScanFormat::Bin ? a.fields : ""});
   if (!out_image) {
     write_scan(a.out, cloud, wo);
-    std::cout << a.in << " -> " << a.out << ": " << cloud.size() << " points\n";
+    std::cout << a.in << " -> " << a.out << ": " << cloud.size() << " points, "
+              << layout_words(a.in, in_fmt, a, false) << " -> " << layout_words(a.out, out_fmt, a, true) << "\n";
     return 0;
   }
   if (a.profile.empty()) throw UsageError("--profile is needed to project " + a.in + " to a range image");
@@ -96,11 +123,19 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                  app.add_flag("--normalized", a->normalized,
                               "input image values are range/max_range (network files), not metres");
                  app.add_flag("--points", a->points, ".npy output holds N x 4 points, not a range image");
+                 app.add_flag("--compress", a->compress, "write PCD as binary_compressed (PCL's LZF)");
+                 app.add_option("--fields", a->fields,
+                                "raw .bin layout of the input and of a .bin output, one float32 per letter: "
+                                "x y z, i intensity, r ring, t time (default: xyzi = KITTI; xyzir = nuScenes "
+                                "for .pcd.bin)");
                  app.footer(
                      "Examples:\n  tulip convert scan.bin scan.pcd\n"
+                     "  tulip convert sweep.pcd.bin sweep.pcd --compress    (nuScenes x y z i ring)\n"
+                     "  tulip convert scan.bin scan.pcd --fields xyzirt\n"
                      "  tulip convert scan.bin image.npy --profile kitti   (H x W x 2 range, intensity)\n"
                      "  tulip convert image.npy points.ply --profile kitti (one point per pixel)\n"
                      "  tulip convert Town01/32_2048/0001.rimg img.npy");
+                 add_capture_options(app, a->capture);
                  return [a] { return run_convert(*a); };
                }});
 

@@ -51,13 +51,15 @@ void write_outputs(const Args& a, const Upsampler& up, const UpsampleResult& r, 
   if (a.range_image) {
     write_range_image(base.string() + "_range.npy", r.image);
     write_range_png(base.string() + "_range.png", r.image.range, p.rows, p.cols, p.max_range,
-                    p.model == BeamModel::Kitti || p.model == BeamModel::Carla);
+                    p.rows_ascend());
   }
   if (a.sigma) write_npy(base.string() + "_sigma.npy", r.sigma.data(), {size_t(p.rows), size_t(p.cols)});
 }
 
-void print_result(const std::string& in, const UpsampleResult& r, const Upsampler& up, const fs::path& out) {
+void print_result(const std::string& in, const UpsampleResult& r, const Upsampler& up, const fs::path& out,
+                  const std::string& rows_from) {
   const SensorProfile &lo = up.low_profile(), &hi = up.high_profile();
+  std::printf("%s: rows from %s\n", in.c_str(), rows_from.c_str());
   std::printf("%s: %dx%d -> %dx%d, %zu points", in.c_str(), lo.rows, lo.cols, hi.rows, hi.cols, r.cloud.size());
   if (up.options().mc_passes > 0) std::printf(", %zu uncertain pixels dropped", r.uncertain);
   std::printf(", %zu outside the valid range; wrote %s\n", r.out_of_range, out.string().c_str());
@@ -73,9 +75,10 @@ int run_file(const Args& a, Upsampler& up) {
     throw UsageError("--output " + a.output + " has extension ." + out_ext + " but --format is " + fmt);
   fs::path out = a.output;
   if (out_ext != fmt) out += "." + fmt;
-  const UpsampleResult r = up.upsample(std::vector<RangeImage>{up.read_input(a.input)}, 1)[0];
+  std::string rows_from;
+  const UpsampleResult r = up.upsample(std::vector<RangeImage>{up.read_input(a.input, &rows_from)}, 1)[0];
   write_outputs(a, up, r, out);
-  print_result(a.input, r, up, out);
+  print_result(a.input, r, up, out, rows_from);
   return 0;
 }
 
@@ -107,12 +110,15 @@ int run_folder(const Args& a, Upsampler& up) {
   };
   const auto t0 = std::chrono::steady_clock::now();
   size_t done = 0, failed = 0, points = 0;
+  std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files
   for (size_t first = 0; first < files.size(); first += size_t(a.batch)) {
     std::vector<RangeImage> lows;
     std::vector<fs::path> names;
     for (size_t i = first; i < std::min(files.size(), first + size_t(a.batch)); ++i) {
       try {
-        lows.push_back(up.read_input(files[i].string()));
+        std::string how;
+        lows.push_back(up.read_input(files[i].string(), &how));
+        ++rows_from[how];
         names.push_back(files[i]);
       } catch (const DataError& e) {
         std::fprintf(stderr, "%serror: %s (skipped)\n", a.quiet ? "" : "\n", e.what());
@@ -136,6 +142,7 @@ int run_folder(const Args& a, Upsampler& up) {
                    s > 0 ? double(done) / s : 0.0);
   }
   if (!a.quiet) std::fprintf(stderr, "\n");
+  for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
   std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n",
               files.size() - failed, files.size(), a.input.c_str(), a.output.c_str(), fmt.c_str(),
               files.size() > failed ? double(points) / double(files.size() - failed) : 0.0);
@@ -167,7 +174,8 @@ cli::Registrar reg(
            ->required();
        app.add_option("--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
        app.add_option("--config", a->up.config, "Model config JSON overriding the checkpoint's architecture");
-       app.add_option("--profile", a->up.profile, "Sensor profile: kitti, durlar, carla or a .json file")
+       app.add_option("--profile", a->up.profile,
+                      "Sensor profile: " + builtin_profile_names() + ", a profile .json or an Ouster metadata .json")
            ->capture_default_str();
        app.add_option("--mc", a->up.mc_passes,
                       "Monte-Carlo dropout passes (0 = one plain forward). Dropout AND drop path sample in every "

@@ -98,6 +98,43 @@ TEST(Upsampler, ScanKeepsMeasuredRowsAndValidRange) {
   EXPECT_GE(r.cloud.size(), measured);
 }
 
+namespace {
+
+// A KITTI-like scan stored ring by ring (intensity = ring), `rings` beams
+// from 2 deg down to -24 deg, non-uniform as the HDL-64E's.
+PointCloud ring_major_scan(int rings, int keep_every) {
+  PointCloud c;
+  for (int k = 0; k < rings; k += keep_every) {
+    const double el = (k < 32 ? 2.0 - k / 3.0 : -8.83 - (k - 32) * 0.5) * 3.14159265358979 / 180;
+    for (int j = 0; j < 2048; ++j) {
+      const double az = j * 2 * 3.14159265358979 / 2048, r = 8 + (j % 97) * 0.2;
+      c.points.push_back({float(r * std::cos(el) * std::cos(az)), float(r * std::cos(el) * std::sin(az)),
+                          float(r * std::sin(el)), float(k)});
+    }
+  }
+  return c;
+}
+
+}  // namespace
+
+TEST(Upsampler, SixteenRingScanGoesOnTheLowResRowsByRingOrder) {
+  Upsampler up = tiny_upsampler();
+  std::string how;
+  const RangeImage low = up.low_image(ring_major_scan(64, 4), "sub.bin", &how);
+  EXPECT_NE(how.find("ring order"), std::string::npos) << how;
+  for (int r = 0; r < 16; ++r) {  // lowest ring on row 0; storage runs top down
+    size_t filled = 0;
+    for (int u = 0; u < 1024; ++u) filled += low.at(r, u) > 0.f && low.intensity[size_t(r) * 1024 + u] == float(60 - 4 * r);
+    EXPECT_EQ(filled, 1024u) << "row " << r;
+  }
+  const RangeImage full = up.low_image(ring_major_scan(64, 1), "full.bin", &how);
+  EXPECT_NE(how.find("full scan of 64 rings"), std::string::npos) << how;
+  EXPECT_EQ(full.range, project(ring_major_scan(64, 1), up.low_profile()).range);
+  const std::string msg = error_of([&] { up.low_image(ring_major_scan(64, 2), "half.bin"); });
+  EXPECT_NE(msg.find("half.bin: the scan has 32 rings"), std::string::npos) << msg;
+  EXPECT_THROW(up.low_image(ring_major_scan(64, 2), "half.bin"), DataError);
+}
+
 TEST(Upsampler, RangeImagesLowOrFullResolution) {
   Upsampler up = tiny_upsampler();
   const RangeImage full = full_image();

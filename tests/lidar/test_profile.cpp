@@ -1,4 +1,4 @@
-// Sensor profiles: builtin facts (SPEC §1), custom JSON profiles, errors.
+// Sensor profiles: builtin facts, custom JSON profiles, errors.
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>
@@ -64,7 +64,7 @@ TEST(Profile, DownsampledKeepsEveryFthRow) {
 }
 
 TEST(Profile, BuiltinErrorsNameTheAllowedValues) {
-  expect_error<UsageError>([] { builtin_profile("velodyne"); }, "velodyne", "kitti, durlar, carla");
+  expect_error<UsageError>([] { builtin_profile("velodyne"); }, "velodyne", "kitti, hdl64, durlar, carla, vlp16");
   expect_error<UsageError>([] { builtin_profile("carla", 48); }, "carla", "16, 32, 64, 128 or 256");
   expect_error<UsageError>([] { builtin_profile("carla", 64, 1000); }, "carla", "1024, 2048 or 4096");
   expect_error<UsageError>([] { builtin_profile("kitti", 64, 2048); }, "kitti", "1024 columns");

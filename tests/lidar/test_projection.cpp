@@ -1,13 +1,15 @@
-// Projection against the reference's fixtures (SPEC §1) and self-consistency.
+// Projection against the reference's fixtures and self-consistency.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstring>
+#include <set>
 
 #include "lidar/npy.h"
 #include "lidar/projection.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/lidar/lidar_test_util.h"
 
 using namespace tulip;
 
@@ -288,9 +290,10 @@ TEST(Projection, ImageShapeMustFitTheProfile) {
 }
 
 TEST(Projection, KittiFastPathAgreesWithTheLiteralRule) {
-  // The SPEC §1 rule written out literally (float64 angles stored as float32
-  // degrees, float32 bins), against project() on 400k random points
-  // concentrated on bin edges, where an approximation would slip.
+  // The reference's rule written out literally as numpy runs it on float32
+  // arrays (every step rounded to float32, numpy's arctan2), against project()
+  // on 400k random points concentrated on bin edges, where an approximation
+  // would slip.
   const SensorProfile p = builtin_profile("kitti");
   uint64_t s = 12345;
   auto uni = [&] {
@@ -309,10 +312,10 @@ TEST(Projection, KittiFastPathAgreesWithTheLiteralRule) {
   const RangeImage img = project(c, p);
   RangeImage want(64, 1024);
   for (const Point& q : c.points) {
-    const double x = q.x, y = q.y, z = q.z;
-    const float va = float(std::atan2(z, std::sqrt(x * x + y * y)) * 180.0 / kPi);
+    const float xy = std::sqrt(q.x * q.x + q.y * q.y);
+    const float va = reference_atan2f(q.z, xy) * 180.f / float(kPi);
     const float rowf = std::nearbyint((va + 24.8f) / float(26.8 / 63));
-    const float ha = float(std::atan2(x, y) * 180.0 / kPi);
+    const float ha = reference_atan2f(q.x, q.y) * 180.f / float(kPi);
     int col = -int(std::trunc((ha - 90.f) / float(360.0 / 1024))) + 512;
     if (col >= 1024) col -= 1024;
     if (!(rowf >= 0 && rowf < 64) || col < 0 || col >= 1024) continue;
@@ -324,4 +327,151 @@ TEST(Projection, KittiFastPathAgreesWithTheLiteralRule) {
   size_t differ = 0;
   for (size_t i = 0; i < img.size(); ++i) differ += img.intensity[i] != want.intensity[i] || img.range[i] != want.range[i];
   EXPECT_EQ(differ, 0u);
+}
+
+TEST(Projection, KittiColumnFollowsNumpyFloat32AtABinEdge) {
+  // A real KITTI return on a column edge, in numpy's float32 steps:
+  // arctan2(x, y) = 0x1.420366p+0 (numpy's kernel; the correctly rounded
+  // atan2f is 0x1.420364p+0), * 180 = 0x1.c4d4c8p+7, / pi = 0x1.204802p+6
+  // (72.0703278 deg), (phi - 90) / 0.3515625 = -50.9999771, trunc -> -50,
+  // col = 50 + 512 = 562. Float64 angles give exactly -51 and column 563.
+  const Point q{5.18599987f, 1.67799997f, -1.68499994f, 0.5f};
+  EXPECT_EQ(reference_atan2f(q.x, q.y), 0x1.420366p+0f);
+  const float phi = reference_atan2f(q.x, q.y) * 180.f / 3.14159265358979323846f;
+  EXPECT_EQ(phi, 0x1.204802p+6f);
+  EXPECT_EQ((phi - 90.f) / 0.3515625f, -50.9999771f);
+  PointCloud c;
+  c.points = {q};
+  const RangeImage img = project(c, builtin_profile("kitti"));
+  int col = -1;
+  for (int u = 0; u < 1024; ++u)
+    if (img.at(18, u) != 0.f) col = u;
+  EXPECT_EQ(col, 562);
+}
+
+TEST(Projection, KittiRowRoundsHalfToEvenAsNumpy) {
+  // Elevations whose float32 bin coordinate (va + 24.8) / (26.8/63) is
+  // exactly k + 0.5: numpy.round gives the even neighbour.
+  const struct {
+    float z;
+    int row;
+  } cases[] = {{-0x1.0e2898p+3f, 4}, {-0x1.a4fffp+2f, 16}, {-0x1.90099cp+2f, 18}};
+  for (const auto& t : cases) {
+    const float va = reference_atan2f(t.z, 20.f) * 180.f / 3.14159265358979323846f;
+    EXPECT_EQ(std::fmod((va + 24.8f) / float(26.8 / 63), 1.f), 0.5f) << t.z;
+    PointCloud c;
+    c.points = {{20.f, 0.f, t.z, 1.f}};
+    const RangeImage img = project(c, builtin_profile("kitti"));
+    int row = -1;
+    for (int r = 0; r < 64; ++r)
+      for (int u = 0; u < 1024; ++u)
+        if (img.at(r, u) != 0.f) row = r;
+    EXPECT_EQ(row, t.row) << t.z;
+  }
+}
+
+TEST(Projection, ReferenceAtan2IsAtan2WithinAFewUlp) {
+  uint64_t s = 99;
+  for (int i = 0; i < 200000; ++i) {
+    s = s * 6364136223846793005ull + 1442695040888963407ull;
+    const float y = float(int32_t(s >> 32)) / 1e6f;
+    s = s * 6364136223846793005ull + 1442695040888963407ull;
+    const float x = float(int32_t(s >> 32)) / 1e6f;
+    const double want = std::atan2(double(y), double(x));
+    ASSERT_NEAR(reference_atan2f(y, x), want, 4 * 2.4e-7 * std::max(1.0, std::fabs(want))) << y << " " << x;
+  }
+  EXPECT_EQ(reference_atan2f(0.f, -1.f), std::atan2(0.f, -1.f));  // special values: the exact path
+  EXPECT_EQ(reference_atan2f(1.f, 0.f), std::atan2(1.f, 0.f));
+}
+
+namespace {
+
+// A Pandar64-like scan stored column by column, with ring = beam (0 lowest)
+// and intensity = ring. Real beams sit up to a tenth of a degree off their
+// table entry, as much as the 0.167-degree spacing near the horizon allows.
+PointCloud pandar_like(const SensorProfile& p, double beam_error_deg) {
+  PointCloud c;
+  for (int j = 0; j < p.cols; ++j)
+    for (int ring = 0; ring < p.full_rows; ++ring) {
+      const double err = (ring % 3 - 1) * beam_error_deg;
+      const double el = (p.elevation_of_full_row(p.full_row_of_ring(ring)) + err) * kPi / 180;
+      const double az = j * 2 * kPi / p.cols, r = 10 + (ring * 7 + j) % 50;
+      c.points.push_back({float(r * std::cos(el) * std::cos(az)), float(r * std::cos(el) * std::sin(az)),
+                          float(r * std::sin(el)), float(ring)});
+      c.ring.push_back(ring);
+    }
+  return c;
+}
+
+// Rings per image row (by intensity), and rows per ring.
+void rows_and_rings(const RangeImage& img, std::vector<std::set<int>>& rings_of_row, std::vector<std::set<int>>& rows_of_ring,
+                    int rings) {
+  rings_of_row.assign(size_t(img.rows), {});
+  rows_of_ring.assign(size_t(rings), {});
+  for (int r = 0; r < img.rows; ++r)
+    for (int u = 0; u < img.cols; ++u)
+      if (img.at(r, u) != 0.f) {
+        const int ring = int(img.intensity[size_t(r) * img.cols + u]);
+        rings_of_row[size_t(r)].insert(ring);
+        rows_of_ring[size_t(ring)].insert(r);
+      }
+}
+
+}  // namespace
+
+TEST(Projection, RingFieldKeepsOneRowPerRing) {
+  const SensorProfile p = builtin_profile("pandar64");
+  ASSERT_EQ(p.row_source, RowSource::Ring);
+  const PointCloud c = pandar_like(p, 0.1);
+  ProjectStats st;
+  const RangeImage img = project(c, p, &st);
+  EXPECT_EQ(st.rows_from, RowSource::Ring);
+  EXPECT_EQ(st.projected, c.size());
+  EXPECT_EQ(st.overwritten, 0u);
+  std::vector<std::set<int>> rings_of_row, rows_of_ring;
+  rows_and_rings(img, rings_of_row, rows_of_ring, 64);
+  for (int r = 0; r < 64; ++r) {
+    ASSERT_EQ(rings_of_row[size_t(r)].size(), 1u) << "row " << r;    // no two rings merged
+    EXPECT_EQ(*rings_of_row[size_t(r)].begin(), 63 - r) << "row " << r;  // row 0 = top = ring 63
+  }
+  // Rows by elevation swap or merge the dense horizon beams.
+  ProjectOptions by_elevation;
+  by_elevation.row_source = RowSource::Elevation;
+  rows_and_rings(project(c, p, by_elevation), rings_of_row, rows_of_ring, 64);
+  size_t wrong_rows = 0;
+  for (int r = 0; r < 64; ++r) wrong_rows += rings_of_row[size_t(r)] != std::set<int>{63 - r};
+  EXPECT_GT(wrong_rows, 10u);
+  // The low-res grid keeps full rows 0, 4, ...: rings 63, 59, ...
+  const RangeImage low = project(c, p.downsampled(4));
+  rows_and_rings(low, rings_of_row, rows_of_ring, 64);
+  for (int r = 0; r < 16; ++r) EXPECT_EQ(rings_of_row[size_t(r)], (std::set<int>{63 - 4 * r})) << r;
+}
+
+TEST(Projection, RingFieldErrorsNameTheField) {
+  const SensorProfile p = builtin_profile("pandar64");
+  PointCloud c = pandar_like(p, 0);
+  PointCloud no_ring = c;
+  no_ring.ring.clear();
+  tulip::testing::expect_error([&] { project(no_ring, p); }, "no ring field", "Hesai Pandar64");
+  PointCloud bad = c;
+  bad.ring[5] = 64;
+  tulip::testing::expect_error([&] { project(bad, p); }, "point 5 has ring 64", "outside 0..63 of profile pandar64");
+  bad.ring.pop_back();
+  EXPECT_THROW(project(bad, p), DataError);
+  // Rows by elevation on request need no ring; a ring map decides rows itself.
+  ProjectOptions o;
+  o.row_source = RowSource::Elevation;
+  EXPECT_NO_THROW(project(no_ring, p, o));
+  o.row_source = RowSource::Ring;
+  o.ring_rows.assign(64, -1);
+  o.ring_rows[10] = 2;
+  ProjectStats st;
+  const RangeImage one = project(c, p, o, &st);
+  EXPECT_EQ(st.projected, size_t(p.cols));
+  for (int u = 0; u < p.cols; u += 101) EXPECT_EQ(one.intensity[size_t(2) * p.cols + u], 10.f);
+  o.ring_rows.resize(10);
+  EXPECT_THROW(project(c, p, o), DataError);
+  // Point order is for Ouster profiles only.
+  o.row_source = RowSource::PointOrder;
+  EXPECT_THROW(project(c, p, o), UsageError);
 }

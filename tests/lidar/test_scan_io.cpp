@@ -1,4 +1,5 @@
-// Scan and range-image files: round trips, foreign layouts, bad input.
+// Scan and range-image files: round trips, foreign layouts, bad input
+// (PCD in test_pcd.cpp, raw .bin layouts in test_bin_layouts.cpp).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -39,12 +40,6 @@ void expect_same(const PointCloud& a, const PointCloud& b) {
   }
 }
 
-std::string pcd_header(const std::string& fields, const std::string& size, const std::string& type,
-                       const std::string& count, const std::string& n, const std::string& data) {
-  return "# .PCD v0.7\nVERSION 0.7\nFIELDS " + fields + "\nSIZE " + size + "\nTYPE " + type + "\nCOUNT " + count +
-         "\nWIDTH " + n + "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " + n + "\nDATA " + data + "\n";
-}
-
 }  // namespace
 
 TEST(ScanIo, EveryPointFormatRoundTripsExactly) {
@@ -82,37 +77,6 @@ TEST(ScanIo, WrittenHeadersAreTheStandardOnes) {
   EXPECT_EQ(ply.size() - ply.find("end_header\n") - 11, 3u * 12u);
   write_scan(dir / "a.npy", sample_cloud(true, 3));
   EXPECT_EQ(read_npy(dir / "a.npy").shape, (std::vector<size_t>{3, 4}));
-}
-
-TEST(ScanIo, ReadsForeignPcdLayouts) {
-  ScratchDir dir;
-  // Ouster-style: double xyz, extra fields with COUNT > 1, uint16 intensity.
-  std::string b = pcd_header("x y z t intensity ring", "8 8 8 4 2 1", "F F F U U U", "1 1 1 2 1 1", "2", "binary");
-  auto put = [&](const void* p, size_t n) { b.append(static_cast<const char*>(p), n); };
-  for (int i = 0; i < 2; ++i) {
-    const double xyz[3] = {1.5 + i, -2.25, 0.125};
-    const uint32_t t[2] = {7, 8};
-    const uint16_t in = uint16_t(300 + i);
-    const uint8_t ring = 3;
-    put(xyz, 24);
-    put(t, 8);
-    put(&in, 2);
-    put(&ring, 1);
-  }
-  write_bytes(dir / "o.pcd", b);
-  const PointCloud c = read_scan(dir / "o.pcd");
-  ASSERT_EQ(c.size(), 2u);
-  EXPECT_TRUE(c.has_intensity);
-  EXPECT_EQ(c.points[1].x, 2.5f);
-  EXPECT_EQ(c.points[1].y, -2.25f);
-  EXPECT_EQ(c.points[1].intensity, 301.f);
-
-  write_bytes(dir / "a.pcd", pcd_header("x y z rgb", "4 4 4 4", "F F F U", "1 1 1 1", "2", "ascii") +
-                                 "1 2 3 4278190080\r\nnan nan nan 0\n");
-  const PointCloud d = read_scan(dir / "a.pcd");
-  EXPECT_FALSE(d.has_intensity);
-  EXPECT_EQ(d.points[0].z, 3.f);
-  EXPECT_TRUE(std::isnan(d.points[1].x));  // kept; project() skips and counts it
 }
 
 TEST(ScanIo, ReadsForeignPlyLayouts) {
@@ -209,40 +173,6 @@ TEST(ScanIoErrors, Bin) {
   write_bytes(dir / "e.bin", "");
   expect_error([&] { read_scan(dir / "e.bin"); }, dir / "e.bin", "empty point cloud");
   expect_error([&] { read_scan(dir / "missing.bin"); }, dir / "missing.bin", "cannot open");
-}
-
-TEST(ScanIoErrors, Pcd) {
-  ScratchDir dir;
-  const std::string ok4 = "4 4 4", F = "F F F", one = "1 1 1";
-  const struct {
-    std::string body, what;
-  } cases[] = {
-      {"VERSION 0.5\n", "unsupported PCD VERSION"},
-      {pcd_header("x y intensity", ok4, F, one, "1", "ascii") + "1 2 3\n", "lack x, y and z"},
-      {pcd_header("x y z", "4 4", F, one, "1", "ascii"), "SIZE has 2 entries for 3 FIELDS"},
-      {pcd_header("x y z", "4 4 3", F, one, "1", "ascii"), "SIZE 3 is not 1, 2, 4 or 8"},
-      {pcd_header("x y z", ok4, "F F Q", one, "1", "ascii"), "TYPE 'Q'"},
-      {pcd_header("x y z", ok4, "F F I", one, "1", "ascii"), "must be TYPE F"},
-      {pcd_header("x y z", ok4, F, "1 1 2", "1", "ascii"), "COUNT 2"},
-      {pcd_header("x y z", ok4, F, one, "x", "ascii"), "WIDTH has a bad value"},
-      {pcd_header("x y z", ok4, F, one, "0", "ascii"), "empty point cloud"},
-      {pcd_header("x y z", ok4, F, one, "2", "binary_compressed"), "binary_compressed is not supported"},
-      {pcd_header("x y z", ok4, F, one, "2", "binary") + std::string(23, '\0'), "truncated PCD data"},
-      {pcd_header("x y z", ok4, F, one, "2", "binary") + std::string(25, '\0'), "oversized PCD file"},
-      {pcd_header("x y z", ok4, F, one, "2", "ascii") + "1 2 3\n4 5\n", "truncated data"},
-      {pcd_header("x y z", ok4, F, one, "1", "ascii") + "1 2 3\n4 5 6\n", "oversized PCD file"},
-      {pcd_header("x y z", ok4, F, one, "1", "ascii") + "1 2 abc\n", "bad number 'abc'"},
-      {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n", "no DATA line"},
-      {"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 3\nDATA ascii\n",
-       "POINTS 3 != WIDTH*HEIGHT 2"},
-      {"FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nHEIGHT 1\nDATA ascii\n1 2 3\n", "no VERSION"},
-      {"VERSION 0.7\nCOLOR red\n", "unknown PCD header field 'COLOR'"},
-  };
-  for (const auto& c : cases) {
-    write_bytes(dir / "bad.pcd", c.body);
-    expect_error([&] { read_scan(dir / "bad.pcd"); }, dir / "bad.pcd", c.what);
-  }
-  EXPECT_EQ(dir.count(), 1u);
 }
 
 TEST(ScanIoErrors, Ply) {

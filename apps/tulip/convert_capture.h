@@ -1,0 +1,27 @@
+// `tulip convert CAPTURE.pcap OUT --meta META.json | --sensor MODEL`: the
+// complete frames of an Ouster or Velodyne capture as range images (.npy,
+// .rimg) or clouds (.bin, .pcd, .ply): one frame to a file, or all of them
+// to a folder (written whole or not at all).
+#pragma once
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "lidar/formats/capture.h"  // is_capture_path
+#include "lidar/scan_io.h"
+
+namespace tulip::cli {
+
+struct CaptureConvertArgs {
+  std::string meta, sensor, calibration, echo = "strongest", format = "npy";
+  int frame = -1, port = 0;
+  bool given() const { return !meta.empty() || !sensor.empty(); }
+};
+
+void add_capture_options(CLI::App& app, CaptureConvertArgs& a);
+
+// `wo` for point outputs; `npy_points`: a .npy output holds N x 4 points
+// instead of the range image; `velodyne_cols`: Velodyne image width (0 = default).
+int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,
+                        const WriteOptions& wo, bool npy_points, int velodyne_cols);
+
+}  // namespace tulip::cli

@@ -1,0 +1,54 @@
+// Sensor captures: a pcap of an Ouster (+ its metadata JSON) or a Velodyne
+// (+ the model name), streamed frame by frame.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "lidar/formats/pcap.h"
+#include "lidar/formats/velodyne.h"
+#include "lidar/point_cloud.h"
+
+namespace tulip {
+
+struct CaptureOptions {
+  std::string ouster_metadata;       // an Ouster capture: the sensor's metadata JSON
+  std::string velodyne_sensor;       // or a Velodyne one: vlp16, vlp32c, hdl32, hdl64
+  std::string velodyne_calibration;  // optional per-laser table (JSON, see velodyne.h)
+  VelodyneReturn echo = VelodyneReturn::Strongest;
+  int image_cols = 0;                // Velodyne range-image width (0: the model's default)
+  int udp_port = 0;                  // 0: the metadata's lidar port (Ouster) or 2368 (Velodyne)
+};
+
+struct CaptureFrame {
+  uint64_t frame_id = 0;      // Ouster: the sensor's frame id; Velodyne: revolution index in the capture
+  uint64_t timestamp_ns = 0;  // Ouster: first column's sensor time; Velodyne: capture time
+  PointCloud cloud;           // returns only, with ring and time (see ouster.h / velodyne.h for conventions)
+  RangeImage image;           // row 0 = top beam, metres, intensity = reflectivity
+};
+
+struct CaptureStats {
+  size_t frames_complete = 0;
+  size_t frames_incomplete = 0;   // dropped
+  size_t packets_used = 0;        // lidar packets of the right size and kind
+  size_t packets_skipped = 0;     // on the lidar port but of the wrong size / type / product / mode
+  size_t packets_other_port = 0;  // IMU, position and everything else
+  size_t columns_invalid = 0;     // Ouster columns with a bad status or measurement id
+  PcapStats pcap;
+  bool stopped_early = false;     // on_frame asked to stop
+};
+
+// Calls on_frame with each complete frame in capture order, holding only
+// the frame being assembled; on_frame returns false to stop reading. Bad
+// requests (neither or both sensors given, unknown model) throw UsageError;
+// an unreadable capture or metadata, or a capture with no packet that fits
+// the sensor, throws DataError naming the file.
+CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& opt,
+                          const std::function<bool(CaptureFrame&)>& on_frame);
+
+// ".pcap" or ".pcapng" (any case).
+bool is_capture_path(const std::string& path);
+
+}  // namespace tulip

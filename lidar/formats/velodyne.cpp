@@ -1,0 +1,304 @@
+// Velodyne data packets -> revolutions.
+#include "lidar/formats/velodyne.h"
+
+#include <algorithm>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <numeric>
+
+#include "util/atomic_file.h"
+#include "util/error.h"
+
+namespace tulip {
+
+namespace {
+
+uint16_t le16(const uint8_t* p) { return uint16_t(p[0] | p[1] << 8); }
+uint32_t le32(const uint8_t* p) { return uint32_t(le16(p)) | uint32_t(le16(p + 2)) << 16; }
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr int kBlocks = 12, kBlockBytes = 100, kChannels = 32;
+constexpr uint16_t kUpperBlock = 0xeeff, kLowerBlock = 0xddff;  // bytes FF EE / FF DD, little-endian
+constexpr uint8_t kStrongest = 0x37, kLast = 0x38, kDual = 0x39;
+constexpr double kHourUs = 3600e6;
+
+// Firing timing from the manuals: a block's firings span `block_us`; VLP-16
+// blocks hold two 16-laser sequences of `seq_us` each.
+struct Spec {
+  int lasers;
+  int seqs;          // firing sequences per block
+  double block_us;   // time between consecutive firings (blocks)
+  double seq_us;
+  uint8_t product;   // factory byte 2 (none on the HDL-64E, whose last bytes are status)
+};
+
+Spec spec_of(VelodyneModel m) {
+  switch (m) {
+    case VelodyneModel::Vlp16: return {16, 2, 110.592, 55.296, 0x22};
+    case VelodyneModel::Vlp32c: return {32, 1, 55.296, 55.296, 0x28};
+    case VelodyneModel::Hdl32e: return {32, 1, 46.08, 46.08, 0x21};
+    case VelodyneModel::Hdl64e: return {64, 1, 48.0, 48.0, 0};  // nominal: upper + lower block fire together
+  }
+  return {};
+}
+
+// Time of channel `ch` within its firing sequence.
+double channel_offset_us(VelodyneModel m, int ch) {
+  switch (m) {
+    case VelodyneModel::Vlp16: return (ch % 16) * 2.304;
+    case VelodyneModel::Vlp32c: return (ch / 2) * 2.304;  // lasers fire in pairs
+    case VelodyneModel::Hdl32e: return ch * 1.152;
+    case VelodyneModel::Hdl64e: return 0;
+  }
+  return 0;
+}
+
+const std::vector<double> kVlp16Elev = {-15, 1, -13, 3, -11, 5, -9, 7, -7, 9, -5, 11, -3, 13, -1, 15};
+const std::vector<double> kVlp32cElev = {-25,    -1,     -1.667, -15.639, -11.31, 0,      -0.667, -8.843,
+                                         -7.254, 0.333,  -0.333, -6.148,  -5.333, 1.333,  0.667,  -4,
+                                         -4.667, 1.667,  1,      -3.667,  -3.333, 3.333,  2.333,  -2.667,
+                                         -3,     7,      4.667,  -2.333,  -2,     15,     10.333, -1.333};
+const std::vector<double> kVlp32cAz = {1.4, -4.2, 1.4, -1.4, 1.4, -1.4, 4.2, -1.4, 1.4, -4.2, 1.4,
+                                       -1.4, 4.2, -1.4, 4.2, -1.4, 1.4, -4.2, 1.4, -4.2, 4.2, -1.4,
+                                       1.4, -1.4, 1.4, -1.4, 1.4, -4.2, 4.2, -1.4, 1.4, -1.4};
+const std::vector<double> kHdl32eElev = {-30.67, -9.33,  -29.33, -8.00,  -28.00, -6.67,  -26.67, -5.33,
+                                         -25.33, -4.00,  -24.00, -2.67,  -22.67, -1.33,  -21.33, 0.00,
+                                         -20.00, 1.33,   -18.67, 2.67,   -17.33, 4.00,   -16.00, 5.33,
+                                         -14.67, 6.67,   -13.33, 8.00,   -12.00, 9.33,   -10.67, 10.67};
+
+void check_calibration(const VelodyneCalibration& c, int lasers, const std::string& path) {
+  auto bad = [&](const std::string& field, const std::string& why) {
+    return file_error(path, "calibration `" + field + "` " + why);
+  };
+  const size_t n = size_t(lasers);
+  if (c.elevation_deg.size() != n)
+    throw bad("elevation_deg", "has " + std::to_string(c.elevation_deg.size()) + " entries, expected " +
+                                   std::to_string(n));
+  if (c.azimuth_offset_deg.size() != n) throw bad("azimuth_offset_deg", "needs one entry per laser");
+  if (c.distance_offset_m.size() != n) throw bad("distance_offset_m", "needs one entry per laser");
+  for (double e : c.elevation_deg)
+    if (!std::isfinite(e) || std::abs(e) > 90) throw bad("elevation_deg", "has an angle outside [-90, 90]");
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(c.azimuth_offset_deg[i]) || !std::isfinite(c.distance_offset_m[i]))
+      throw bad("azimuth_offset_deg / distance_offset_m", "has a non-finite entry");
+  if (!(c.distance_unit_m > 0 && c.distance_unit_m < 1)) throw bad("distance_unit_m", "must be in (0, 1) m");
+}
+
+std::vector<double> json_numbers(const nlohmann::json& j, const char* key, size_t n, const std::string& path) {
+  const auto& v = j[key];
+  if (!v.is_array() || v.size() != n)
+    throw file_error(path, std::string("calibration `") + key + "` must be an array of " + std::to_string(n) +
+                               " numbers");
+  std::vector<double> out;
+  for (const auto& e : v) {
+    if (!e.is_number()) throw file_error(path, std::string("calibration `") + key + "` has a non-number");
+    out.push_back(e.get<double>());
+  }
+  return out;
+}
+
+}  // namespace
+
+VelodyneModel velodyne_model_from_name(const std::string& name) {
+  if (name == "vlp16") return VelodyneModel::Vlp16;
+  if (name == "vlp32c") return VelodyneModel::Vlp32c;
+  if (name == "hdl32" || name == "hdl32e") return VelodyneModel::Hdl32e;
+  if (name == "hdl64" || name == "hdl64e") return VelodyneModel::Hdl64e;
+  throw UsageError("unknown Velodyne sensor '" + name + "' (expected vlp16, vlp32c, hdl32 or hdl64)");
+}
+
+const char* velodyne_model_name(VelodyneModel m) {
+  switch (m) {
+    case VelodyneModel::Vlp16: return "VLP-16";
+    case VelodyneModel::Vlp32c: return "VLP-32C";
+    case VelodyneModel::Hdl32e: return "HDL-32E";
+    case VelodyneModel::Hdl64e: return "HDL-64E";
+  }
+  return "?";
+}
+
+int velodyne_lasers(VelodyneModel m) { return spec_of(m).lasers; }
+
+VelodyneCalibration velodyne_default_calibration(VelodyneModel m) {
+  VelodyneCalibration c;
+  const size_t n = size_t(velodyne_lasers(m));
+  switch (m) {
+    case VelodyneModel::Vlp16: c.elevation_deg = kVlp16Elev; break;
+    case VelodyneModel::Vlp32c:
+      c.elevation_deg = kVlp32cElev, c.azimuth_offset_deg = kVlp32cAz;
+      c.distance_unit_m = 0.004;  // the VLP-32C reports 4 mm steps (VeloView / ROS calibration)
+      break;
+    case VelodyneModel::Hdl32e: c.elevation_deg = kHdl32eElev; break;
+    case VelodyneModel::Hdl64e:
+      for (int i = 0; i < 32; ++i) c.elevation_deg.push_back(2.0 - i / 3.0);
+      for (int i = 0; i < 32; ++i) c.elevation_deg.push_back(-8.83 - i * 0.5);
+      break;
+  }
+  c.azimuth_offset_deg.resize(n, 0.0);
+  c.distance_offset_m.resize(n, 0.0);
+  return c;
+}
+
+VelodyneCalibration read_velodyne_calibration(const std::string& path, VelodyneModel m) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw file_error(path, std::string("not valid JSON: ") + e.what());
+  }
+  if (!j.is_object() || !j.contains("elevation_deg"))
+    throw file_error(path, "calibration `elevation_deg` is missing");
+  const size_t n = size_t(velodyne_lasers(m));
+  VelodyneCalibration c = velodyne_default_calibration(m);
+  c.elevation_deg = json_numbers(j, "elevation_deg", n, path);
+  c.azimuth_offset_deg.assign(n, 0.0), c.distance_offset_m.assign(n, 0.0);
+  if (j.contains("azimuth_offset_deg")) c.azimuth_offset_deg = json_numbers(j, "azimuth_offset_deg", n, path);
+  if (j.contains("distance_offset_m")) c.distance_offset_m = json_numbers(j, "distance_offset_m", n, path);
+  if (j.contains("distance_unit_m")) {
+    if (!j["distance_unit_m"].is_number()) throw file_error(path, "calibration `distance_unit_m` is not a number");
+    c.distance_unit_m = j["distance_unit_m"].get<double>();
+  }
+  check_calibration(c, int(n), path);
+  return c;
+}
+
+// The blocks of one firing (HDL-64E: upper + lower; dual mode: the chosen echo).
+struct VelodyneDecoder::Group {
+  int firing = 0;
+  int count = 0;
+  const uint8_t* block[2] = {nullptr, nullptr};
+  int laser_base[2] = {0, 0};
+  double az = 0, rate = 0, t_us = 0;  // centidegrees, centidegrees per us, us from the packet time
+};
+
+VelodyneDecoder::VelodyneDecoder(VelodyneOptions opt, Sink sink) : opt_(std::move(opt)), sink_(std::move(sink)) {
+  const int n = velodyne_lasers(opt_.model);
+  if (opt_.calibration.elevation_deg.empty()) opt_.calibration = velodyne_default_calibration(opt_.model);
+  check_calibration(opt_.calibration, n, "Velodyne calibration");
+  std::vector<int> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+    return opt_.calibration.elevation_deg[a] < opt_.calibration.elevation_deg[b];
+  });
+  ring_of_.resize(size_t(n));
+  for (int r = 0; r < n; ++r) ring_of_[order[r]] = r;
+  cols_ = opt_.image_cols > 0 ? opt_.image_cols : opt_.model == VelodyneModel::Vlp16 || opt_.model == VelodyneModel::Vlp32c ? 1800 : 2048;
+}
+
+bool VelodyneDecoder::packet_ok(const uint8_t* d) {
+  const Spec s = spec_of(opt_.model);
+  if (opt_.model == VelodyneModel::Hdl64e) return true;
+  if (d[1205] != s.product) {
+    ++stats_.packets_wrong_product;
+    stats_.last_product = d[1205];
+    return false;
+  }
+  if (d[1204] != kStrongest && d[1204] != kLast && d[1204] != kDual) return ++stats_.packets_bad_mode, false;
+  return true;
+}
+
+void VelodyneDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture_time_ns) {
+  ++stats_.packets;
+  if (size != kPacketBytes) return void(++stats_.packets_wrong_size);
+  if (!packet_ok(d)) return;
+  const Spec s = spec_of(opt_.model);
+  // Dual-return packets pair blocks: even = last echo, odd = strongest (or second strongest).
+  const bool dual = opt_.model != VelodyneModel::Hdl64e && d[1204] == kDual;
+  Group g[kBlocks];
+  int ng = 0;
+  for (int b = 0; b < kBlocks; ++b) {
+    const uint8_t* blk = d + b * kBlockBytes;
+    const uint16_t flag = le16(blk), az = le16(blk + 2);
+    const int base = flag == kUpperBlock ? 0 : (opt_.model == VelodyneModel::Hdl64e && flag == kLowerBlock) ? 32 : -1;
+    if (base < 0 || az >= 36000) {
+      ++stats_.blocks_bad;
+      continue;
+    }
+    if (dual && (b % 2 == 1) != (opt_.echo == VelodyneReturn::Strongest)) continue;
+    const int firing = dual || opt_.model == VelodyneModel::Hdl64e ? b / 2 : b;
+    if (ng == 0 || g[ng - 1].firing != firing) g[ng++] = Group{firing, 0, {}, {}, double(az), 0, firing * s.block_us};
+    Group& cur = g[ng - 1];
+    if (cur.count < 2) cur.block[cur.count] = blk, cur.laser_base[cur.count++] = base;
+  }
+  // Azimuth advance per microsecond from the next firing (the last one uses the previous step).
+  for (int i = 0; i + 1 < ng; ++i) {
+    double step = g[i + 1].az - g[i].az;
+    if (step < 0) step += 36000;
+    const double us = (g[i + 1].firing - g[i].firing) * s.block_us;
+    g[i].rate = step / us > 2.0 ? 0 : step / us;  // > 200 deg/ms is no real rotation
+  }
+  if (ng > 1) g[ng - 1].rate = g[ng - 2].rate;
+  const uint32_t packet_us = le32(d + 1200);
+  for (int i = 0; i < ng; ++i)
+    for (int seq = 0; seq < s.seqs; ++seq) {
+      advance(std::fmod(g[i].az + g[i].rate * seq * s.seq_us, 36000.0), capture_time_ns);
+      emit_points(g[i], seq, packet_us);
+    }
+}
+
+// Tracks coverage and starts a new frame where the azimuth wraps.
+void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
+  if (active_ && az < last_az_ - 18000) end_frame();
+  if (!active_) {
+    active_ = true;
+    frame_ = VelodyneFrame{};
+    frame_.index = next_index_++;
+    frame_.capture_time_ns = capture_time_ns;
+    frame_.image = RangeImage(velodyne_lasers(opt_.model), cols_);
+    first_az_ = last_az_ = az;
+    max_gap_ = 0, firings_ = 0, have_time_ = false;
+  }
+  max_gap_ = std::max(max_gap_, az - last_az_);
+  last_az_ = az;
+  ++firings_;
+}
+
+void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
+  const Spec s = spec_of(opt_.model);
+  const VelodyneCalibration& cal = opt_.calibration;
+  const bool vlp16 = opt_.model == VelodyneModel::Vlp16;
+  const int ch0 = vlp16 ? seq * 16 : 0, ch1 = vlp16 ? ch0 + 16 : kChannels;
+  for (int k = 0; k < g.count; ++k)
+    for (int ch = ch0; ch < ch1; ++ch) {
+      const uint8_t* p = g.block[k] + 4 + 3 * ch;
+      const uint16_t raw = le16(p);
+      const int laser = g.laser_base[k] + (vlp16 ? ch % 16 : ch);
+      const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[laser];
+      if (raw == 0 || dist <= 0) continue;
+      const double t_in = seq * s.seq_us + channel_offset_us(opt_.model, ch);
+      double az = std::fmod((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser], 360.0);
+      if (az < 0) az += 360.0;
+      const double a = az * kPi / 180, e = cal.elevation_deg[laser] * kPi / 180;
+      const double t_us = double(packet_us) + g.t_us + t_in;
+      if (!have_time_) start_us_ = t_us, have_time_ = true;
+      double rel = t_us - start_us_;
+      if (rel < -kHourUs / 2) rel += kHourUs;  // the timestamp counts microseconds past the hour
+      const int ring = ring_of_[laser];
+      const float refl = float(p[2]);
+      frame_.cloud.points.push_back({float(dist * std::cos(e) * std::cos(a)), float(-dist * std::cos(e) * std::sin(a)),
+                                     float(dist * std::sin(e)), refl});
+      frame_.cloud.ring.push_back(ring);
+      frame_.cloud.time.push_back(float(rel * 1e-6));
+      // A hair of tolerance: azimuths on a bin edge (common, steps divide 360) all fall forward.
+      const int col = std::min(cols_ - 1, int(std::fmod(az + 180.0, 360.0) / 360.0 * cols_ + 1e-6));
+      const int row = frame_.image.rows - 1 - ring;
+      float& r = frame_.image.range[size_t(row) * cols_ + col];
+      if (r == 0 || float(dist) < r) r = float(dist), frame_.image.intensity[size_t(row) * cols_ + col] = refl;
+    }
+}
+
+void VelodyneDecoder::end_frame() {
+  active_ = false;
+  const double thr = firings_ ? 4 * 36000.0 / double(firings_) : 0;
+  const bool complete =
+      firings_ >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;
+  if (!complete) return void(++stats_.frames_incomplete);
+  ++stats_.frames_complete;
+  if (sink_) sink_(std::move(frame_));
+}
+
+void VelodyneDecoder::finish() {
+  if (active_) end_frame();
+}
+
+}  // namespace tulip

@@ -1,0 +1,285 @@
+#include "lidar/rings.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "util/error.h"
+
+namespace tulip {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+double wrap180(double d) {  // into [-180, 180)
+  d = std::fmod(d + 180.0, 360.0);
+  return (d < 0 ? d + 360.0 : d) - 180.0;
+}
+
+double mod360(double d) {
+  d = std::fmod(d, 360.0);
+  return d < 0 ? d + 360.0 : d;
+}
+
+bool has_return(const Point& q) {
+  return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && (q.x != 0.f || q.y != 0.f || q.z != 0.f);
+}
+
+float elevation_deg(const Point& q) {
+  return static_cast<float>(std::atan2(double(q.z), std::hypot(double(q.x), double(q.y))) * 180.0 / kPi);
+}
+
+// The points with a return, in storage order, with their angles.
+struct Sweep {
+  std::vector<size_t> index;
+  std::vector<double> azimuth;  // degrees
+  std::vector<float> elevation;
+};
+
+Sweep sweep_of(const PointCloud& cloud) {
+  Sweep s;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Point& q = cloud.points[i];
+    if (!has_return(q)) continue;
+    s.index.push_back(i);
+    s.azimuth.push_back(std::atan2(double(q.y), double(q.x)) * 180.0 / kPi);
+    s.elevation.push_back(elevation_deg(q));
+  }
+  return s;
+}
+
+// +1 when the azimuth grows from point to point, -1 when it falls, 0 unknown;
+// only small steps count (jumps are gaps and seams).
+int rotation(const std::vector<double>& az) {
+  double sum = 0;
+  for (size_t i = 1; i < az.size(); ++i) {
+    const double d = wrap180(az[i] - az[i - 1]);
+    if (std::fabs(d) < 10.0) sum += d;
+  }
+  return sum > 0 ? 1 : sum < 0 ? -1 : 0;
+}
+
+bool far_side(double rho) { return rho > 90.0 && rho < 270.0; }
+
+// Where new rings start: rho (azimuth from the seam, in [0, 360)) jumps back
+// by more than min_jump, with the far side of the turn reached both since the
+// last ring start and before the next jump: jitter around the seam, and a
+// first or last ring reaching a little past it, start no ring.
+std::vector<size_t> seam_jumps(const std::vector<double>& rho, double min_jump) {
+  std::vector<size_t> jumps;
+  for (size_t i = 1; i < rho.size(); ++i)
+    if (rho[i] < rho[i - 1] - min_jump) jumps.push_back(i);
+  jumps.push_back(rho.size());
+  std::vector<size_t> starts{0};
+  bool far_before = false;
+  size_t from = 0;
+  for (size_t k = 0; k + 1 < jumps.size(); ++k) {
+    for (size_t i = from; i < jumps[k]; ++i) far_before = far_before || far_side(rho[i]);
+    bool far_after = false;
+    for (size_t i = jumps[k]; i < jumps[k + 1] && !far_after; ++i) far_after = far_side(rho[i]);
+    from = jumps[k];
+    if (far_before && far_after) {
+      starts.push_back(jumps[k]);
+      far_before = false;
+    }
+  }
+  return starts;
+}
+
+float median_of(std::vector<float> v) {
+  if (v.empty()) return std::numeric_limits<float>::quiet_NaN();
+  auto mid = v.begin() + std::ptrdiff_t(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  return *mid;
+}
+
+// Median elevation of sweep points [a, b) lying away from the seam.
+float core_elevation(const Sweep& s, const std::vector<double>& rho, size_t a, size_t b, double window) {
+  std::vector<float> e;
+  for (size_t i = a; i < b; ++i)
+    if (rho[i] >= window && rho[i] <= 360.0 - window) e.push_back(s.elevation[i]);
+  return median_of(std::move(e));
+}
+
+// Median elevation of sweep points [a, b).
+float span_elevation(const Sweep& s, size_t a, size_t b) {
+  return median_of(std::vector<float>(s.elevation.begin() + std::ptrdiff_t(a), s.elevation.begin() + std::ptrdiff_t(b)));
+}
+
+// Medians are flat near a step: the exact split within `k` points of `j` is
+// where the fewest points sit nearer the other side's median elevation.
+size_t sharpen(const Sweep& s, size_t a, size_t j, size_t c, size_t k) {
+  const size_t lo = std::max(a + 1, j >= k ? j - k : size_t(0)), hi = std::min(c - 1, j + k);
+  const float left = span_elevation(s, std::max(a, lo >= k ? lo - k : size_t(0)), lo);
+  const float right = span_elevation(s, hi, std::min(c, hi + k));
+  auto nearer_left = [&](size_t i) { return std::fabs(s.elevation[i] - left) < std::fabs(s.elevation[i] - right); };
+  long cost = 0;  // split at lo: every left-like point of [lo, hi) misplaced
+  for (size_t i = lo; i < hi; ++i) cost += nearer_left(i);
+  long best = cost;
+  size_t best_j = lo;
+  for (size_t i = lo; i < hi; ++i) {
+    cost += nearer_left(i) ? -1 : 1;
+    if (cost < best) best = cost, best_j = i + 1;
+  }
+  return best_j;
+}
+
+// The ring boundary between [a, b) and [b, c) moved, among the points within
+// `window` degrees of the seam, to the largest lasting step of the elevation
+// from ring A's towards ring B's (medians of kStep points either side). Real
+// rings' elevations drift with azimuth (beams start off-centre, so near
+// surfaces lift them) by as much as two rings are apart, so only a local step
+// tells them apart; one under half the rings' spacing leaves the boundary.
+size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a, size_t b, size_t c, double window) {
+  constexpr size_t kStep = 8;
+  const float ea = core_elevation(s, rho, a, b, window), eb = core_elevation(s, rho, b, c, window);
+  if (!(std::fabs(ea - eb) > 0.f)) return b;  // NaN or equal: no evidence
+  const float sign = eb > ea ? 1.f : -1.f;
+  size_t lo = b, hi = b;
+  while (lo > a + 1 && rho[lo - 1] > 360.0 - window) --lo;
+  while (hi + 1 < c && rho[hi] < window) ++hi;
+  size_t best = b;
+  bool found = false;
+  float best_step = 0.5f * std::fabs(eb - ea);
+  for (size_t j = lo; j <= hi; ++j) {
+    const float left = span_elevation(s, std::max(a, j >= kStep ? j - kStep : size_t(0)), j);
+    const float right = span_elevation(s, j, std::min(c, j + kStep));
+    const float step = sign * (right - left);
+    if (step > best_step) best_step = step, best = j, found = true;
+  }
+  return found ? sharpen(s, a, best, c, kStep) : b;
+}
+
+}  // namespace
+
+RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt) {
+  RingOrder out;
+  const Sweep s = sweep_of(cloud);
+  const int dir = rotation(s.azimuth);
+  if (s.index.size() < 2 || dir == 0) return out;
+  // The seam: halfway between where the last ring ends and the first one
+  // starts. Rings' seams differ by some degrees (and occlusions hide them):
+  // each boundary is then refined within that arc and 5 degrees around it.
+  const double first = s.azimuth.front(), last = s.azimuth.back();
+  const double arc = wrap180(dir * (first - last)), seam = last + dir * arc / 2;
+  std::vector<double> rho(s.azimuth.size());
+  for (size_t i = 0; i < rho.size(); ++i) rho[i] = mod360(dir * (s.azimuth[i] - seam));
+  std::vector<size_t> starts = seam_jumps(rho, opt.min_jump_deg);
+  starts.push_back(rho.size());
+  const double window = std::min(90.0, std::fabs(arc) / 2 + 5.0);
+  for (size_t k = 1; k + 1 < starts.size(); ++k)
+    starts[k] = refine_boundary(s, rho, starts[k - 1], starts[k], starts[k + 1], window);
+  out.rings = int(starts.size()) - 1;
+  out.ring.assign(cloud.size(), 0);
+  size_t next = 0;  // sweep point
+  int ring = 0;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    if (next < s.index.size() && s.index[next] == i) {
+      while (ring + 1 < out.rings && next >= starts[size_t(ring) + 1]) ++ring;
+      ++next;
+    }
+    out.ring[i] = ring;
+  }
+  out.ring_major = out.rings >= 2 && out.rings <= opt.max_rings &&
+                   double(s.index.size()) / out.rings >= opt.min_points_per_ring;
+  return out;
+}
+
+std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<int>& ring) {
+  if (ring.size() != cloud.size())
+    throw DataError("the ring field has " + std::to_string(ring.size()) + " entries for " +
+                    std::to_string(cloud.size()) + " points");
+  std::vector<std::vector<float>> per;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const int r = ring[i];
+    if (r < 0 || r > 65535)
+      throw DataError("point " + std::to_string(i) + " has ring " + std::to_string(r) + ", outside 0..65535");
+    if (size_t(r) >= per.size()) per.resize(size_t(r) + 1);
+    if (has_return(cloud.points[i])) per[size_t(r)].push_back(elevation_deg(cloud.points[i]));
+  }
+  std::vector<float> med(per.size());
+  for (size_t r = 0; r < per.size(); ++r) med[r] = median_of(std::move(per[r]));
+  return med;
+}
+
+std::vector<int> rows_by_elevation(const std::vector<float>& ring_elevation, int rows, bool row0_lowest) {
+  std::vector<int> present;
+  for (size_t r = 0; r < ring_elevation.size(); ++r)
+    if (std::isfinite(ring_elevation[r])) present.push_back(int(r));
+  if (int(present.size()) != rows)
+    throw DataError("the scan has " + std::to_string(present.size()) + " rings with returns for " +
+                    std::to_string(rows) + " rows");
+  std::stable_sort(present.begin(), present.end(),
+                   [&](int a, int b) { return ring_elevation[size_t(a)] < ring_elevation[size_t(b)]; });
+  std::vector<int> row(ring_elevation.size(), -1);
+  for (int k = 0; k < rows; ++k) row[size_t(present[size_t(k)])] = row0_lowest ? k : rows - 1 - k;
+  return row;
+}
+
+namespace {
+
+std::string grid_rows(const SensorProfile& low) {
+  const int f = low.row_stride;
+  return "rows 0, " + std::to_string(f) + ", ..., " + std::to_string((low.rows - 1) * f) + " of " +
+         std::to_string(low.full_rows);
+}
+
+// A scan of low.rows rings: ring k on the k-th row in elevation order.
+LowResProjection rings_on_rows(const PointCloud& scan, const std::vector<int>& ids, const std::vector<float>& elev,
+                               const SensorProfile& low, const std::string& kind) {
+  LowResProjection out;
+  ProjectOptions o;
+  o.row_source = RowSource::Ring;
+  o.ring_rows = rows_by_elevation(elev, low.rows, low.rows_ascend());
+  if (&ids == &scan.ring) {
+    out.image = project(scan, low, o, &out.stats);
+  } else {
+    PointCloud c = scan;
+    c.ring = ids;
+    out.image = project(c, low, o, &out.stats);
+  }
+  out.rows_from = kind + ": " + std::to_string(low.rows) + " rings on " + grid_rows(low) + ", in elevation order";
+  return out;
+}
+
+}  // namespace
+
+LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& low) {
+  const bool ouster_frame = low.model == BeamModel::Ouster && !scan.has_ring() &&
+                            (scan.size() == size_t(low.full_rows) * low.cols || scan.size() == size_t(low.rows) * low.cols);
+  RingOrder order;
+  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan);
+  if (!scan.has_ring() && !order.ring_major) {
+    LowResProjection out;
+    out.image = project(scan, low, &out.stats);
+    out.rows_from = std::string(row_source_name(out.stats.rows_from)) +
+                    (ouster_frame ? " (a whole staggered frame)" : " (no ring field, and the points are not stored ring by ring)");
+    return out;
+  }
+  const std::vector<int>& ids = scan.has_ring() ? scan.ring : order.ring;
+  const std::string kind = scan.has_ring() ? "ring field" : "ring order (azimuth wrap-arounds)";
+  const std::vector<float> elev = ring_elevations(scan, ids);
+  const int n = int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }));
+  if (n == low.rows) {
+    LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);
+    out.rings = n;
+    return out;
+  }
+  // A full scan (a few of its beams may see nothing): the grid's own rows 0, f, 2f, ...
+  if (n <= low.full_rows && 8 * n >= 7 * low.full_rows) {
+    LowResProjection out;
+    ProjectOptions o;
+    o.row_source = scan.has_ring() && low.row_source == RowSource::Ring ? RowSource::Ring : RowSource::Elevation;
+    out.image = project(scan, low, o, &out.stats);
+    out.rings = n;
+    out.rows_from = std::string(row_source_name(out.stats.rows_from)) + " (a full scan of " + std::to_string(n) +
+                    " rings, " + kind + "): " + grid_rows(low) + " kept";
+    return out;
+  }
+  throw DataError("the scan has " + std::to_string(n) + " rings (" + kind + "); profile " + low.name + " places " +
+                  std::to_string(low.rows) + " (one per low-res row: " + grid_rows(low) + ") or a full scan of " +
+                  std::to_string(low.full_rows));
+}
+
+}  // namespace tulip

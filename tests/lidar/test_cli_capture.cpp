@@ -1,0 +1,144 @@
+// `tulip convert CAPTURE.pcap ...` through the binary: one frame, a folder of
+// frames, and failures that leave nothing behind.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "lidar/formats/capture.h"
+#include "lidar/npy.h"
+#include "lidar/scan_io.h"
+#include "tests/cli_run.h"
+#include "tests/lidar/capture_test_util.h"
+#include "tests/lidar/lidar_test_util.h"
+
+using namespace tulip;
+using namespace tulip::testing;
+namespace fs = std::filesystem;
+
+namespace {
+
+// Frames 3 (from its middle), 4 and 5 of a small RNG15_RFL8_NIR8 sensor.
+void write_ouster_capture(const ScratchDir& dir, const OusterSpec& s) {
+  write_bytes(dir / "meta.json", ouster_meta_json(s, MetaLayout::Flat));
+  PcapBuilder b;
+  for (int frame = 3; frame <= 5; ++frame)
+    for (int c0 = frame == 3 ? s.W / 2 : 0; c0 < s.W; c0 += s.cpp)
+      b.datagram(ouster_packet(s, frame, c0, [&](int r, int c) { return ouster_scene(s.profile, frame, r, c); }), 7502,
+                 1000);
+  write_bytes(dir / "cap.pcap", b.bytes);
+}
+
+std::vector<CaptureFrame> decoded(const ScratchDir& dir) {
+  CaptureOptions o;
+  o.ouster_metadata = dir / "meta.json";
+  std::vector<CaptureFrame> frames;
+  read_capture(dir / "cap.pcap", o, [&](CaptureFrame& f) {
+    frames.push_back(std::move(f));
+    return true;
+  });
+  return frames;
+}
+
+void expect_image(const std::string& npy, const RangeImage& want) {
+  const NpyArray a = read_npy(npy);
+  ASSERT_EQ(a.shape, (std::vector<size_t>{size_t(want.rows), size_t(want.cols), 2}));
+  for (size_t i = 0; i < want.size(); ++i) {
+    ASSERT_EQ(a.data[2 * i], want.range[i]) << i;
+    ASSERT_EQ(a.data[2 * i + 1], want.intensity[i]) << i;
+  }
+}
+
+}  // namespace
+
+TEST(CliCapture, OusterFrameToFileAndAllFramesToAFolder) {
+  ScratchDir dir;
+  const OusterSpec s(OusterProfile::LowData, 8);
+  write_ouster_capture(dir, s);
+  const auto frames = decoded(dir);
+  ASSERT_EQ(frames.size(), 2u);
+
+  CliRun r = tulip_cli("convert " + (dir / "cap.pcap") + " " + (dir / "f.npy") + " --meta " + (dir / "meta.json"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("sensor frame 4"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("1 complete, 1 incomplete dropped"), std::string::npos) << r.out;
+  expect_image(dir / "f.npy", frames[0].image);
+
+  r = tulip_cli("convert " + (dir / "cap.pcap") + " " + (dir / "f.pcd") + " --meta " + (dir / "meta.json") +
+                " --frame 1");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud pcd = read_scan(dir / "f.pcd");
+  ASSERT_EQ(pcd.size(), frames[1].cloud.size());
+  EXPECT_EQ(pcd.ring, frames[1].cloud.ring);
+  EXPECT_EQ(pcd.points[10].x, frames[1].cloud.points[10].x);
+
+  r = tulip_cli("convert " + (dir / "cap.pcap") + " " + (dir / "frames") + " --meta " + (dir / "meta.json"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  expect_image(dir / "frames/000000.npy", frames[0].image);
+  expect_image(dir / "frames/000001.npy", frames[1].image);
+  EXPECT_FALSE(fs::exists(dir / "frames/000002.npy"));
+
+  r = tulip_cli("convert " + (dir / "cap.pcap") + " " + (dir / "bins/") + " --meta " + (dir / "meta.json") +
+                " --format bin --fields xyzirt");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud bin = read_scan(dir / "bins/000001.bin", ReadOptions{"xyzirt"});
+  EXPECT_EQ(bin.size(), frames[1].cloud.size());
+  EXPECT_EQ(bin.ring, frames[1].cloud.ring);
+}
+
+TEST(CliCapture, FailuresWriteNothing) {
+  ScratchDir dir;
+  const OusterSpec s(OusterProfile::LowData, 8);
+  write_ouster_capture(dir, s);
+  const std::string cap = dir / "cap.pcap";
+  // Truncated capture: the folder is not created, no staging folder is left.
+  write_bytes(dir / "cut.pcap", read_file(cap).substr(0, read_file(cap).size() - 300));
+  CliRun r = tulip_cli("convert " + (dir / "cut.pcap") + " " + (dir / "out") + " --meta " + (dir / "meta.json"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(dir / "cut.pcap"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("truncated"), std::string::npos) << r.out;
+  // Bad metadata names the metadata file and the field.
+  write_bytes(dir / "bad.json", ouster_meta_json(s, MetaLayout::Flat).replace(1, 22, "\"beam_altitudes\""));
+  r = tulip_cli("convert " + cap + " " + (dir / "x.npy") + " --meta " + (dir / "bad.json"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(dir / "bad.json"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("beam_altitude_angles"), std::string::npos) << r.out;
+  // A frame beyond the capture.
+  r = tulip_cli("convert " + cap + " " + (dir / "x.npy") + " --meta " + (dir / "meta.json") + " --frame 2");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("has 2 complete frames"), std::string::npos) << r.out;
+  // Bad requests: both sensors, a model we do not know, --frame for a folder.
+  EXPECT_EQ(tulip_cli("convert " + cap + " " + (dir / "x.npy") + " --meta " + (dir / "meta.json") + " --sensor vlp16").code, 2);
+  EXPECT_EQ(tulip_cli("convert " + cap + " " + (dir / "x.npy") + " --sensor vlp99").code, 2);
+  EXPECT_EQ(tulip_cli("convert " + cap + " " + (dir / "dir") + " --meta " + (dir / "meta.json") + " --frame 0").code, 2);
+  EXPECT_EQ(tulip_cli("convert " + cap + " " + (dir / "x.npy")).code, 2);  // no sensor at all
+  // Only the inputs remain.
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir.path)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"bad.json", "cap.pcap", "cut.pcap", "meta.json"}));
+}
+
+TEST(CliCapture, VelodyneToPoints) {
+  ScratchDir dir;
+  VeloSpec s;
+  s.model = VelodyneModel::Vlp16, s.mode = 0x39, s.step = 40, s.start = 30000;
+  s.packets = (6000 + 36000 + 9000) / s.step / 6;
+  PcapBuilder b;
+  for (int p = 0; p < s.packets; ++p) b.datagram(velodyne_packet(s, p), 2368, 1000);
+  write_bytes(dir / "v.pcap", b.bytes);
+  CaptureOptions o;
+  o.velodyne_sensor = "vlp16", o.echo = VelodyneReturn::Last;
+  std::vector<CaptureFrame> frames;
+  read_capture(dir / "v.pcap", o, [&](CaptureFrame& f) {
+    frames.push_back(std::move(f));
+    return true;
+  });
+  ASSERT_EQ(frames.size(), 1u);
+  const CliRun r = tulip_cli("convert " + (dir / "v.pcap") + " " + (dir / "v.pcd") + " --sensor vlp16 --return last");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find(std::to_string(frames[0].cloud.size()) + " points"), std::string::npos) << r.out;
+  const PointCloud c = read_scan(dir / "v.pcd");
+  ASSERT_EQ(c.size(), frames[0].cloud.size());
+  EXPECT_EQ(c.points.back().z, frames[0].cloud.points.back().z);
+  EXPECT_EQ(c.time, frames[0].cloud.time);
+}
