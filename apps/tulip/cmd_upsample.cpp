@@ -14,6 +14,7 @@
 #include "lidar/scan_io.h"
 #include "util/error.h"
 #include "util/png.h"
+#include "util/progress.h"
 
 namespace tulip {
 namespace cmd_upsample {  // named per file: the CLI is a unity build
@@ -110,6 +111,7 @@ int run_folder(const Args& a, Upsampler& up) {
   };
   const auto t0 = std::chrono::steady_clock::now();
   size_t done = 0, failed = 0, points = 0;
+  Progress line;
   std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files
   for (size_t first = 0; first < files.size(); first += size_t(a.batch)) {
     std::vector<RangeImage> lows;
@@ -121,7 +123,8 @@ int run_folder(const Args& a, Upsampler& up) {
         ++rows_from[how];
         names.push_back(files[i]);
       } catch (const DataError& e) {
-        std::fprintf(stderr, "%serror: %s (skipped)\n", a.quiet ? "" : "\n", e.what());
+        line.finish();
+        std::fprintf(stderr, "error: %s (skipped)\n", e.what());
         ++failed;
       }
     }
@@ -131,17 +134,18 @@ int run_folder(const Args& a, Upsampler& up) {
         write_outputs(a, up, results[k], out_path(names[k]));
         points += results[k].cloud.size();
       } catch (const DataError& e) {
-        std::fprintf(stderr, "%serror: %s\n", a.quiet ? "" : "\n", e.what());
+        line.finish();
+        std::fprintf(stderr, "error: %s\n", e.what());
         ++failed;
       }
     }
     done = std::min(files.size(), first + size_t(a.batch));
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!a.quiet)
-      std::fprintf(stderr, "\rupsample: %zu/%zu files, %zu failed, %.2f files/s", done, files.size(), failed,
-                   s > 0 ? double(done) / s : 0.0);
+      line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", done, files.size(), failed,
+                            s > 0 ? double(done) / s : 0.0));
   }
-  if (!a.quiet) std::fprintf(stderr, "\n");
+  line.finish();
   for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
   std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n",
               files.size() - failed, files.size(), a.input.c_str(), a.output.c_str(), fmt.c_str(),

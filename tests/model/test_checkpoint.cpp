@@ -199,12 +199,12 @@ TEST(Pickle, DeepNestingCyclesAndFloodsAreDataErrors) {
   const std::string tuples = "\x80\x02" + std::string(n, '(') + ")" + std::string(n, 't') + ".";
   EXPECT_NE(message(tuples).find("nested deeper than"), std::string::npos) << message(tuples);
   std::string dicts = "\x80\x02}";
-  for (size_t k = 1; k < n; ++k) dicts += "K\x00}";
+  for (size_t k = 1; k < n; ++k) dicts += "K\x00}"s;
   dicts += std::string(n - 1, 's') + ".";
   EXPECT_NE(message(dicts).find("nested deeper than"), std::string::npos) << message(dicts);
   EXPECT_NE(message("\x80\x02]2a."s).find("inside itself"), std::string::npos);  // DUP, APPEND to itself
   // A inside B, then B appended to A through the memo.
-  EXPECT_NE(message("\x80\x02]q\x00]h\x00aa."s).find("already inside"), std::string::npos);
+  EXPECT_NE(message("\x80\x02]q\x00]h\x00" "aa."s).find("already inside"), std::string::npos);
   std::string flood = "\x80\x02";
   for (int k = 0; k < (5 << 20); ++k) flood += "N0";  // 5 M values, pushed and popped
   flood += "N.";

@@ -289,7 +289,9 @@ TEST(Train, FullDiskStopsWithAClearErrorAndKeepsTheCheckpoint) {
   const fs::path disk = dir / "disk";
   fs::create_directories(disk);
   const bool root = ::geteuid() == 0;
-  if (root) ASSERT_EQ(std::system(("mount -t tmpfs -o size=8m tmpfs " + disk.string()).c_str()), 0);
+  if (root) {
+    ASSERT_EQ(std::system(("mount -t tmpfs -o size=8m tmpfs " + disk.string()).c_str()), 0);
+  }
   struct Unmount {
     fs::path p;
     bool on;
