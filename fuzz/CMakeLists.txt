@@ -53,3 +53,7 @@ foreach(src ${HARNESSES})
     target_link_libraries(${name} PRIVATE fuzz_base)
   endif()
 endforeach()
+
+# Seed captures for fuzz_capture, encoded as the tests encode them.
+add_executable(capture_seeds capture_seeds.cpp)
+target_link_libraries(capture_seeds PRIVATE fuzz_base)

@@ -8,6 +8,7 @@ build="$1"
 seconds="$2"
 root="$(cd "$(dirname "$0")/.." && pwd)"
 status=0
+export LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp:print_suppressions=0"
 printf '%-22s %12s %10s %9s\n' harness executions exec/s findings
 for bin in "$build"/fuzz_*; do
   [ -x "$bin" ] || continue
@@ -16,6 +17,7 @@ for bin in "$build"/fuzz_*; do
   findings="$build/findings/$name"
   mkdir -p "$corpus" "$findings"
   [ -d "$root/fuzz/seeds/$name" ] && cp -n "$root/fuzz/seeds/$name"/* "$corpus/" 2>/dev/null
+  [ "$name" = fuzz_capture ] && "$build/capture_seeds" "$corpus"
   log="$build/$name.log"
   "$bin" "$corpus" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 -timeout=20 \
     -print_final_stats=1 -artifact_prefix="$findings/" >"$log" 2>&1
