@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "sim/rng.h"
 #include "util/atomic_file.h"
@@ -72,7 +73,7 @@ void check_spec(const DatasetSpec& s) {
   if (s.previews < 0) throw UsageError("--preview: must be >= 0");
   if (s.format != "npy" && s.format != "bin" && s.format != "pcd" && s.format != "ply")
     throw UsageError("--format: '" + s.format + "' is not one of npy, bin, pcd, ply");
-  if (s.sim.range_noise_m < 0 || s.sim.dropout_random < 0 || s.sim.dropout_random > 1 || s.sim.dropout_grazing < 0 ||
+  if (s.sim.range_noise_m < 0 || s.sim.range_noise_per_m < 0 || s.sim.dropout_random < 0 || s.sim.dropout_random > 1 || s.sim.dropout_grazing < 0 ||
       s.sim.dropout_grazing > 1)
     throw UsageError("simulation: noise and dropout parameters must be >= 0 (dropouts <= 1)");
 }
@@ -94,15 +95,19 @@ nlohmann::json describe(const DatasetSpec& s) {
   j["sim"] = {{"max_range", c.max_range > 0 ? c.max_range : p.max_range},
               {"min_range", c.min_range},
               {"range_noise_m", c.range_noise_m},
+              {"range_noise_per_m", c.range_noise_per_m},
               {"dropout_random", c.dropout_random},
               {"dropout_grazing", c.dropout_grazing},
               {"grazing_cos", c.grazing_cos},
               {"weak_return", c.weak_return},
               {"material_dropout", c.material_dropout},
+              {"surface_relief", c.surface_relief},
+              {"edge_mixing", c.edge_mixing},
               {"intensity_noise", c.intensity_noise},
               {"pitch_roll_jitter_deg", c.pitch_roll_jitter_deg},
-              {"noise_free", c.range_noise_m == 0 && c.dropout_random == 0 && c.dropout_grazing == 0 &&
-                                 c.weak_return == 0 && !c.material_dropout && c.intensity_noise == 0}};
+              {"laser_beams", c.laser_beams && !laser_sensor(p).empty()},
+              {"noise_free", c.range_noise_m == 0 && c.range_noise_per_m == 0 && c.dropout_random == 0 && c.dropout_grazing == 0 &&
+                                 c.weak_return == 0 && !c.material_dropout && !c.surface_relief && c.intensity_noise == 0}};
   j["scene"] = {{"style", style_name(s.scene.style)}, {"sensor_height", s.scene.sensor_height},
                 {"extent", s.scene.extent},           {"slope_max", s.scene.slope_max},
                 {"roughness", s.scene.roughness},     {"density", s.scene.density}};
@@ -139,6 +144,12 @@ RangeImage simulate_sample(const RayTable& rays, const SceneConfig& scene, const
   return simulate_scan(make_scene(seed, scene), rays, one, seed);
 }
 
+PointCloud simulate_sample_points(const RayTable& rays, const SceneConfig& scene, const SimConfig& sim, uint64_t seed) {
+  SimConfig one = sim;
+  one.threads = 1;
+  return simulate_points(make_scene(seed, scene), rays, one, seed);
+}
+
 std::vector<RangeImage> simulate_split(const DatasetSpec& spec, Split split, const ProgressFn& progress) {
   const int n = split == Split::Train ? spec.train : spec.val;
   if (n < 0) throw UsageError("scan count must be >= 0");
@@ -164,12 +175,20 @@ void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
       [&](int k) {
         const Split split = k < spec.train ? Split::Train : Split::Val;
         const int i = split == Split::Train ? k : k - spec.train;
-        const RangeImage img = simulate_sample(rays, spec.scene, spec.sim, scan_seed(spec.seed, split, i));
+        const uint64_t seed = scan_seed(spec.seed, split, i);
         char name[32];
         std::snprintf(name, sizeof name, "%08d.", i);
         const fs::path file = root / split_name(split) / (name + spec.format);
-        if (spec.format == "npy") write_range_image(file.string(), img);
-        else write_scan(file.string(), scan_points(img, spec.profile));
+        RangeImage img;
+        if (spec.format != "npy" && uses_lasers(rays, spec.sim)) {  // the lasers' own points, as the sensor's files
+          const PointCloud cloud = simulate_sample_points(rays, spec.scene, spec.sim, seed);
+          write_scan(file.string(), cloud);
+          img = project(cloud, spec.profile);
+        } else {
+          img = simulate_sample(rays, spec.scene, spec.sim, seed);
+          if (spec.format == "npy") write_range_image(file.string(), img);
+          else write_scan(file.string(), scan_points(img, spec.profile));
+        }
         if (k < spec.previews) {
           std::snprintf(name, sizeof name, "_%08d.png", i);
           write_range_png((root / "previews" / (split_name(split) + std::string(name))).string(),

@@ -33,6 +33,8 @@ uint64_t scan_seed(uint64_t base_seed, Split split, int index);
 
 // One scan of a fresh scene: make_scene + simulate_scan with the same seed.
 RangeImage simulate_sample(const RayTable& rays, const SceneConfig& scene, const SimConfig& sim, uint64_t seed);
+// The same scan's laser points (simulate_points; empty without lasers).
+PointCloud simulate_sample_points(const RayTable& rays, const SceneConfig& scene, const SimConfig& sim, uint64_t seed);
 
 struct DatasetProgress {
   int done = 0, total = 0;

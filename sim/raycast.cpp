@@ -177,20 +177,51 @@ void ground_gradient(const Ground& g, float x, float y, float& h, float& gx, flo
   }
 }
 
-// The ray's hit with surface height + level (Newton from the plane's hit).
-bool solve_surface(const Ground& g, const float o[3], const float d[3], float level, float& t) {
-  float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
+// The ray's hit with surface height + level: Newton from t, or from the
+// plane's hit when t <= 0. gx, gy: the surface gradient at the last step.
+bool solve_surface(const Ground& g, const float o[3], const float d[3], float level, float& t, float& gx, float& gy) {
+  gx = g.slope_x, gy = g.slope_y;
+  const float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
   if (denom > -1e-6f) return false;
-  t = (g.z0 + level + g.slope_x * o[0] + g.slope_y * o[1] - o[2]) / denom;
+  if (!(t > 0.f)) t = (g.z0 + level + g.slope_x * o[0] + g.slope_y * o[1] - o[2]) / denom;
+  float curvature = 0.f;  // bounds the waves' second derivative along the ray
+  for (const auto& w : g.waves) curvature += std::fabs(w.amplitude) * (w.kx * w.kx + w.ky * w.ky);
   for (int it = 0; it < 4 && !g.waves.empty(); ++it) {
-    float h, gx, gy;
+    float h;
     ground_gradient(g, o[0] + t * d[0], o[1] + t * d[1], h, gx, gy);
-    float f = o[2] + t * d[2] - h - level, fp = d[2] - gx * d[0] - gy * d[1];
-    if (fp > -1e-6f) break;
-    t -= f / fp;
-    if (std::fabs(f) < 2e-4f) break;  // converged well below the range noise
+    const float f = o[2] + t * d[2] - h - level, fp = d[2] - gx * d[0] - gy * d[1];
+    if (std::fabs(f) < 1e-3f || fp > -1e-6f) break;  // converged well below the range noise
+    const float step = f / fp;
+    t -= step;
+    // Newton's error after this step is below K step^2 / (2 |f'|): stop when that is too.
+    if (0.5f * curvature * step * step < -1e-3f * fp) break;
   }
   return t > kEps;
+}
+
+// Signed distance from (x, y) to the road area: < 0 inside (by the depth), > 0 outside.
+float road_distance(const Ground& g, float x, float y) {
+  float best = 1e30f;
+  for (const auto& r : g.roads) {
+    const float dx = std::max(r.x0 - x, x - r.x1), dy = std::max(r.y0 - y, y - r.y1);
+    const float ox = std::max(dx, 0.f), oy = std::max(dy, 0.f);
+    const float d = dx <= 0.f && dy <= 0.f ? std::max(dx, dy) : std::sqrt(ox * ox + oy * oy);
+    best = std::min(best, d);
+  }
+  return best;
+}
+
+// Where the ray crosses the raised level, by the flat plane's estimate
+// widened by how far waves of total `amplitude` can move it: 1 off the road,
+// -1 inside it, 0 near an edge or not at all.
+int raised_crossing_side(const Ground& g, const float o[3], const float d[3], float amplitude) {
+  const float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
+  if (denom > -1e-6f) return 0;
+  const float t = (g.z0 + g.curb_height + g.slope_x * o[0] + g.slope_y * o[1] - o[2]) / denom;
+  if (!(t > kEps)) return 0;
+  const float margin = 0.1f + 2.f * amplitude / -denom;
+  const float dist = road_distance(g, o[0] + t * d[0], o[1] + t * d[1]);
+  return dist > margin ? 1 : dist < -margin ? -1 : 0;
 }
 
 Material raised_material(const Ground& g, float x, float y) {
@@ -220,23 +251,37 @@ bool intersect_ground(const Ground& g, const float o[3], const float d[3], float
   bool found = false;
   float nx = 0, ny = 0, nz = 1;
   Material m = Material::Terrain;
-  auto take_surface = [&](float level, bool want_road) {
-    float t;
-    if (!solve_surface(g, o, d, level, t) || t >= best) return;
-    float x = o[0] + t * d[0], y = o[1] + t * d[1];
-    bool road = on_road(g, x, y);
+  float t_road = 0.f, fp_road = 0.f;
+  auto take_surface = [&](float level, bool want_road, float t) {
+    float gx, gy;
+    if (!solve_surface(g, o, d, level, t, gx, gy)) return;
+    if (want_road) t_road = t, fp_road = d[2] - gx * d[0] - gy * d[1];
+    if (t >= best) return;
+    const float x = o[0] + t * d[0], y = o[1] + t * d[1];
+    const bool road = on_road(g, x, y);
     if (g.curb_height > 0.f && road != want_road) return;
-    float h, gx, gy;
-    ground_gradient(g, x, y, h, gx, gy);
-    float inv = 1.f / std::sqrt(gx * gx + gy * gy + 1.f);
+    const float inv = 1.f / std::sqrt(gx * gx + gy * gy + 1.f);
     best = t, found = true, nx = -gx * inv, ny = -gy * inv, nz = inv;
     m = road ? Material::Asphalt : raised_material(g, x, y);
   };
-  take_surface(0.f, true);
+  // Where the ray crosses the raised level tells which surfaces it can meet:
+  // off the road it lands on the raised ground, well inside a road it
+  // cannot; near an edge both are solved.
+  float amplitude = 0.f;
+  for (const auto& w : g.waves) amplitude += std::fabs(w.amplitude);
+  const int side = g.curb_height > 0.f ? raised_crossing_side(g, o, d, amplitude) : -1;
+  if (side <= 0) take_surface(0.f, true, 0.f);
   if (g.curb_height > 0.f) {
-    take_surface(g.curb_height, false);
-    // Curb faces: where the ray leaves a road rectangle below the raised level.
+    // The raised level lies curb_height above the road's: one Newton step from the road's hit.
+    if (side >= 0)
+      take_surface(g.curb_height, false, t_road > 0.f && fp_road < -1e-6f ? t_road + g.curb_height / fp_road : 0.f);
+    // Curb faces: where the ray leaves a road rectangle below the raised
+    // level; none when it stays above their tops until its nearest hit.
+    const float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
+    const float above = g.z0 + g.slope_x * o[0] + g.slope_y * o[1] + g.curb_height + amplitude - o[2];
+    const bool reachable = above >= 0.f || (denom < 0.f && above / denom < best);
     for (const auto& r : g.roads) {
+      if (!reachable) break;
       const float planes[4] = {r.x0, r.x1, r.y0, r.y1};
       for (int k = 0; k < 4; ++k) {
         int a = k / 2;
@@ -244,6 +289,8 @@ bool intersect_ground(const Ground& g, const float o[3], const float d[3], float
         float t = (planes[k] - o[a]) / d[a];
         if (t <= kEps || t >= best) continue;
         float x = o[0] + t * d[0], y = o[1] + t * d[1], e = 0.02f;
+        const float z_plane = g.z0 + g.slope_x * x + g.slope_y * y, z_ray = o[2] + t * d[2];
+        if (z_ray > z_plane + g.curb_height + amplitude || z_ray < z_plane - amplitude - 0.05f) continue;
         if (!on_road(g, x - e * d[0], y - e * d[1]) || on_road(g, x + e * d[0], y + e * d[1])) continue;
         float h, gx, gy;
         ground_gradient(g, x, y, h, gx, gy);

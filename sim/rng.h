@@ -26,6 +26,13 @@ inline float normal_from_hash(uint64_t h) {
   return std::sqrt(-2.f * std::log(u1)) * std::cos(6.2831853f * u2);
 }
 
+// Approximately standard normal, cheaply: the sum of four 16-bit uniforms
+// (Irwin-Hall), centred and scaled; tails end at +-3.46. For per-beam noise.
+inline float fast_normal(uint64_t h) {
+  const float s = float(h & 0xffff) + float((h >> 16) & 0xffff) + float((h >> 32) & 0xffff) + float(h >> 48);
+  return (s * (1.f / 65536.f) - 2.f) * 1.7320508f;
+}
+
 struct Rng {
   uint64_t state;
   explicit Rng(uint64_t seed) : state(mix64(seed)) {}

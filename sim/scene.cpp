@@ -7,12 +7,14 @@
 namespace tulip {
 
 const MaterialInfo& material_info(Material m) {
-  // Albedos near 905 nm; dropouts for surfaces that often give no echo.
+  // Albedos near 905 nm; dropouts for surfaces that often give no echo;
+  // relief: grass and soil are rough at the scale of a beam's spacing.
   static const MaterialInfo table[] = {
-      {"asphalt", 0.18f, 0.f},  {"concrete", 0.35f, 0.f}, {"terrain", 0.30f, 0.f},  {"wall", 0.45f, 0.f},
-      {"glass", 0.08f, 0.6f},   {"door", 0.30f, 0.f},     {"car_paint", 0.35f, 0.05f}, {"metal", 0.40f, 0.f},
-      {"reflector", 0.95f, 0.f}, {"foliage", 0.40f, 0.f}, {"bark", 0.25f, 0.f},     {"person", 0.30f, 0.f},
-      {"wood", 0.35f, 0.f},
+      {"asphalt", 0.18f, 0.f, 0.003f},    {"concrete", 0.35f, 0.f, 0.003f}, {"terrain", 0.30f, 0.f, 0.04f},
+      {"wall", 0.45f, 0.f, 0.005f},       {"glass", 0.08f, 0.6f, 0.f},      {"door", 0.30f, 0.f, 0.f},
+      {"car_paint", 0.35f, 0.05f, 0.f},   {"metal", 0.40f, 0.f, 0.f},       {"reflector", 0.95f, 0.f, 0.f},
+      {"foliage", 0.40f, 0.f, 0.f},       {"bark", 0.25f, 0.f, 0.02f},      {"person", 0.30f, 0.f, 0.03f},
+      {"wood", 0.35f, 0.f, 0.01f},
   };
   static_assert(sizeof(table) / sizeof(table[0]) == size_t(Material::Count), "one entry per material");
   return table[size_t(m)];

@@ -16,6 +16,7 @@ struct MaterialInfo {
   const char* name;
   float reflectivity;  // diffuse albedo at the sensor's wavelength, 0..1
   float dropout;       // chance a beam on it gives no return (glass, dark paint)
+  float relief_m;      // sd of its small-scale relief along the normal (grass, bark), m
 };
 const MaterialInfo& material_info(Material m);
 
@@ -84,7 +85,7 @@ struct Scene {
 enum class SceneStyle { Any, Dense, Suburban, Open };
 
 struct SceneConfig {
-  SceneStyle style = SceneStyle::Any;  // Any: drawn per scene (dense 25%, suburban 45%, open 30%)
+  SceneStyle style = SceneStyle::Any;  // Any: drawn per scene (dense 25%, suburban 50%, open 25%)
   float sensor_height = 1.73f;         // above the road under the ego vehicle
   float extent = 110.f;                // objects are placed out to this distance (beyond max range)
   float slope_max = 0.03f;             // ground grade, rise over run

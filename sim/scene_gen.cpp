@@ -112,6 +112,26 @@ struct Builder {
                        rng.uniform(0.1f, 0.35f)));
   }
 
+  // Small street furniture: bins, bollards, parked bicycles, benches, planters, signal boxes.
+  void clutter(float x, float y) {
+    if (near_ego(x, y, 3.f)) return;
+    const float z = ground(x, y), yaw = rng.uniform(0.f, kPi);
+    switch (rng.integer(0, 5)) {
+      case 0: add(make_cylinder(x, y, z, z + rng.uniform(0.8f, 1.1f), rng.uniform(0.25f, 0.35f), Material::Metal)); break;
+      case 1: add(make_cylinder(x, y, z, z + rng.uniform(0.7f, 1.f), 0.08f, Material::Metal)); break;
+      case 2:  // a bicycle: frame and wheels seen as a thin, porous slab
+        add_local_box(x, y, yaw, 0, 0, z, z + 1.f, 0.85f, 0.04f, Material::Metal, rng.uniform(0.2f, 0.5f), 0.6f);
+        break;
+      case 3: add_local_box(x, y, yaw, 0, 0, z + 0.4f, z + 0.85f, 0.9f, 0.25f, Material::Wood, rng.uniform(0.2f, 0.4f)); break;
+      case 4:
+        add_local_box(x, y, yaw, 0, 0, z, z + 0.5f, 0.5f, 0.5f, Material::Concrete, 0.35f);
+        add(make_ellipsoid(x, y, z + 0.8f, 0.5f, 0.5f, 0.4f, Material::Foliage, rng.uniform(0.1f, 0.3f)));
+        break;
+      default:
+        add_local_box(x, y, yaw, 0, 0, z, z + rng.uniform(1.f, 1.5f), 0.4f, 0.25f, Material::Metal, rng.uniform(0.2f, 0.6f));
+    }
+  }
+
   void pole(float x, float y, float side) {
     if (near_ego(x, y, 3.f)) return;
     float z = ground(x, y);
@@ -177,7 +197,7 @@ Street draw_street(Rng& rng, const SceneConfig& cfg) {
   st.style = cfg.style;
   if (st.style == SceneStyle::Any) {
     float u = rng.uniform();
-    st.style = u < 0.25f ? SceneStyle::Dense : u < 0.7f ? SceneStyle::Suburban : SceneStyle::Open;
+    st.style = u < 0.25f ? SceneStyle::Dense : u < 0.75f ? SceneStyle::Suburban : SceneStyle::Open;
   }
   st.extent = cfg.extent;
   switch (st.style) {
@@ -280,6 +300,31 @@ void draw_traffic(Builder& b) {
   }
 }
 
+// Fields beside a road: scattered trees and bushes, a fence line, and
+// (as along most country roads) rows of trees and shrubs on the verges.
+void draw_countryside(Builder& b) {
+  const Street& st = b.st;
+  Rng& rng = b.rng;
+  const float density = b.cfg.density, curb = st.half_width + st.sidewalk;
+  for (int k = int(rng.integer(10, 40) * density); k > 0; --k) {
+    float x = rng.uniform(-st.extent, st.extent), y = (rng.chance(0.5f) ? 1.f : -1.f) * rng.uniform(curb + 2.f, st.extent);
+    if (rng.chance(0.6f)) b.tree(x, y, rng.uniform(0.8f, 1.4f)); else b.bush(x, y);
+  }
+  if (rng.chance(0.5f)) {
+    float side = rng.chance(0.5f) ? 1.f : -1.f;
+    b.boundary(-st.extent, st.extent, side, curb + rng.uniform(1.f, 4.f));
+  }
+  for (float side : {-1.f, 1.f}) {
+    if (!rng.chance(0.6f * density)) continue;
+    const float y = curb + rng.uniform(1.5f, 8.f), spacing = rng.uniform(6.f, 14.f);
+    for (float x = -st.extent + rng.uniform(0.f, spacing); x < st.extent; x += spacing * rng.uniform(0.7f, 1.3f)) {
+      if (b.near_cross(x, 2.f)) continue;
+      if (rng.chance(0.7f)) b.tree(x, side * (y + rng.uniform(-1.f, 1.f)), rng.uniform(0.8f, 1.3f));
+      else b.bush(x, side * (y + rng.uniform(-1.f, 1.f)));
+    }
+  }
+}
+
 void draw_furniture(Builder& b) {
   const Street& st = b.st;
   Rng& rng = b.rng;
@@ -291,6 +336,11 @@ void draw_furniture(Builder& b) {
     float y = rng.chance(0.85f) ? side * rng.uniform(st.half_width + 0.3f, curb + 0.2f) : rng.uniform(-1.f, 1.f) * st.half_width;
     b.pedestrian(rng.uniform(-0.6f, 0.6f) * st.extent, y);
   }
+  const float clutter_every = st.style == SceneStyle::Dense ? 6.f : st.style == SceneStyle::Suburban ? 18.f : 60.f;
+  for (float side : {-1.f, 1.f})  // on the sidewalk, by the curb or the house fronts
+    for (float x = -st.extent + rng.uniform(0.f, clutter_every); x < st.extent; x += clutter_every * rng.uniform(0.5f, 1.5f))
+      if (!b.near_cross(x, 1.f) && st.sidewalk > 1.f && rng.chance(density))
+        b.clutter(x, side * (st.half_width + (rng.chance(0.5f) ? 0.5f : st.sidewalk - 0.5f)));
   float tree_p = st.style == SceneStyle::Dense ? 0.3f : st.style == SceneStyle::Suburban ? 0.75f : 0.5f;
   for (float side : {-1.f, 1.f}) {
     float spacing = rng.uniform(20.f, 35.f);
@@ -307,16 +357,7 @@ void draw_furniture(Builder& b) {
           b.tree(x, side * (st.half_width + std::min(1.2f, 0.5f * st.sidewalk)), st.style == SceneStyle::Dense ? 0.8f : 1.f);
     }
   }
-  if (st.style == SceneStyle::Open) {  // fields: scattered trees, bushes, a fence line
-    for (int k = int(rng.integer(10, 40) * density); k > 0; --k) {
-      float x = rng.uniform(-st.extent, st.extent), y = (rng.chance(0.5f) ? 1.f : -1.f) * rng.uniform(curb + 2.f, st.extent);
-      if (rng.chance(0.6f)) b.tree(x, y, rng.uniform(0.8f, 1.4f)); else b.bush(x, y);
-    }
-    if (rng.chance(0.5f)) {
-      float side = rng.chance(0.5f) ? 1.f : -1.f;
-      b.boundary(-st.extent, st.extent, side, curb + rng.uniform(1.f, 4.f));
-    }
-  }
+  if (st.style == SceneStyle::Open) draw_countryside(b);
 }
 
 }  // namespace

@@ -55,7 +55,8 @@ TEST(SimDataset, WritesTheReferenceLayout) {
   EXPECT_EQ(j["train"], 3);
   EXPECT_EQ(j["val"], 2);
   EXPECT_EQ(j["sim"]["noise_free"], false);
-  EXPECT_FLOAT_EQ(j["sim"]["range_noise_m"].get<float>(), 0.02f);
+  EXPECT_FLOAT_EQ(j["sim"]["range_noise_m"].get<float>(), 0.007f);
+  EXPECT_EQ(j["sim"]["laser_beams"], true);  // kitti: the HDL-64E's own lasers
   // In memory, the same scans.
   std::vector<RangeImage> val = simulate_split(small_spec(out, p), Split::Val);
   ASSERT_EQ(val.size(), 2u);
@@ -104,6 +105,25 @@ TEST(SimDataset, PointCloudFilesProjectBackToTheImages) {
   }
   EXPECT_GT(valid, want.size() / 3);
   EXPECT_EQ(wrong, 0u);
+  fs::remove_all(npy), fs::remove_all(bin);
+}
+
+// kitti point-cloud files hold the lasers' own points, ring by ring as
+// KITTI's .bin files, and project() of them is the range image.
+TEST(SimDataset, KittiBinFilesAreTheLasersPoints) {
+  const fs::path npy = fresh_dir("kitti_npy"), bin = fresh_dir("kitti_bin");
+  const SensorProfile p = builtin_profile("kitti");
+  DatasetSpec s = small_spec(npy, p);
+  s.previews = 0, s.train = 1, s.val = 1;
+  simulate_dataset(s);
+  s.out_dir = bin.string(), s.format = "bin";
+  simulate_dataset(s);
+  const RangeImage want = read_range_image((npy / "val/00000000.npy").string());
+  const PointCloud cloud = read_scan((bin / "val/00000000.bin").string());
+  const RangeImage got = project(cloud, p);
+  EXPECT_EQ(got.range, want.range);
+  EXPECT_EQ(got.intensity, want.intensity);
+  EXPECT_GT(cloud.size(), size_t(p.rows) * p.cols);  // more points than pixels, as a real HDL-64E scan
   fs::remove_all(npy), fs::remove_all(bin);
 }
 

@@ -37,11 +37,13 @@ float analytic_range(const BeamRay& b, float sensor_z, float wall_x) {
   return t + b.range_offset;
 }
 
+// One ideal ray per pixel (kitti's lasers are checked below).
 void expect_analytic(const SensorProfile& p) {
   const float wall_x = 15.f;
   Scene s = wall_scene(wall_x);
   SimConfig c = SimConfig::noise_free();
   c.min_range = 0.f;
+  c.laser_beams = false;
   const RayTable rays = make_ray_table(p);
   RangeImage img = simulate_scan(s, rays, c, 7);
   size_t checked = 0, wall = 0, bad = 0;
@@ -67,6 +69,35 @@ TEST(SimGeometry, FlatGroundAndWallGiveAnalyticRangesKitti) { expect_analytic(bu
 TEST(SimGeometry, FlatGroundAndWallGiveAnalyticRangesDurlar) { expect_analytic(builtin_profile("durlar")); }
 TEST(SimGeometry, FlatGroundAndWallGiveAnalyticRangesCarla) { expect_analytic(builtin_profile("carla", 64, 1024)); }
 
+// kitti's lasers: every point lies on the ground or the wall, on its
+// laser's cone (from the laser's origin height, at its elevation).
+TEST(SimGeometry, FlatGroundAndWallGiveAnalyticPointsOfTheLasers) {
+  const SensorProfile p = builtin_profile("kitti");
+  const float wall_x = 15.f;
+  const Scene s = wall_scene(wall_x);
+  SimConfig c = SimConfig::noise_free();
+  c.min_range = 0.f;
+  c.ego_occlusion = false;
+  const RayTable rays = make_ray_table(p);
+  const PointCloud pts = simulate_points(s, rays, c, 7);
+  const std::vector<int> ring = split_rings(pts);
+  size_t ground = 0, wall = 0, other = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const Point& q = pts.points[i];
+    const Laser& l = rays.lasers.lasers.at(size_t(ring[i]));
+    const float xy = std::sqrt(q.x * q.x + q.y * q.y);
+    EXPECT_NEAR(q.z, l.z_offset_m + xy * std::tan(l.elevation_deg * 3.14159265f / 180.f), 1e-3f) << i;
+    if (std::fabs(q.z + s.sensor.z) < 1e-3f) ++ground;
+    else if (std::fabs(q.x - wall_x) < 1e-3f) ++wall;
+    else ++other;
+  }
+  EXPECT_EQ(other, 0u);
+  EXPECT_GT(ground, 40u * 2000);  // the lower block and more sees the ground in every direction
+  EXPECT_GT(wall, 2000u);
+  c.ego_occlusion = true;  // the car's body and mount take some of the lowest beams
+  EXPECT_LT(simulate_points(s, rays, c, 7).size(), pts.size() - 1000);
+}
+
 TEST(SimGeometry, RayTableIsLidarsBeamRay) {
   for (const SensorProfile& p : {builtin_profile("kitti"), builtin_profile("durlar"), builtin_profile("carla", 32, 1024)}) {
     const RayTable t = make_ray_table(p);
@@ -87,6 +118,7 @@ TEST(SimGeometry, RangeNoiseHasTheConfiguredSpread) {
   Scene s = wall_scene(12.f);
   RayTable rays = make_ray_table(p);
   SimConfig exact = SimConfig::noise_free(), noisy = exact;
+  exact.laser_beams = noisy.laser_beams = false;  // pixel by pixel
   noisy.range_noise_m = 0.03f;
   RangeImage a = simulate_scan(s, rays, exact, 1), b = simulate_scan(s, rays, noisy, 1);
   double sum = 0, sum2 = 0;
@@ -100,6 +132,28 @@ TEST(SimGeometry, RangeNoiseHasTheConfiguredSpread) {
   double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
   EXPECT_NEAR(mean, 0.0, 0.002);
   EXPECT_NEAR(sd, 0.03, 0.003);
+}
+
+// Weaker echoes from farther: the spread grows by range_noise_per_m.
+TEST(SimGeometry, RangeNoiseGrowsWithRange) {
+  const SensorProfile p = builtin_profile("kitti");
+  const RayTable rays = make_ray_table(p);
+  SimConfig exact = SimConfig::noise_free(), noisy = exact;
+  exact.laser_beams = noisy.laser_beams = false;
+  noisy.range_noise_m = 0.01f, noisy.range_noise_per_m = 0.001f;
+  for (float wall_x : {10.f, 40.f}) {
+    Scene s = wall_scene(wall_x);
+    s.prims[0].c[2] = 30.f, s.prims[0].h[2] = 30.f;  // a tall wall: many beams on it at 40 m too
+    build_grid(s);
+    const RangeImage a = simulate_scan(s, rays, exact, 1), b = simulate_scan(s, rays, noisy, 1);
+    double sum2 = 0, range = 0;
+    size_t n = 0;
+    for (size_t i = 0; i < a.size(); ++i)
+      if (a.range[i] > wall_x - 0.5f && a.range[i] < 1.2f * wall_x && b.range[i] > 0.f)  // on the wall
+        sum2 += double(b.range[i] - a.range[i]) * (b.range[i] - a.range[i]), range += a.range[i], ++n;
+    ASSERT_GT(n, 2000u) << wall_x;
+    EXPECT_NEAR(std::sqrt(sum2 / n), 0.01 + 0.001 * range / n, 0.002) << wall_x;
+  }
 }
 
 TEST(SimGeometry, NoReturnBeyondMaxRangeOrOnSky) {

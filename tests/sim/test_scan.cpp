@@ -99,16 +99,18 @@ TEST(SimScan, ProjectOfReturnedPointsGivesTheImageCarla) {
   expect_projection_consistent(builtin_profile("carla", 64, 1024));
 }
 
-// What a street scan of a KITTI-like sensor has: ground rings on the lowest
-// beams, sky above, ranges spread from a few metres to tens. (How close the
-// simulator comes to real scans is measured against real recordings, outside
-// the unit tests.)
+// What a street scan of a KITTI-like sensor with ideal beams (one ray per
+// pixel) has: ground rings on the lowest beams, sky above, ranges spread from
+// a few metres to tens. (How close the simulator comes to real scans is
+// measured against real recordings with `tulip realism`, outside the unit tests.)
 TEST(SimScan, StatisticsOfAStreetScan) {
   const SensorProfile p = builtin_profile("kitti");
+  SimConfig ideal;
+  ideal.laser_beams = false;
   Stats mean;
   const int n = 12;
   for (int k = 0; k < n; ++k) {
-    Stats s = stats_of(scan(p, 100 + k), true);
+    Stats s = stats_of(scan(p, 100 + k, ideal), true);
     std::printf("seed %d: valid %.3f lowest rows %.3f top rows %.3f p10 %.1f p50 %.1f p90 %.1f\n", 100 + k, s.valid,
                 s.lowest_rows_valid, s.top_rows_valid, s.p10, s.p50, s.p90);
     EXPECT_GT(s.lowest_rows_valid, 0.9) << "ground rings on the lowest beams, seed " << 100 + k;
@@ -122,6 +124,58 @@ TEST(SimScan, StatisticsOfAStreetScan) {
   EXPECT_GT(mean.p10, 2.0);                                      // the near ground rings, in metres
   EXPECT_LT(mean.p10, 12.0);
   EXPECT_GT(mean.p90, 15.0);                                     // and far structures
+}
+
+// The HDL-64E's own lasers binned by the reference's projection: no laser
+// reaches rows 0-2, rows 6, 13, 21 and 28 fall between two lasers of the lower
+// block and fill only from near returns, the others fill (as in real KITTI
+// scans); behind the car the lowest lasers end on its body.
+TEST(SimScan, KittiRowsAreTheSensorsLasersBinned) {
+  const SensorProfile p = builtin_profile("kitti");
+  std::vector<double> row(size_t(p.rows), 0.0);
+  double valid = 0, behind = 0;
+  const int n = 8;
+  for (int k = 0; k < n; ++k) {
+    const RangeImage img = scan(p, 300 + k);
+    for (int v = 0; v < p.rows; ++v)
+      for (int u = 0; u < p.cols; ++u) {
+        const bool ret = img.at(v, u) > 0.f;
+        row[size_t(v)] += ret / double(n * p.cols), valid += ret / double(n * img.size());
+        // kitti columns: azimuth 180 deg (straight behind) at the image's edges
+        if (v >= 3 && v <= 10 && (u < 20 || u >= p.cols - 20)) behind += ret;
+      }
+  }
+  for (int v = 0; v < 3; ++v) EXPECT_EQ(row[size_t(v)], 0.0) << "row " << v;
+  for (int v : {6, 13, 21, 28}) EXPECT_LT(row[size_t(v)], 0.5) << "row " << v;
+  double filled = 0;  // rows a laser's ground ring lands in (some, as row 38, only partly: near a bin edge)
+  for (int v = 3; v < 50; ++v)
+    if (v != 6 && v != 13 && v != 21 && v != 28) {
+      EXPECT_GT(row[size_t(v)], 0.3) << "row " << v;
+      filled += row[size_t(v)] / 43;
+    }
+  EXPECT_GT(filled, 0.7);
+  EXPECT_EQ(behind, 0.0);  // the car's rear
+  EXPECT_GT(valid, 0.65);
+  EXPECT_LT(valid, 0.9);
+}
+
+TEST(SimScan, KittiImageIsTheProjectionOfTheLaserPoints) {
+  const SensorProfile p = builtin_profile("kitti");
+  const RayTable rays = make_ray_table(p);
+  const Scene s = make_scene(17, default_scene_config(p));
+  SimConfig c;
+  c.threads = 2;
+  const PointCloud pts = simulate_points(s, rays, c, 17);
+  const RangeImage img = simulate_scan(s, rays, c, 17), back = project(pts, p);
+  EXPECT_EQ(std::memcmp(img.range.data(), back.range.data(), img.size() * 4), 0);
+  EXPECT_EQ(std::memcmp(img.intensity.data(), back.intensity.data(), img.size() * 4), 0);
+  EXPECT_GT(pts.size(), img.size());  // ~2 firings per column: later points overwrite earlier ones
+  // Stored ring by ring, each ring turning counter-clockwise from straight ahead, as KITTI's files.
+  const std::vector<int> ring = split_rings(pts);
+  EXPECT_EQ(ring.back(), 63);
+  EXPECT_TRUE(std::is_sorted(ring.begin(), ring.end()));
+  c.laser_beams = false;
+  EXPECT_TRUE(simulate_points(s, rays, c, 17).points.empty());
 }
 
 namespace {
