@@ -89,8 +89,7 @@ if(TULIP_WITH_DNNL)
   endif()
   # On the one source that uses it: a target-wide definition would differ from
   # the targets that reuse tulip's precompiled header.
-  set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1
-                              SKIP_UNITY_BUILD_INCLUSION ON)
+  set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1)
   if(NOT DNNL_INCLUDE_DIR STREQUAL "/usr/include")
     set_source_files_properties(infer/fast_tulip.cpp PROPERTIES INCLUDE_DIRECTORIES ${DNNL_INCLUDE_DIR})
   endif()
@@ -98,6 +97,9 @@ if(TULIP_WITH_DNNL)
 else()
   message(STATUS "TULIP_WITH_DNNL=OFF: fast CPU inference uses LibTorch's GEMM")
 endif()
+# The fast engine compiles on its own, with or without oneDNN: its
+# engine-private types belong to its own file.
+set_source_files_properties(infer/fast_tulip.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 # CUDA builds of LibTorch carry c10d's NCCL process group.
 if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
   target_compile_definitions(tulip PRIVATE TULIP_HAVE_NCCL)
