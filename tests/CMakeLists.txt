@@ -29,6 +29,8 @@ foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
   else()
     target_link_libraries(test_${m} PRIVATE tulip_base GTest::gtest_main)
   endif()
+  # Tests across the modules run the CLI binary: building a test binary builds it too.
+  add_dependencies(test_${m} tulip_cli)
   # Two tiers: `fast` (ctest -L fast, a couple of minutes) and `slow`.
   if(SLOW_TESTS_${m})
     gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${SLOW_TESTS_${m}}" PROPERTIES LABELS fast)
