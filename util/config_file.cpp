@@ -1,5 +1,7 @@
 #include "util/config_file.h"
 
+#include <cerrno>
+
 #include <yaml-cpp/yaml.h>
 
 #include <cstdlib>
@@ -21,7 +23,12 @@ nlohmann::json scalar(const YAML::Node& n) {
   if (std::regex_match(s, null_re)) return nullptr;
   if (std::regex_match(s, true_re)) return true;
   if (std::regex_match(s, false_re)) return false;
-  if (std::regex_match(s, int_re)) return std::stoll(s);
+  if (std::regex_match(s, int_re)) {
+    errno = 0;
+    const long long v = std::strtoll(s.c_str(), nullptr, 10);
+    if (errno != ERANGE) return v;
+    return std::strtod(s.c_str(), nullptr);  // beyond 64 bits: a number all the same, as JSON reads it
+  }
   if (std::regex_match(s, float_re)) return std::strtod(s.c_str(), nullptr);
   return s;
 }

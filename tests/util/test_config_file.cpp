@@ -44,3 +44,13 @@ TEST(ConfigFile, PicksTheParserByExtensionAndNamesTheFileOnErrors) {
   EXPECT_THROW(read_config_file((dir / "missing.yaml").string()), DataError);
   fs::remove_all(dir);
 }
+
+// Found by fuzz_config: an integer beyond 64 bits threw std::out_of_range
+// out of the reader. It reads as a number, as JSON does.
+TEST(ConfigFile, YamlIntegersBeyond64BitsAreNumbers) {
+  const auto j = yaml_to_json("big: 8888888888888888888888888888888888\nneg: -99999999999999999999\n", "t.yaml");
+  EXPECT_TRUE(j["big"].is_number_float());
+  EXPECT_DOUBLE_EQ(j["big"].get<double>(), 8888888888888888888888888888888888.0);
+  EXPECT_DOUBLE_EQ(j["neg"].get<double>(), -99999999999999999999.0);
+  EXPECT_EQ(yaml_to_json("a: 9223372036854775807\n", "t.yaml")["a"], 9223372036854775807LL);
+}
