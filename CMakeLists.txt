@@ -27,15 +27,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(Torch REQUIRED)
 find_package(CLI11 CONFIG QUIET)
 
-# Torch headers are not ours: keep their warnings out of -Wall -Wextra.
-foreach(t torch torch_library torch_cpu c10)
-  if(TARGET ${t})
-    get_target_property(_inc ${t} INTERFACE_INCLUDE_DIRECTORIES)
-    if(_inc)
-      set_target_properties(${t} PROPERTIES INTERFACE_SYSTEM_INCLUDE_DIRECTORIES "${_inc}")
-    endif()
-  endif()
-endforeach()
+include(${CMAKE_SOURCE_DIR}/cmake/TorchSystemIncludes.cmake)
 
 # The torch precompiled header is ~0.5 GB and takes seconds to load: sources
 # that include nothing of LibTorch (directly or through model/ train/ infer/
@@ -100,6 +92,10 @@ endif()
 # The fast engine compiles on its own, with or without oneDNN: its
 # engine-private types belong to its own file.
 set_source_files_properties(infer/fast_tulip.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+# Shipped models and the demo's real scan are found in the source tree too
+# (tests, examples, programs built against this tree); on this file only, as above.
+set_source_files_properties(infer/shipped_models.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON
+  COMPILE_DEFINITIONS TULIP_SOURCE_ROOT="${CMAKE_SOURCE_DIR}")
 # CUDA builds of LibTorch carry c10d's NCCL process group.
 if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
   target_compile_definitions(tulip PRIVATE TULIP_HAVE_NCCL)
@@ -123,6 +119,10 @@ foreach(src ${TULIP_EXAMPLES})
   target_link_libraries(${name} PRIVATE tulip)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/examples)
 endforeach()
+
+install(TARGETS tulip_cli RUNTIME DESTINATION bin)
+install(DIRECTORY models/ DESTINATION share/tulip/models FILES_MATCHING PATTERN "*.pth" PATTERN "*.md")
+install(DIRECTORY examples/real/ DESTINATION share/tulip/examples/real)
 
 if(TULIP_BUILD_TESTS)
   enable_testing()

@@ -34,6 +34,11 @@ double scans_per_second(const RayTable& rays, const SceneConfig& scene, const Si
   return done / elapsed();
 }
 
+// Rays one scan casts: every laser firing for laser-table sensors, else one a pixel.
+double rays_per_scan(const RayTable& t) {
+  return t.lasers.empty() ? double(t.rays.size()) : double(t.lasers.lasers.size()) * t.lasers.firings;
+}
+
 int run_bench(const std::string& profile_name, double seconds, int threads) {
   std::printf("sim: %d threads available, %.1f s per figure\n", threads, seconds);
   for (const std::string& name : profile_name.empty() ? std::vector<std::string>{"kitti", "durlar"}
@@ -49,7 +54,7 @@ int run_bench(const std::string& profile_name, double seconds, int threads) {
       std::printf("  %-7s %dx%d %-10s scene+scan: 1 thread %6.1f scans/s, %d threads %6.1f scans/s; "
                   "ray casting only %6.1f scans/s (%.1f M rays/s)\n",
                   p.name.c_str(), p.rows, p.cols, noisy ? "noisy" : "noise-free", one, threads, all, cast,
-                  cast * p.rows * p.cols / 1e6);
+                  cast * rays_per_scan(rays) / 1e6);
     }
   }
   std::printf("  target: >= 50 scans/s for kitti 64x1024 on 2 cores\n");

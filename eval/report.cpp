@@ -170,7 +170,7 @@ std::string frame_panel(const std::string& dir, const ReportFrame& f, const Repo
     err_m[i] = std::fabs(pred_m[i] - gt_m[i]);
   }
   // kitti and carla store the lowest beam first: show it at the bottom.
-  const bool row0_bottom = p.model == BeamModel::Kitti || p.model == BeamModel::Carla;
+  const bool row0_bottom = p.rows_ascend();
   const float hi = std::min(p.max_range, 60.f);
   write_range_png(dir + "/" + id + "_gt.png", gt_m, p.rows, p.cols, hi, row0_bottom);
   write_range_png(dir + "/" + id + "_pred.png", pred_m, p.rows, p.cols, hi, row0_bottom);

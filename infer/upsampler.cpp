@@ -5,6 +5,7 @@
 
 #include "eval/metrics.h"
 #include "infer/mc_dropout.h"
+#include "infer/shipped_models.h"
 #include "lidar/projection.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
@@ -27,18 +28,28 @@ std::string first_non_finite(const std::vector<float>& v, int cols) {
 }  // namespace
 
 Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
-  if (opt_.checkpoint.empty()) throw UsageError("the upsampler needs a checkpoint");
+  // No checkpoint: the profile's shipped model.
+  opt_.checkpoint = opt_.checkpoint.empty() ? require_shipped_model(opt_.profile) : resolve_checkpoint(opt_.checkpoint);
   device_ = parse_device(opt_.device);
-  net_ = load_tulip(opt_.checkpoint, opt_.config, device_);
-  const ModelConfig& cfg = net_->config();
+  const Checkpoint ck = read_checkpoint(opt_.checkpoint);
+  net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_);
+  const ModelConfig cfg = net_->config();
   const int64_t H = cfg.target_img_size[0], W = cfg.target_img_size[1];
   const std::string sizes = "the model upsamples " + shape(cfg.img_size[0], cfg.img_size[1]) + " to " + shape(H, W);
   try {
     high_ = resolve_profile(opt_.profile, int(H), int(W));
   } catch (const UsageError& e) {
-    throw file_error(opt_.checkpoint, sizes + ", which does not fit profile '" + opt_.profile + "': " + e.what());
+    // A network trained on crops runs at the sensor's width.
+    const std::string why = sizes + ", which does not fit profile '" + opt_.profile + "': " + e.what();
+    if (!trained_on_crops(ck)) throw file_error(opt_.checkpoint, why);
+    try {
+      high_ = resolve_profile(opt_.profile, int(H), 0);
+    } catch (const UsageError&) {
+      throw file_error(opt_.checkpoint, why);
+    }
+    net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, high_.cols);
   }
-  if (high_.rows != H || high_.cols != W || high_.row_stride != 1)
+  if (high_.rows != H || high_.cols != net_->config().target_img_size[1] || high_.row_stride != 1)
     throw file_error(opt_.checkpoint, sizes + ", but profile '" + opt_.profile + "' is " +
                                           shape(high_.full_rows, high_.cols) + " at full resolution");
   init();
@@ -110,12 +121,12 @@ RangeImage Upsampler::low_image(const RangeImage& image, const std::string& sour
   return low;
 }
 
-RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from) const {
+RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from, const ReadOptions& read) const {
   if (is_range_image_file(path)) {
     if (rows_from) *rows_from = "range image";
     return low_image(read_range_image(path), path);
   }
-  return low_image(read_scan(path), path, rows_from);
+  return low_image(read_scan(path, read), path, rows_from);
 }
 
 std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {

@@ -26,12 +26,13 @@
 #include "data/transforms.h"
 #include "lidar/point_cloud.h"
 #include "lidar/profile.h"
+#include "lidar/scan_io.h"
 #include "model/tulip.h"
 
 namespace tulip {
 
 struct UpsamplerOptions {
-  std::string checkpoint;        // .pth (reference or tulip train)
+  std::string checkpoint;        // .pth (reference or tulip train); empty: the profile's shipped model
   std::string config;            // optional config.json overriding the checkpoint's architecture
   std::string profile = "kitti"; // builtin name or profile .json; sized to the model's output
   std::string device = "cpu";    // cpu | cuda | cuda:N
@@ -83,8 +84,9 @@ class Upsampler {
   // full-resolution one is reduced to rows 0, f, 2f, ...; other sizes and
   // non-finite values are a DataError naming `source`.
   RangeImage low_image(const RangeImage& image, const std::string& source = "range image") const;
-  // A scan or range-image file (lidar/scan_io.h formats) -> low_image.
-  RangeImage read_input(const std::string& path, std::string* rows_from = nullptr) const;
+  // A scan or range-image file (lidar/scan_io.h formats, `read` for raw
+  // .bin layouts) -> low_image.
+  RangeImage read_input(const std::string& path, std::string* rows_from = nullptr, const ReadOptions& read = {}) const;
 
   UpsampleResult upsample(const PointCloud& scan);
   UpsampleResult upsample(const RangeImage& image);

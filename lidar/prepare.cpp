@@ -213,50 +213,131 @@ PreparePlan plan_durlar(const std::string& raw, const std::function<void(const s
   return plan;
 }
 
-PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profile, const std::string& out, int threads,
-                            bool force, const std::function<void(size_t, size_t)>& progress) {
-  struct Split {
-    std::string name;
-    const std::vector<std::string>* sources;
-    fs::path staging, final_dir;
-  };
-  std::vector<Split> splits;
-  for (auto [name, src] : {std::pair{"train", &plan.train}, std::pair{"val", &plan.val}}) {
-    if (src->empty()) continue;
-    Split s{name, src, fs::path(out) / ("." + std::string(name) + ".partial-" + std::to_string(::getpid())),
-            fs::path(out) / name};
+namespace {
+
+// Splits written into out/.<split>.partial-<pid> and renamed into place by
+// commit(): a failure (or a destructor before commit) leaves no dataset.
+class StagedSplits {
+ public:
+  StagedSplits(const std::string& out, const std::vector<std::string>& names, bool force) {
+    for (const std::string& name : names) {
+      Split s{name, fs::path(out) / ("." + name + ".partial-" + std::to_string(::getpid())), fs::path(out) / name};
+      std::error_code ec;
+      if (fs::exists(s.final_dir, ec) && !fs::is_empty(s.final_dir, ec) && !force)
+        throw UsageError(s.final_dir.string() + ": already exists and is not empty (use --force to replace it)");
+      splits_.push_back(s);
+    }
     std::error_code ec;
-    if (fs::exists(s.final_dir, ec) && !fs::is_empty(s.final_dir, ec) && !force)
-      throw UsageError(s.final_dir.string() + ": already exists and is not empty (use --force to replace it)");
-    splits.push_back(s);
-  }
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec) throw file_error(out, "cannot create the output folder: " + ec.message());
-  auto cleanup = [&] {
-    std::error_code e2;
-    for (const Split& s : splits) fs::remove_all(s.staging, e2);
-  };
-  for (const Split& s : splits) {
-    fs::remove_all(s.staging, ec);
-    fs::create_directories(s.staging, ec);
-    if (ec) {
-      cleanup();
-      throw file_error(s.staging.string(), "cannot create: " + ec.message());
+    fs::create_directories(out, ec);
+    if (ec) throw file_error(out, "cannot create the output folder: " + ec.message());
+    for (const Split& s : splits_) {
+      fs::remove_all(s.staging, ec);
+      fs::create_directories(s.staging, ec);
+      if (ec) {
+        remove();
+        throw file_error(s.staging.string(), "cannot create: " + ec.message());
+      }
     }
   }
+  ~StagedSplits() {
+    if (!committed_) remove();
+  }
+  StagedSplits(const StagedSplits&) = delete;
+  StagedSplits& operator=(const StagedSplits&) = delete;
 
+  // Where frame `index` of split `name` is written.
+  fs::path file(const std::string& name, size_t index) const {
+    char base[32];
+    std::snprintf(base, sizeof base, "%08zu.npy", index);
+    for (const Split& s : splits_)
+      if (s.name == name) return s.staging / base;
+    throw UsageError("no split " + name);
+  }
+
+  void commit() {
+    std::error_code ec;
+    for (const Split& s : splits_) {
+      if (fs::is_empty(s.staging, ec)) {  // a split that got no frame is not published
+        fs::remove_all(s.staging, ec);
+        continue;
+      }
+      fs::remove_all(s.final_dir, ec);
+      fs::rename(s.staging, s.final_dir, ec);
+      if (ec) {
+        remove();
+        throw file_error(s.final_dir.string(), "cannot move the finished split into place: " + ec.message());
+      }
+    }
+    committed_ = true;
+  }
+
+ private:
+  struct Split {
+    std::string name;
+    fs::path staging, final_dir;
+  };
+  void remove() {
+    std::error_code ec;
+    for (const Split& s : splits_) fs::remove_all(s.staging, ec);
+  }
+  std::vector<Split> splits_;
+  bool committed_ = false;
+};
+
+bool is_val_frame(size_t index, int val_every) { return val_every > 0 && (index + 1) % size_t(val_every) == 0; }
+
+RangeImage project_source(const PointCloud& cloud, const SensorProfile& profile, const std::string& source) {
+  try {
+    return project(cloud, profile);
+  } catch (const DataError& e) {
+    throw file_error(source, e.what());
+  }
+}
+
+}  // namespace
+
+PreparePlan plan_scans(const std::string& dir, int val_every, const ReadOptions& read) {
+  require_dir(dir);
+  if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
+  std::vector<std::string> files;
+  std::error_code ec;
+  for (auto it = fs::recursive_directory_iterator(dir, ec); !ec && it != fs::recursive_directory_iterator();
+       it.increment(ec)) {
+    if (!it->is_regular_file()) continue;
+    const std::string path = it->path().string();
+    const ScanFormat f = format_from_extension(path);
+    if (f == ScanFormat::Bin || f == ScanFormat::Pcd || f == ScanFormat::Ply) files.push_back(path);
+    if (f == ScanFormat::Npy) {
+      if (is_range_image_file(path))
+        throw file_error(path, "is a range image, not a scan: a folder of range images is already a dataset split");
+      files.push_back(path);
+    }
+  }
+  if (ec) throw file_error(dir, "cannot list: " + ec.message());
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw file_error(dir, "no scans (.bin, .pcd, .ply, .npy points) in this folder or below");
+  PreparePlan plan;
+  plan.read = read;
+  for (size_t i = 0; i < files.size(); ++i) (is_val_frame(i, val_every) ? plan.val : plan.train).push_back(files[i]);
+  if (plan.train.empty())
+    throw UsageError(dir + ": " + std::to_string(files.size()) + " scans leave none for training with every " +
+                     std::to_string(val_every) + " in val");
+  return plan;
+}
+
+PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profile, const std::string& out, int threads,
+                            bool force, const std::function<void(size_t, size_t)>& progress) {
+  std::vector<std::string> names;
+  if (!plan.train.empty()) names.push_back("train");
+  if (!plan.val.empty()) names.push_back("val");
+  StagedSplits staged(out, names, force);
   struct Job {
     const std::string* src;
     fs::path dst;
   };
   std::vector<Job> jobs;
-  for (const Split& s : splits)
-    for (size_t i = 0; i < s.sources->size(); ++i) {
-      char name[32];
-      std::snprintf(name, sizeof name, "%08zu.npy", i);
-      jobs.push_back({&(*s.sources)[i], s.staging / name});
-    }
+  for (auto [name, src] : {std::pair{"train", &plan.train}, std::pair{"val", &plan.val}})
+    for (size_t i = 0; i < src->size(); ++i) jobs.push_back({&(*src)[i], staged.file(name, i)});
 
   const auto t0 = std::chrono::steady_clock::now();
   std::atomic<size_t> next{0}, done{0};
@@ -266,14 +347,7 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
   auto work = [&] {
     for (size_t j; !failed && (j = next++) < jobs.size();) {
       try {
-        const PointCloud cloud = read_scan(*jobs[j].src);
-        RangeImage img;
-        try {
-          img = project(cloud, profile);
-        } catch (const DataError& e) {
-          throw file_error(*jobs[j].src, e.what());
-        }
-        write_range_image(jobs[j].dst.string(), img);
+        write_range_image(jobs[j].dst.string(), project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src));
       } catch (...) {
         std::lock_guard<std::mutex> lock(mu);
         if (!error) error = std::current_exception();
@@ -291,20 +365,37 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
   std::vector<std::thread> pool;
   for (int i = 0; i < n; ++i) pool.emplace_back(work);
   for (auto& t : pool) t.join();
-  if (error) {
-    cleanup();
-    std::rethrow_exception(error);
-  }
-  for (const Split& s : splits) {
-    fs::remove_all(s.final_dir, ec);
-    fs::rename(s.staging, s.final_dir, ec);
-    if (ec) {
-      cleanup();
-      throw file_error(s.final_dir.string(), "cannot move the finished split into place: " + ec.message());
-    }
-  }
+  if (error) std::rethrow_exception(error);
+  staged.commit();
   PrepareResult r;
   r.frames = jobs.size();
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureOptions& capture,
+                                         const SensorProfile& profile, const std::string& out, int val_every,
+                                         bool force, const std::function<void(size_t, size_t)>& progress) {
+  if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<std::string> names = {"train"};
+  if (val_every > 0) names.push_back("val");
+  StagedSplits staged(out, names, force);
+  size_t frames = 0, train = 0, val = 0;
+  read_capture(pcap, capture, [&](CaptureFrame& f) {
+    const std::string source = pcap + " (frame " + std::to_string(f.frame_id) + ")";
+    const bool to_val = is_val_frame(frames++, val_every);
+    const fs::path dst = to_val ? staged.file("val", val++) : staged.file("train", train++);
+    write_range_image(dst.string(), project_source(f.cloud, profile, source));
+    if (progress) progress(frames, 0);
+    return true;
+  });
+  if (train == 0)
+    throw file_error(pcap, std::to_string(frames) + " complete frames leave none for training" +
+                               (val_every > 0 ? " with every " + std::to_string(val_every) + " in val" : ""));
+  staged.commit();
+  PrepareResult r;
+  r.frames = frames;
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;
 }

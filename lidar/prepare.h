@@ -6,13 +6,16 @@
 #include <string>
 #include <vector>
 
+#include "lidar/formats/capture.h"
 #include "lidar/profile.h"
+#include "lidar/scan_io.h"
 
 namespace tulip {
 
 // Source scans in output order: train[i] becomes train/%08d.npy with i.
 struct PreparePlan {
   std::vector<std::string> train, val;
+  ReadOptions read;  // how the sources are read (raw .bin layout)
 };
 
 struct KittiPrepareOptions {
@@ -33,6 +36,12 @@ PreparePlan plan_kitti(const std::string& raw, const KittiPrepareOptions& opt);
 // 10th frame) -> val. Drives that are absent are reported through `warn`.
 PreparePlan plan_durlar(const std::string& raw, const std::function<void(const std::string&)>& warn = {});
 
+// Any folder of scans (.bin .pcd .ply and .npy points; subfolders too, in
+// sorted path order): every `val_every`-th scan (the N-th, 2N-th, ...) goes
+// to val, the rest to train; 0 = no val split. Range-image .npy files are not
+// scans and are refused.
+PreparePlan plan_scans(const std::string& dir, int val_every, const ReadOptions& read = {});
+
 struct PrepareResult {
   size_t frames = 0;
   double seconds = 0;
@@ -45,6 +54,13 @@ struct PrepareResult {
 // worker threads under a lock.
 PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profile, const std::string& out, int threads,
                             bool force, const std::function<void(size_t, size_t)>& progress = {});
+
+// The complete frames of a sensor capture, projected with `profile` and
+// split as plan_scans does. Nothing is left behind on an error or when the
+// capture has no complete frame.
+PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureOptions& capture,
+                                         const SensorProfile& profile, const std::string& out, int val_every,
+                                         bool force, const std::function<void(size_t, size_t)>& progress = {});
 
 // Frame sampling helpers (exposed for tests): `quota` frames of each drive
 // with `sizes[d]` frames, summing to min(total, sum(sizes)).

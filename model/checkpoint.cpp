@@ -134,17 +134,36 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
   for (auto& [k, t] : expected) t.copy_(given[k]);
 }
 
-TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device) {
-  Checkpoint ck = read_checkpoint(checkpoint_path);
+TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
+                               torch::Device device, int64_t cols) {
   ModelConfig cfg;
   if (!config_path.empty()) cfg = load_config(config_path);
   else if (ck.config) cfg = *ck.config;
-  else throw file_error(checkpoint_path, "checkpoint has neither tulip_config nor args; pass --config");
+  else throw file_error(source, "checkpoint has neither tulip_config nor args; pass --config");
+  if (cols > 0) {
+    cfg.img_size[1] = cfg.target_img_size[1] = cols;
+    try {
+      cfg.validate();
+    } catch (const UsageError& e) {
+      throw file_error(source, "the network cannot run at " + std::to_string(cols) + " columns: " + e.what());
+    }
+  }
   TulipNet net(cfg);
-  load_state_dict(*net, ck.model, checkpoint_path);
+  load_state_dict(*net, ck.model, source);
   net->to(device);
   net->eval();
   return net;
+}
+
+TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device) {
+  return tulip_from_checkpoint(read_checkpoint(checkpoint_path), checkpoint_path, config_path, device);
+}
+
+bool trained_on_crops(const Checkpoint& ck) {
+  const pickle::Value args = ck.get("args");
+  const pickle::Node* attrs = args ? args->attributes() : nullptr;
+  const pickle::Value crop = attrs ? attrs->get("crop") : nullptr;
+  return crop && crop->is(pickle::Kind::boolean) && crop->b;
 }
 
 void save_checkpoint(const std::string& path, const TulipNetImpl& net,

@@ -169,7 +169,7 @@ void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
   const RayTable rays = make_ray_table(spec.profile);
   const fs::path root(spec.out_dir);
   const int total = spec.train + spec.val;
-  const bool row0_bottom = spec.profile.model == BeamModel::Kitti || spec.profile.model == BeamModel::Carla;
+  const bool row0_bottom = spec.profile.rows_ascend();
   parallel_scans(
       total, spec.threads,
       [&](int k) {

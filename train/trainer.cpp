@@ -18,6 +18,7 @@
 #include "data/loader.h"
 #include "data/random.h"
 #include "eval/metrics.h"
+#include "model/checkpoint.h"
 #include "model/device.h"
 #include "model/tulip.h"
 #include "train/flat_adamw.h"
@@ -203,6 +204,10 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   torch::optim::AdamW optim(param_groups(net, opt.weight_decay),
                             torch::optim::AdamWOptions(opt.lr).betas({0.9, 0.95}).eps(1e-8));
 
+  if (!opt.init.empty() && opt.resume.empty()) {
+    load_state_dict(*net, read_checkpoint(opt.init).model, opt.init);
+    if (main) std::cerr << "weights from " << opt.init << "\n";
+  }
   TrainState st;
   st.scaler.enabled = opt.amp && device.is_cuda();
   if (!opt.resume.empty()) {
@@ -221,6 +226,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
                           {"low_data", opt.low_data},
                           {"profile", opt.profile.name},
                           {"model", opt.model_name},
+                          {"init", opt.init},
                           {"model_config", config_to_json(opt.model)},
                           {"factor", opt.factor},
                           {"epochs", opt.epochs},

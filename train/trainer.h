@@ -39,6 +39,10 @@ struct TrainOptions {
   int save_every = 1;           // checkpoint-<epoch>.pth every K epochs
   int keep_checkpoints = 0;     // 0 = keep all checkpoint-<epoch>.pth
   std::string resume;           // run folder (or .pth) to continue from
+  // Start from this checkpoint's weights (fine-tuning): new optimizer and
+  // schedule; its state dict must match `model` exactly (DataError listing
+  // the differences otherwise). A resumed run carries its own weights.
+  std::string init;
   // Schedule by training time instead of epochs: warmup over warmup_minutes,
   // then the half cosine down to min_lr at budget_minutes of training, where
   // the run ends (epochs is then only an upper bound). Trained time is kept in

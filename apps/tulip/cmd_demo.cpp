@@ -1,7 +1,8 @@
 // tulip demo: the whole pipeline on the embedded default (simulated KITTI
 // scans): simulate, train a small TULIP, evaluate it against bilinear,
-// nearest and the untrained network, write a report. A second run reuses
-// the dataset and the trained checkpoint that are already there.
+// nearest and the untrained network, write a report; then a real KITTI scan
+// through the demo network and the shipped model beside bilinear. A second
+// run reuses the dataset and the trained checkpoint that are already there.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -11,6 +12,9 @@
 #include "apps/tulip/command.h"
 #include "apps/tulip/demo_model.h"
 #include "infer/evaluate.h"
+#include "infer/shipped_models.h"
+#include "lidar/projection.h"
+#include "lidar/scan_io.h"
 #include "model/checkpoint.h"
 #include "model/device.h"
 #include "model/tulip.h"
@@ -27,6 +31,7 @@ namespace cmd_demo {  // named per file: the CLI is a unity build
 
 struct DemoArgs {
   std::string out = "demo";
+  std::string real;  // a real 64-beam KITTI scan; default the one that ships
   // About 10 minutes of training: a fresh `make demo` then ends within 15
   // (IoU keeps growing with steps: 0.454 after 6 min, 0.510 after 30).
   double minutes = 10.0;
@@ -43,8 +48,48 @@ struct DemoArgs {
   bool quiet = false;
 };
 
+const char* const kRealScan = "examples/real/kitti_000000.bin";
+
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// A real 64-beam scan, projected as the reference does; rows 0, 4, 8, ... are
+// the 16-beam input. The demo network and the shipped model beside bilinear,
+// official protocol, and a report of the frame. null when no scan is found.
+nlohmann::json real_scan(const DemoArgs& a, const fs::path& out, const std::string& demo_net) {
+  const std::string scan = a.real.empty() ? find_shipped_file(kRealScan) : a.real;
+  if (scan.empty()) {
+    std::printf("[5/5] no real scan: %s is not beside this binary or its source tree (give --real)\n", kRealScan);
+    return nullptr;
+  }
+  std::printf("[5/5] a real scan: %s (64-beam HDL-64E; rows 0, 4, 8, ... of its projection in, the rest to predict)\n",
+              scan.c_str());
+  const fs::path data = out / "real";
+  fs::create_directories(data / "val");
+  const SensorProfile kitti = builtin_profile("kitti");
+  write_range_image((data / "val" / "000000.npy").string(), project(read_scan(scan), kitti));
+  EvalOptions e;
+  e.data = data.string();
+  e.profile = "kitti";
+  e.methods = {"bilinear"};
+  e.keep_samples = 1;
+  EvalResult r = evaluate_split(e);
+  e.methods = {"tulip"};
+  e.model.checkpoint = demo_net;
+  append_method(r, evaluate_split(e), "tulip", "demo net");
+  const std::string shipped = find_shipped_model("kitti");
+  if (!shipped.empty()) {
+    e.model.checkpoint = shipped;
+    append_method(r, evaluate_split(e), "tulip", "shipped");
+    std::printf("  shipped model: %s\n", shipped.c_str());
+  }
+  std::printf("%s", comparison_table(r).c_str());
+  ReportInput in = report_input(r);
+  in.title = "tulip demo: a real KITTI scan (" + fs::path(scan).filename().string() + "), 16 -> 64 beams";
+  std::printf("  report: %s\n", write_report((out / "report_real").string(), in).c_str());
+  e.methods = r.methods;
+  return summary_json(r, e);
+}
 
 int run(const DemoArgs& a) {
   const auto t0 = Clock::now();
@@ -56,9 +101,9 @@ int run(const DemoArgs& a) {
 
   // 1. Data.
   if (fs::exists(data / "dataset.json")) {
-    std::printf("[1/4] reusing the simulated dataset in %s\n", data.c_str());
+    std::printf("[1/5] reusing the simulated dataset in %s\n", data.c_str());
   } else {
-    std::printf("[1/4] simulating %d training + %d held-out KITTI-profile scans (other scene seeds) into %s\n",
+    std::printf("[1/5] simulating %d training + %d held-out KITTI-profile scans (other scene seeds) into %s\n",
                 a.train, a.val, data.c_str());
     DatasetSpec spec;
     spec.out_dir = data.string();
@@ -88,7 +133,7 @@ int run(const DemoArgs& a) {
     have = fin && fin->is(pickle::Kind::boolean) && fin->b && ck.config && *ck.config == cfg;
   }
   if (have) {
-    std::printf("[2/4] reusing the trained network %s\n", trained.c_str());
+    std::printf("[2/5] reusing the trained network %s\n", trained.c_str());
   } else {
     TrainOptions o;
     o.data = data.string();
@@ -112,7 +157,7 @@ int run(const DemoArgs& a) {
     o.epochs = 1000000;  // an upper bound only
     o.eval_every = 10;
     if (fs::exists(last)) o.resume = run_dir.string();  // an interrupted run spends the time it has left
-    std::printf("[2/4] training TULIP (C=%lld, %lld parameters) on %d-column crops, batch %d, for %.1f min "
+    std::printf("[2/5] training TULIP (C=%lld, %lld parameters) on %d-column crops, batch %d, for %.1f min "
                 "(warmup + cosine over the time)\n",
                 (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, a.batch, a.minutes);
     Distributed single(DistEnv{}, torch::kCPU);
@@ -135,7 +180,7 @@ int run(const DemoArgs& a) {
   }
 
   // 3. Evaluation on the held-out scans, both protocols.
-  std::printf("[3/4] evaluating on %d held-out scans\n", a.val);
+  std::printf("[3/5] evaluating on %d held-out scans\n", a.val);
   nlohmann::json summary = nlohmann::json::object();
   EvalResult official;
   for (Protocol p : {Protocol::Official, Protocol::Valid}) {
@@ -170,9 +215,12 @@ int run(const DemoArgs& a) {
   ReportInput in = report_input(official);
   in.title = "tulip demo: simulated KITTI, 16 -> 64 beams";
   const std::string html = write_report(report.string(), in);
+  std::printf("\n[4/5] report: %s\n", html.c_str());
+
+  // 5. A real scan.
+  if (nlohmann::json real = real_scan(a, out, trained.string()); !real.is_null()) summary["real_scan"] = real;
   write_atomic((out / "summary.json").string(), summary.dump(1) + "\n");
-  std::printf("\n[4/4] report: %s\nsummary: %s\ntotal %.1f min\n", html.c_str(), (out / "summary.json").c_str(),
-              since(t0) / 60);
+  std::printf("\nsummary: %s\ntotal %.1f min\n", (out / "summary.json").c_str(), since(t0) / 60);
   return 0;
 }
 
@@ -197,6 +245,9 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                                 "Compute threads of training (0 = all; the small network trains fastest on one)")
                      ->capture_default_str();
                  app.add_option("--seed", a->seed)->capture_default_str();
+                 app.add_option("--real", a->real,
+                                "A real 64-beam KITTI scan (.bin) for the last step (default: the one that ships, "
+                                "examples/real/kitti_000000.bin)");
                  app.add_flag("--quiet", a->quiet, "No progress lines");
                  return std::function<int()>([a] {
                    if (a->minutes <= 0 || a->lr <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)

@@ -1,5 +1,6 @@
 // `tulip eval`: a validation split through TULIP and the classical
 // baselines (infer/evaluate.h): per-frame JSONL, summary.json, the table.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -8,6 +9,7 @@
 #include "apps/tulip/command.h"
 #include "eval/report.h"
 #include "infer/evaluate.h"
+#include "infer/shipped_models.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/progress.h"
@@ -24,10 +26,24 @@ struct Args {
   int report_frames = 3;
 };
 
+// No --checkpoint: tulip runs with the profile's shipped model when one
+// ships, unless --method asks for baselines only.
+void use_shipped_model(EvalOptions& e) {
+  if (!e.model.checkpoint.empty()) return;
+  const bool asked = std::find(e.methods.begin(), e.methods.end(), "tulip") != e.methods.end();
+  if (!e.methods.empty() && !asked) return;
+  e.model.checkpoint = asked ? require_shipped_model(e.profile, "--checkpoint") : find_shipped_model(e.profile);
+  if (!e.model.checkpoint.empty())
+    std::printf("model: %s (shipped for profile %s)\n", e.model.checkpoint.c_str(), e.profile.c_str());
+  else
+    std::printf("no model ships for profile %s: baselines only (give --checkpoint for tulip)\n", e.profile.c_str());
+}
+
 int run(Args& a) {
   a.e.protocol = protocol_from_name(a.protocol);
   if (a.report && a.out.empty()) throw UsageError("--report needs --out DIR");
   if (a.report_frames < 0) throw UsageError("--report-frames must be >= 0");
+  use_shipped_model(a.e);
   if (a.e.model.checkpoint.empty() && (a.e.model.mc_passes > 0 || !a.e.model.config.empty()))
     throw UsageError("--mc and --config need --checkpoint");
   a.e.keep_samples = a.report ? a.report_frames : 0;
@@ -54,15 +70,16 @@ cli::Registrar reg(
      [](CLI::App& app) -> std::function<int()> {
        auto a = std::make_shared<Args>();
        auto& e = a->e;
-       app.add_option("--checkpoint", e.model.checkpoint, "Model checkpoint; without it only the baselines run");
+       app.add_option("--checkpoint", e.model.checkpoint, "Model checkpoint or a shipped model's name (default: the model shipped for --profile; with "
+                      "none, and with --method naming only baselines, no model runs)");
        app.add_option("--config", e.model.config, "Model config JSON overriding the checkpoint's architecture");
        app.add_option("--data", e.data, "Dataset root (ROOT/val/*.npy, or a CARLA tree)")->required();
        app.add_option("--low-data", e.low_data, "Separate low-res root (default: rows 0, f, 2f, ... of --data)");
        app.add_option("--profile", e.profile, "Sensor profile: kitti, durlar, carla or a .json file")
            ->capture_default_str();
        app.add_option("--method", e.methods,
-                      "tulip | bilinear | nearest | bicubic, repeatable (default: tulip with a checkpoint, and the "
-                      "three baselines). Baselines interpolate between the kept rows")
+                      "tulip | bilinear | nearest | bicubic, repeatable (default: tulip when a model is given or "
+                      "ships, and the three baselines). Baselines interpolate between the kept rows")
            ->take_all();
        app.add_option("--protocol", a->protocol,
                       "official: the paper's (every pixel a point, zeros at the origin, MAE over all pixels); "

@@ -10,7 +10,9 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/tulip/command.h"
+#include "infer/shipped_models.h"
 #include "lidar/profile.h"
+#include "model/checkpoint.h"
 #include "model/config.h"
 #include "train/distributed.h"
 #include "train/trainer.h"
@@ -135,6 +137,10 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  app.add_option("--save-every", o.save_every, "checkpoint-<epoch>.pth every K epochs")->capture_default_str();
                  app.add_option("--keep", o.keep_checkpoints, "Keep only the newest K checkpoint-<epoch>.pth (0 = all)");
                  app.add_option("--val-frames", o.val_frames, "Validate on the first N frames (0 = all)");
+                 app.add_option("--init", o.init,
+                                "Start from this checkpoint's weights (fine-tuning; a shipped model's name such as "
+                                "kitti-sim works): its architecture unless --preset/--config, new optimizer and "
+                                "schedule");
                  app.add_option("--resume", o.resume, "Run folder (its last.pth) or .pth to continue from");
                  app.add_option("--budget-minutes", o.budget_minutes,
                                 "Schedule by training time: cosine over this many minutes, then stop (epochs = upper bound)");
@@ -177,7 +183,16 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                      o.model = load_config(a->config);
                      o.model_name = a->config;
                    }
-                   if (a->config.empty()) {
+                   if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
+                   if (a->config.empty() && a->preset.empty() && !o.init.empty()) {
+                     // Fine-tuning: the checkpoint's own architecture at the data's sizes.
+                     const Checkpoint ck = read_checkpoint(o.init);
+                     if (!ck.config) throw file_error(o.init, "has no architecture to start from; give --config");
+                     o.model = *ck.config;
+                     o.model.img_size = low;
+                     o.model.target_img_size = high;
+                     o.model_name = o.init;
+                   } else if (a->config.empty()) {
                      const std::string p = a->preset.empty() ? "tulip_base" : a->preset;
                      o.model = preset(p, low, high);
                      o.model_name = p;

@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "apps/tulip/command.h"
+#include "infer/shipped_models.h"
 #include "infer/upsampler.h"
 #include "lidar/npy.h"
 #include "lidar/scan_io.h"
@@ -23,6 +24,7 @@ namespace fs = std::filesystem;
 
 struct Args {
   UpsamplerOptions up;
+  ReadOptions read;
   std::string input, output, format;
   bool range_image = false, sigma = false, quiet = false;
   int batch = 8;
@@ -77,7 +79,7 @@ int run_file(const Args& a, Upsampler& up) {
   fs::path out = a.output;
   if (out_ext != fmt) out += "." + fmt;
   std::string rows_from;
-  const UpsampleResult r = up.upsample(std::vector<RangeImage>{up.read_input(a.input, &rows_from)}, 1)[0];
+  const UpsampleResult r = up.upsample(std::vector<RangeImage>{up.read_input(a.input, &rows_from, a.read)}, 1)[0];
   write_outputs(a, up, r, out);
   print_result(a.input, r, up, out, rows_from);
   return 0;
@@ -119,7 +121,7 @@ int run_folder(const Args& a, Upsampler& up) {
     for (size_t i = first; i < std::min(files.size(), first + size_t(a.batch)); ++i) {
       try {
         std::string how;
-        lows.push_back(up.read_input(files[i].string(), &how));
+        lows.push_back(up.read_input(files[i].string(), &how, a.read));
         ++rows_from[how];
         names.push_back(files[i]);
       } catch (const DataError& e) {
@@ -162,6 +164,10 @@ int run(Args& a) {
   if (a.sigma && a.up.mc_passes == 0) throw UsageError("--sigma needs Monte-Carlo dropout (--mc N)");
   std::error_code ec;
   if (!fs::exists(a.input, ec)) throw file_error(a.input, "no such file or folder");
+  if (a.up.checkpoint.empty()) {
+    a.up.checkpoint = require_shipped_model(a.up.profile, "--checkpoint");
+    std::printf("model: %s (shipped for profile %s)\n", a.up.checkpoint.c_str(), a.up.profile.c_str());
+  }
   Upsampler up(a.up);
   return fs::is_directory(a.input, ec) ? run_folder(a, up) : run_file(a, up);
 }
@@ -170,13 +176,17 @@ cli::Registrar reg(
     {"upsample", "Upsample LiDAR scans (or low-res range images, or folders of them) to dense point clouds",
      [](CLI::App& app) -> std::function<int()> {
        auto a = std::make_shared<Args>();
-       app.add_option("--checkpoint", a->up.checkpoint, "Model checkpoint (.pth of tulip train or the reference)")
-           ->required();
+       app.add_option("--checkpoint", a->up.checkpoint,
+                      "Model checkpoint (.pth of tulip train or the reference, or a shipped model's name such as "
+                      "kitti-sim); default: the model shipped for --profile");
        app.add_option("--input", a->input,
                       "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
                       "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
            ->required();
        app.add_option("--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
+       app.add_option("--fields", a->read.bin_fields,
+                      "Raw .bin record layout, e.g. xyzi, xyzir, xyzirt (default: by name: KITTI xyzi, nuScenes "
+                      "*.pcd.bin xyzir)");
        app.add_option("--config", a->up.config, "Model config JSON overriding the checkpoint's architecture");
        app.add_option("--profile", a->up.profile,
                       "Sensor profile: " + builtin_profile_names() + ", a profile .json or an Ouster metadata .json")

@@ -20,19 +20,6 @@ bool is_folder_target(const std::string& out) {
   return out.back() == '/' || fs::is_directory(out, ec) || fs::path(out).extension().empty();
 }
 
-CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols) {
-  if (!is_capture_path(in))
-    throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
-  if (a.echo != "strongest" && a.echo != "last")
-    throw UsageError("--return must be strongest or last, not '" + a.echo + "'");
-  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne captures (--sensor)");
-  CaptureOptions o;
-  o.ouster_metadata = a.meta, o.velodyne_sensor = a.sensor, o.velodyne_calibration = a.calibration;
-  o.echo = a.echo == "last" ? VelodyneReturn::Last : VelodyneReturn::Strongest;
-  o.image_cols = cols, o.udp_port = a.port;
-  return o;
-}
-
 // What the output format takes, checked before any work.
 void check_output(const std::string& path, const WriteOptions& wo) {
   const ScanFormat f = format_from_extension(path);
@@ -143,6 +130,19 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
 }
 
 }  // namespace convert_capture_impl
+
+CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols) {
+  if (!is_capture_path(in))
+    throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
+  if (a.echo != "strongest" && a.echo != "last")
+    throw UsageError("--return must be strongest or last, not '" + a.echo + "'");
+  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne captures (--sensor)");
+  CaptureOptions o;
+  o.ouster_metadata = a.meta, o.velodyne_sensor = a.sensor, o.velodyne_calibration = a.calibration;
+  o.echo = a.echo == "last" ? VelodyneReturn::Last : VelodyneReturn::Strongest;
+  o.image_cols = cols, o.udp_port = a.port;
+  return o;
+}
 
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
   app.add_option("--meta", a.meta, "Ouster capture (.pcap): the sensor's metadata JSON");

@@ -19,6 +19,9 @@ struct CaptureConvertArgs {
 
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a);
 
+// The reader's options of a capture input `in` (UsageError for what does not fit).
+CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols);
+
 // `wo` for point outputs; `npy_points`: a .npy output holds N x 4 points
 // instead of the range image; `velodyne_cols`: Velodyne image width (0 = default).
 int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,

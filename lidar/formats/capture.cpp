@@ -20,9 +20,14 @@ std::string ports_seen(const std::map<uint16_t, size_t>& ports) {
   return s;
 }
 
-// Feeds the datagrams on `port` to `feed` until the file ends or `stop` is set.
-void pump(PcapReader& pcap, int port, CaptureStats& st, const bool& stop,
-          const std::function<void(const UdpDatagram&)>& feed, std::map<uint16_t, size_t>& other_ports) {
+// Streams the datagrams of `path` on `port` into a decoder (`add`), then
+// flushes it (`finish`) unless on_frame asked to stop. Returns the other
+// ports seen, for messages.
+std::map<uint16_t, size_t> stream(const std::string& path, int port, CaptureStats& st, const bool& stop,
+                                  const std::function<void(const UdpDatagram&)>& add,
+                                  const std::function<void()>& finish) {
+  PcapReader pcap(path);
+  std::map<uint16_t, size_t> other_ports;
   UdpDatagram d;
   while (!stop && pcap.next(d)) {
     if (d.dst_port != port) {
@@ -30,10 +35,17 @@ void pump(PcapReader& pcap, int port, CaptureStats& st, const bool& stop,
       if (other_ports.size() < 32 || other_ports.count(d.dst_port)) ++other_ports[d.dst_port];
       continue;
     }
-    feed(d);
+    add(d);
   }
   st.stopped_early = stop;
   st.pcap = pcap.stats();
+  if (!stop) finish();
+  return other_ports;
+}
+
+// Hands a decoded frame on until on_frame says stop.
+void emit(bool& stop, const std::function<bool(CaptureFrame&)>& on_frame, CaptureFrame&& f) {
+  if (!stop) stop = !on_frame(f);
 }
 
 CaptureStats read_ouster(const std::string& path, const CaptureOptions& opt,
@@ -43,14 +55,11 @@ CaptureStats read_ouster(const std::string& path, const CaptureOptions& opt,
   CaptureStats st;
   bool stop = false;
   OusterDecoder dec(meta, [&](OusterFrame&& f) {
-    if (stop) return;
-    CaptureFrame cf{f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)};
-    stop = !on_frame(cf);
+    emit(stop, on_frame, {f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)});
   });
-  PcapReader pcap(path);
-  std::map<uint16_t, size_t> other;
-  pump(pcap, port, st, stop, [&](const UdpDatagram& d) { dec.add_packet(d.payload.data(), d.payload.size()); }, other);
-  if (!stop) dec.finish();
+  const auto other = stream(
+      path, port, st, stop, [&](const UdpDatagram& d) { dec.add_packet(d.payload.data(), d.payload.size()); },
+      [&] { dec.finish(); });
   const OusterStats& os = dec.stats();
   if (os.packets == 0)
     throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the lidar port of " +
@@ -87,15 +96,12 @@ CaptureStats read_velodyne(const std::string& path, const CaptureOptions& opt,
   CaptureStats st;
   bool stop = false;
   VelodyneDecoder dec(vo, [&](VelodyneFrame&& f) {
-    if (stop) return;
-    CaptureFrame cf{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
-    stop = !on_frame(cf);
+    emit(stop, on_frame, {f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)});
   });
-  PcapReader pcap(path);
-  std::map<uint16_t, size_t> other;
-  pump(pcap, port, st, stop, [&](const UdpDatagram& d) { dec.add_packet(d.payload.data(), d.payload.size(), d.time_ns); },
-       other);
-  if (!stop) dec.finish();
+  const auto other = stream(
+      path, port, st, stop,
+      [&](const UdpDatagram& d) { dec.add_packet(d.payload.data(), d.payload.size(), d.time_ns); },
+      [&] { dec.finish(); });
   const VelodyneStats& vs = dec.stats();
   if (vs.packets == 0)
     throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the Velodyne data port (" +

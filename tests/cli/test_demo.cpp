@@ -38,6 +38,16 @@ TEST(Demo, MiniatureRunWritesTheReportAndSummary) {
     for (auto method : {"tulip", "bilinear", "nearest", "untrained"})
       EXPECT_TRUE(j[protocol]["methods"].contains(method)) << protocol << " " << method;
   EXPECT_NE(first.out.find("bilinear frame by frame: tulip better on MAE"), std::string::npos) << first.out;
+  // It ends with the real scan that ships: demo net and shipped model beside bilinear.
+  EXPECT_NE(first.out.find("a real scan: "), std::string::npos) << first.out;
+  EXPECT_NE(first.out.find("kitti_000000.bin"), std::string::npos) << first.out;
+  for (auto method : {"bilinear", "demo net", "shipped"})
+    EXPECT_TRUE(j["real_scan"]["methods"].contains(method)) << method;
+  EXPECT_EQ(j["real_scan"]["frames"], 1);
+  EXPECT_TRUE(fs::exists(out / "report_real" / "index.html"));
+  // The shipped model beats bilinear on this real scan (what the README reports).
+  const auto& real = j["real_scan"]["methods"];
+  EXPECT_LT(real["shipped"]["all"]["mae_m"]["mean"].get<double>(), real["bilinear"]["all"]["mae_m"]["mean"].get<double>());
   // The second run reuses the dataset and the network.
   const CliRun second = tulip_cli(mini_demo(out));
   ASSERT_EQ(second.code, 0) << second.out;

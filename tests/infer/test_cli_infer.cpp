@@ -200,8 +200,56 @@ TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
   EXPECT_EQ(j["frames"], 1);
   EXPECT_TRUE(contains(r.out, "2.0892")) << r.out;  // the paper's kitti bilinear row printed beside
   EXPECT_TRUE(contains(r.out, "its bilinear rows do not reproduce")) << r.out;  // with the warning
-  r = tulip_cli("eval --data " + data_ + " --profile kitti --method tulip");
+  // tulip without a checkpoint, for a profile no model ships for.
+  r = tulip_cli("eval --data " + data_ + " --profile durlar --method tulip");
   EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_TRUE(contains(r.out, "no model ships for profile 'durlar'")) << r.out;
   r = tulip_cli("eval --data " + data_ + " --profile kitti --method cubic");
   EXPECT_EQ(r.code, 2) << r.out;
 }
+
+namespace cli_infer_test {
+
+// Without --checkpoint, eval and upsample run the model shipped for the profile.
+TEST_F(EndToEnd, ShippedModelWithoutCheckpoint) {
+  tulip_infer_test::Scratch out;
+  CliRun r = tulip_cli("eval --data " + data_ + " --profile kitti --frames 1 --out " + (out / "e") + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(contains(r.out, "kitti-sim.pth (shipped for profile kitti)")) << r.out;
+  const auto j = nlohmann::json::parse(read_file(out / "e/summary.json"));
+  EXPECT_EQ(j["method_order"], (std::vector<std::string>{"tulip", "bilinear", "nearest", "bicubic"}));
+  EXPECT_EQ(fs::path(j["checkpoint"].get<std::string>()).filename(), "kitti-sim.pth");
+  r = tulip_cli("upsample --input " + bins_[0] + " --output " + (out / "u.ply"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(contains(r.out, "kitti-sim.pth (shipped for profile kitti)")) << r.out;
+  EXPECT_GT(read_scan(out / "u.ply").size(), 30000u);
+  // By name, from any folder.
+  r = tulip_cli("upsample --checkpoint kitti-sim --input " + bins_[0] + " --output " + (out / "n.ply"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_scan(out / "n.ply").size(), read_scan(out / "u.ply").size());
+}
+
+// --fields reads a raw .bin of another layout exactly as the same scan in KITTI's.
+TEST_F(EndToEnd, UpsampleReadsBinLayoutsWithFields) {
+  tulip_infer_test::Scratch out;
+  WriteOptions w;
+  w.bin_fields = "ixyz";
+  write_scan(out / "ixyz.bin", read_scan(bins_[0]), w);
+  CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " + (out / "a.ply"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + (out / "ixyz.bin") + " --fields ixyz --output " +
+                (out / "b.ply"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud a = read_scan(out / "a.ply"), b = read_scan(out / "b.ply");
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t k = 0; k < a.size(); k += 997) {
+    EXPECT_EQ(a.points[k].x, b.points[k].x);
+    EXPECT_EQ(a.points[k].z, b.points[k].z);
+  }
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + (out / "ixyz.bin") + " --fields xyzq --output " +
+                (out / "c.ply"));
+  EXPECT_EQ(r.code, 2) << r.out;  // not a layout
+  EXPECT_FALSE(fs::exists(out / "c.ply"));
+}
+
+}  // namespace cli_infer_test

@@ -6,6 +6,8 @@
 
 #include "lidar/formats/capture.h"
 #include "lidar/npy.h"
+#include "lidar/profile.h"
+#include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "tests/cli_run.h"
 #include "tests/lidar/capture_test_util.h"
@@ -141,4 +143,38 @@ TEST(CliCapture, VelodyneToPoints) {
   ASSERT_EQ(c.size(), frames[0].cloud.size());
   EXPECT_EQ(c.points.back().z, frames[0].cloud.points.back().z);
   EXPECT_EQ(c.time, frames[0].cloud.time);
+}
+
+TEST(CliCapture, PrepareScansFromACaptureAndAFolder) {
+  ScratchDir dir;
+  const OusterSpec s(OusterProfile::LowData, 8);
+  write_ouster_capture(dir, s);
+  const auto frames = decoded(dir);
+  ASSERT_EQ(frames.size(), 2u);
+  // The capture's complete frames, projected with the sensor's own profile (the metadata).
+  CliRun r = tulip_cli("prepare scans --input " + (dir / "cap.pcap") + " --meta " + (dir / "meta.json") + " --out " +
+                       (dir / "ds") + " --val-every 2 --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("prepared 2 frames"), std::string::npos) << r.out;
+  const SensorProfile p = resolve_profile(dir / "meta.json");
+  expect_image(dir / "ds/train/00000000.npy", project(frames[0].cloud, p));
+  expect_image(dir / "ds/val/00000000.npy", project(frames[1].cloud, p));
+  // The same frames as files in a folder give the same dataset.
+  r = tulip_cli("convert " + (dir / "cap.pcap") + " " + (dir / "pcds/") + " --meta " + (dir / "meta.json") +
+                " --format pcd");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = tulip_cli("prepare scans --input " + (dir / "pcds") + " --profile " + (dir / "meta.json") + " --out " +
+                (dir / "ds2") + " --val-every 2 --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_file(dir / "ds2/train/00000000.npy"), read_file(dir / "ds/train/00000000.npy"));
+  EXPECT_EQ(read_file(dir / "ds2/val/00000000.npy"), read_file(dir / "ds/val/00000000.npy"));
+  // A capture without its sensor, a folder without a profile, a truncated capture: errors, nothing written.
+  EXPECT_EQ(tulip_cli("prepare scans --input " + (dir / "cap.pcap") + " --out " + (dir / "x")).code, 2);
+  EXPECT_EQ(tulip_cli("prepare scans --input " + (dir / "pcds") + " --out " + (dir / "x")).code, 2);
+  write_bytes(dir / "cut.pcap", read_file(dir / "cap.pcap").substr(0, read_file(dir / "cap.pcap").size() - 300));
+  r = tulip_cli("prepare scans --input " + (dir / "cut.pcap") + " --meta " + (dir / "meta.json") + " --out " +
+                (dir / "x") + " --quiet");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(dir / "cut.pcap"), std::string::npos) << r.out;
+  EXPECT_TRUE(!fs::exists(dir / "x") || fs::is_empty(dir / "x"));
 }

@@ -201,3 +201,68 @@ TEST(Prepare, DurlarUsesTheReferenceDrivesAndFrameSkips) {
   }
   expect_error([&] { plan_durlar(dir / "ds"); }, dir / "ds", "no DurLAR train frames");
 }
+
+TEST(Prepare, AFolderOfScansSplitsEveryNthToVal) {
+  ScratchDir dir;
+  make_kitti_tree(dir / "raw", {2});
+  const fs::path raw = dir / "raw";
+  // Other formats and a subfolder: a user's recordings as they come.
+  write_scan(dir / "raw/a.pcd", read_scan(kScan));
+  fs::create_directories(raw / "z");
+  write_scan(dir / "raw/z/b.ply", read_scan(dir / "raw/mirrored.bin"));
+  const PreparePlan p = plan_scans(raw.string(), 2);
+  // Sorted: 2011_09_26/.../0000000000.bin, .../0000000001.bin, a.pcd, mirrored.bin, z/b.ply
+  ASSERT_EQ(p.train.size() + p.val.size(), 5u);
+  ASSERT_EQ(p.val.size(), 2u);
+  EXPECT_EQ(fs::path(p.val[0]).filename(), "0000000001.bin");
+  EXPECT_EQ(fs::path(p.val[1]).filename(), "mirrored.bin");
+  EXPECT_EQ(fs::path(p.train[1]).filename(), "a.pcd");
+  const SensorProfile k = builtin_profile("kitti");
+  EXPECT_EQ(build_dataset(p, k, dir / "ds", 2, false).frames, 5u);
+  EXPECT_EQ(files_in(dir / "ds/val"), (std::set<std::string>{"00000000.npy", "00000001.npy"}));
+  const NpyArray a = read_npy(dir / "ds/train/00000002.npy");  // z/b.ply
+  const RangeImage want = project(read_scan(p.train[2]), k);
+  ASSERT_EQ(a.shape, (std::vector<size_t>{64, 1024, 2}));
+  for (size_t j = 0; j < want.size(); ++j) ASSERT_EQ(a.data[2 * j], want.range[j]);
+  // No val split.
+  EXPECT_TRUE(plan_scans(raw.string(), 0).val.empty());
+  EXPECT_EQ(plan_scans(raw.string(), 0).train.size(), 5u);
+  // One scan and every scan to val leaves nothing to train on.
+  ScratchDir one;
+  fs::create_directories(one / "s");
+  write_scan(one / "s/x.bin", read_scan(kScan));
+  expect_error<UsageError>([&] { plan_scans(one / "s", 1); }, one / "s", "none for training");
+  // A range image is not a scan.
+  const std::vector<float> img(8 * 16 * 2, 1.f);
+  write_npy(one / "s/image.npy", img.data(), {8, 16, 2});
+  expect_error([&] { plan_scans(one / "s", 0); }, one / "s/image.npy", "range image");
+  // An empty folder, a missing one.
+  fs::create_directories(one / "empty");
+  expect_error([&] { plan_scans(one / "empty", 0); }, one / "empty", "no scans");
+  expect_error([&] { plan_scans(one / "missing", 0); }, one / "missing", "does not exist");
+}
+
+TEST(Prepare, AFolderOfRawBinsWithAnotherLayout) {
+  ScratchDir dir;
+  PointCloud scan = read_scan(kScan);
+  scan.points.pop_back();  // 119,999 records of 20 bytes: a multiple of neither 16 nor 24
+  scan.ring.assign(scan.size(), 0);
+  for (size_t i = 0; i < scan.size(); ++i) scan.ring[i] = int(i % 64);
+  WriteOptions w;
+  w.bin_fields = "xyzir";
+  fs::create_directories(dir / "raw");
+  write_scan(dir / "raw/0.bin", scan, w);
+  write_scan(dir / "raw/1.bin", scan, w);
+  const PreparePlan p = plan_scans(dir / "raw", 2, ReadOptions{"xyzir"});
+  EXPECT_EQ(build_dataset(p, builtin_profile("kitti"), dir / "ds", 1, false).frames, 2u);
+  const NpyArray a = read_npy(dir / "ds/val/00000000.npy");
+  PointCloud plain = scan;
+  plain.ring.clear();
+  const RangeImage want = project(plain, builtin_profile("kitti"));
+  for (size_t j = 0; j < want.size(); ++j) ASSERT_EQ(a.data[2 * j], want.range[j]);
+  // Read as KITTI's four floats: the size check refuses it, nothing is written.
+  const PreparePlan wrong = plan_scans(dir / "raw", 2, ReadOptions{"xyzi"});
+  expect_error([&] { build_dataset(wrong, builtin_profile("kitti"), dir / "ds2", 1, false); }, dir / "raw/",
+               "multiple of 16");
+  EXPECT_FALSE(fs::exists(dir / "ds2/train"));
+}

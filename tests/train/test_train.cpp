@@ -11,10 +11,12 @@
 
 #include "eval/summary.h"
 #include "infer/evaluate.h"
+#include "infer/upsampler.h"
 #include "model/checkpoint.h"
 #include "tests/train/train_fixture.h"
 #include "train/schedule.h"
 #include "train/trainer.h"
+#include "util/error.h"
 
 using namespace tulip;
 using namespace tulip::testing;
@@ -433,5 +435,84 @@ TEST(Train, TimeBudgetResumesWithTheTimeLeft) {
   EXPECT_TRUE(c.finished);
   EXPECT_EQ(c.steps, b.steps);
   EXPECT_EQ(log_lines(dir / "run", "step").size(), steps.size());
+  fs::remove_all(dir);
+}
+
+TEST(Train, InitStartsFromTheCheckpointsWeightsWithAFreshSchedule) {
+  auto dir = scratch("init");
+  for (const char* sub : {"a", "b"}) fs::create_directories(dir / sub);
+  TrainOptions a = tiny_run(dir / "a");
+  a.max_steps = 30;
+  a.lr = 2e-3;
+  a.warmup_epochs = 0;
+  Distributed single(DistEnv{}, torch::kCPU);
+  train(a, single);
+  const fs::path from = dir / "a" / "run" / "last.pth";
+
+  TrainOptions b = tiny_run(dir / "b");
+  b.seed = a.seed + 17;  // another random start, which the weights must replace
+  b.init = from.string();
+  b.lr = 1e-12;          // a step that cannot move the weights measurably
+  b.warmup_epochs = 0;
+  b.max_steps = 1;
+  train(b, single);
+  const fs::path fine = dir / "b" / "run" / "last.pth";
+  EXPECT_LT(max_diff(weights(from), weights(fine)), 1e-6);
+  EXPECT_EQ(log_lines(dir / "b" / "run", "step").size(), 1u) << "a new schedule, not the old run's steps";
+  EXPECT_EQ(read_checkpoint(fine.string()).get("epoch")->i, 0);
+
+  // Without init the same seed starts elsewhere.
+  TrainOptions c = b;
+  c.init.clear();
+  c.out = (dir / "c" / "run").string();
+  train(c, single);
+  EXPECT_GT(max_diff(weights(from), weights(dir / "c" / "run" / "last.pth")), 1e-3);
+
+  // A checkpoint of another architecture: one error listing the mismatches.
+  TrainOptions d = b;
+  d.out = (dir / "d" / "run").string();
+  d.model.embed_dim = 16;
+  try {
+    train(d, single);
+    FAIL() << "no error";
+  } catch (const DataError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(from.string()), std::string::npos) << m;
+    EXPECT_NE(m.find("shape of"), std::string::npos) << m;
+  }
+  EXPECT_FALSE(fs::exists(dir / "d" / "run" / "last.pth"));
+  fs::remove_all(dir);
+}
+
+TEST(Train, CliInitTakesTheCheckpointsArchitecture) {
+  auto dir = scratch("init_cli");
+  auto args = base_args(tiny_config(dir), dir / "a");
+  args.insert(args.end(), {"--max-steps", "3", "--eval-every", "0"});
+  ASSERT_EQ(run_tulip(args, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
+  // No --config: the architecture comes from --init.
+  std::vector<std::string> fine = {"train", "--data", small_dataset(), "--profile", "kitti", "--init",
+                                   (dir / "a" / "last.pth").string(), "--out", (dir / "b").string(),
+                                   "--crop-width", "128", "--batch", "2", "--max-steps", "2", "--eval-every", "0",
+                                   "--workers", "1", "--threads", "1", "--quiet"};
+  ASSERT_EQ(run_tulip(fine, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
+  const auto run = nlohmann::json::parse(slurp((dir / "b" / "run.json").string()));
+  EXPECT_EQ(run["model_config"]["embed_dim"], 8);
+  EXPECT_EQ(run["init"], (dir / "a" / "last.pth").string());
+  // Trained on 128-column crops, the checkpoint runs on whole 1024-column scans.
+  UpsamplerOptions uo;
+  uo.checkpoint = (dir / "b" / "last.pth").string();
+  Upsampler up(uo);
+  EXPECT_EQ(up.high_profile().cols, 1024);
+  EXPECT_EQ(up.net()->config().img_size[1], 1024);
+  EXPECT_TRUE(trained_on_crops(read_checkpoint(uo.checkpoint)));
+  // A network saved at its own width is not widened.
+  save_checkpoint((dir / "narrow.pth").string(), *make_tulip(load_config(tiny_config(dir)), 1));
+  uo.checkpoint = (dir / "narrow.pth").string();
+  EXPECT_THROW(Upsampler{uo}, DataError);
+  // A mismatching override is refused with the differences, exit 1.
+  fine.insert(fine.end(), {"--embed-dim", "16"});
+  fine[8] = (dir / "c").string();
+  EXPECT_EQ(run_tulip(fine, (dir / "c.txt").string()), 1) << slurp((dir / "c.txt").string());
+  EXPECT_NE(slurp((dir / "c.txt").string()).find("shape of"), std::string::npos);
   fs::remove_all(dir);
 }
