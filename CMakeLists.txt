@@ -26,12 +26,39 @@ find_package(nlohmann_json REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(Torch REQUIRED)
 find_package(CLI11 CONFIG QUIET)
+# `import tulip` (python/): on when pybind11 is installed (`make deps` installs
+# it), off under the sanitizers (the interpreter is not instrumented). The
+# libraries are then compiled position-independent so that the module links them.
+if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+  set(Python3_EXECUTABLE /usr/bin/python3)  # the system's, with Debian's numpy and pytest
+endif()
+find_package(Python3 COMPONENTS Interpreter Development QUIET)
+find_package(pybind11 CONFIG QUIET)
+if(pybind11_FOUND AND Python3_FOUND AND NOT TULIP_SANITIZE)
+  set(_python_default ON)
+else()
+  set(_python_default OFF)
+endif()
+option(TULIP_PYTHON "Build the Python module into build/python" ${_python_default})
+if(TULIP_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 
 include(${CMAKE_SOURCE_DIR}/cmake/TorchSystemIncludes.cmake)
 
 # The torch precompiled header is ~0.5 GB and takes seconds to load: sources
 # that include nothing of LibTorch (directly or through model/ train/ infer/
 # headers) compile without it.
+# A target reusing tulip's precompiled header: its compile flags must match
+# the library's, position-independence included (the Python module's PIC).
+function(tulip_reuse_torch_pch target)
+  target_precompile_headers(${target} REUSE_FROM tulip)
+  tulip_skip_pch_without_torch(${target})
+  if(CMAKE_POSITION_INDEPENDENT_CODE)
+    target_compile_options(${target} PRIVATE -fPIC)
+  endif()
+endfunction()
+
 function(tulip_skip_pch_without_torch target)
   get_target_property(srcs ${target} SOURCES)
   foreach(src ${srcs})
@@ -55,7 +82,9 @@ endfunction()
 # tulip_base: plain C++ (no LibTorch): util, lidar, sim, data, eval.
 file(GLOB TULIP_BASE_SRC CONFIGURE_DEPENDS
   util/*.cpp lidar/*.cpp lidar/formats/*.cpp sim/*.cpp data/*.cpp eval/*.cpp)
-add_library(tulip_base STATIC ${TULIP_BASE_SRC})
+include(${CMAKE_SOURCE_DIR}/cmake/EmbedReportAssets.cmake)
+tulip_embed_report_assets(${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
+add_library(tulip_base STATIC ${TULIP_BASE_SRC} ${REPORT_ASSETS_SRC})
 target_include_directories(tulip_base PUBLIC ${CMAKE_SOURCE_DIR})
 # libpcap reads sensor captures (lidar/formats/pcap.cpp; Debian: libpcap-dev).
 find_library(PCAP_LIBRARY pcap REQUIRED)
@@ -105,8 +134,7 @@ file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp bench/*.cpp)
 add_executable(tulip_cli ${TULIP_CLI_SRC})
 set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(tulip_cli PRIVATE tulip)
-target_precompile_headers(tulip_cli REUSE_FROM tulip)
-tulip_skip_pch_without_torch(tulip_cli)
+tulip_reuse_torch_pch(tulip_cli)
 tulip_unity(tulip_cli 9)
 if(TARGET CLI11::CLI11)
   target_link_libraries(tulip_cli PRIVATE CLI11::CLI11)
@@ -127,4 +155,8 @@ install(DIRECTORY examples/real/ DESTINATION share/tulip/examples/real)
 if(TULIP_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(TULIP_PYTHON)
+  add_subdirectory(python)
 endif()

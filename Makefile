@@ -9,11 +9,12 @@ endif
 
 # Debian packages the project needs (see README).
 PACKAGES = cmake g++ make libtorch-dev libopenblas0-openmp libnanoflann-dev libpng-dev libyaml-cpp-dev \
-           libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev libdnnl-dev pcl-tools libpcap-dev
+           libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev libdnnl-dev pcl-tools libpcap-dev \
+           pybind11-dev python3-dev python3-numpy python3-pytest chromium
 # `make fuzz` only: clang with libFuzzer and the sanitizer runtimes.
 FUZZ_PACKAGES = clang libclang-rt-14-dev
 
-.PHONY: deps install-packages build test test-fast fuzz demo bench clean format
+.PHONY: deps install-packages build python test test-fast fuzz demo bench clean format
 
 deps:
 	@$(MAKE) --no-print-directory install-packages NEED="$(PACKAGES)"
@@ -31,6 +32,10 @@ $(BUILD)/CMakeCache.txt:
 
 build: deps $(BUILD)/CMakeCache.txt
 	cmake --build $(BUILD) -j $(JOBS)
+
+# `import tulip` into $(BUILD)/python (also part of `make build`).
+python: deps $(BUILD)/CMakeCache.txt
+	cmake --build $(BUILD) -j $(JOBS) --target tulip_py
 
 # A skipped test is a failed one here: nothing may skip and pass.
 CTEST = cd $(BUILD) && ctest --output-on-failure -j $(JOBS)

@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 
+#include "eval/report_assets.h"
 #include "eval/summary.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
@@ -119,20 +121,67 @@ std::string bin_chart(const std::vector<std::pair<std::string, Summary>>& sums, 
   return o.str();
 }
 
-// Returned points (range > 0) of a normalized image.
+// Pixels with a return (range > 0) of a normalized image, row-major.
+std::vector<size_t> returned_pixels(const std::vector<float>& img) {
+  std::vector<size_t> px;
+  for (size_t i = 0; i < img.size(); ++i)
+    if (img[i] > 0.f) px.push_back(i);
+  return px;
+}
+
+// The points of those pixels.
 PointCloud returned_points(const std::vector<float>& img, const SensorProfile& p) {
   const std::vector<float> xyz = unproject_normalized(img.data(), p);
   PointCloud c;
   c.has_intensity = false;
-  for (int r = 0; r < p.rows; ++r)
-    for (int col = 0; col < p.cols; ++col) {
-      if (!(img[size_t(r) * p.cols + col] > 0.f)) continue;
-      const float* q = xyz.data() + 3 * point_index(p, r, col);
-      Point pt;
-      pt.x = q[0], pt.y = q[1], pt.z = q[2];
-      c.points.push_back(pt);
-    }
+  for (size_t i : returned_pixels(img)) {
+    const float* q = xyz.data() + 3 * point_index(p, int(i / p.cols), int(i % p.cols));
+    Point pt;
+    pt.x = q[0], pt.y = q[1], pt.z = q[2];
+    c.points.push_back(pt);
+  }
   return c;
+}
+
+std::string base64(const uint8_t* data, size_t n) {
+  static const char* const abc = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((n + 2) / 3 * 4);
+  for (size_t i = 0; i < n; i += 3) {
+    const uint32_t v = uint32_t(data[i]) << 16 | (i + 1 < n ? uint32_t(data[i + 1]) << 8 : 0) | (i + 2 < n ? data[i + 2] : 0);
+    out += abc[v >> 18 & 63];
+    out += abc[v >> 12 & 63];
+    out += i + 1 < n ? abc[v >> 6 & 63] : '=';
+    out += i + 2 < n ? abc[v & 63] : '=';
+  }
+  return out;
+}
+
+// Positions as int16 centimetres (the viewer's format; +-327 m), base64.
+std::string packed_positions(const PointCloud& c) {
+  std::vector<int16_t> q;
+  q.reserve(3 * c.size());
+  auto cm = [](float v) { return int16_t(std::lround(std::clamp(v * 100.f, -32767.f, 32767.f))); };
+  for (const Point& p : c.points) q.insert(q.end(), {cm(p.x), cm(p.y), cm(p.z)});
+  return base64(reinterpret_cast<const uint8_t*>(q.data()), q.size() * sizeof(int16_t));
+}
+
+// The 3D viewer's data of one panel, a script beside index.html (report_viewer.js
+// reads window.tulipClouds): truth and prediction points, and per predicted
+// point its |error| at that pixel, 0..5 m as 0..255 (no true return: 5 m).
+void write_viewer_data(const std::string& path, const std::string& canvas_id, const PointCloud& gt,
+                       const PointCloud& pred, const std::vector<float>& pred_norm, const std::vector<float>& gt_norm,
+                       float max_range) {
+  std::vector<uint8_t> err;
+  for (size_t i : returned_pixels(pred_norm)) {
+    const float e = gt_norm[i] > 0.f ? std::fabs(pred_norm[i] - gt_norm[i]) * max_range : 5.f;
+    err.push_back(uint8_t(std::lround(std::min(e, 5.f) / 5.f * 255.f)));
+  }
+  std::ostringstream js;
+  js << "window.tulipClouds = window.tulipClouds || {};\nwindow.tulipClouds['" << canvas_id << "'] = {extent: "
+     << fmt(max_range / 2, 0) << ", gt: '" << packed_positions(gt) << "', pred: '" << packed_positions(pred)
+     << "', err: '" << base64(err.data(), err.size()) << "'};\n";
+  write_atomic(path, js.str());
 }
 
 // Bird's-eye view over ±max_range/2 metres, x to the right, y up.
@@ -179,6 +228,7 @@ std::string frame_panel(const std::string& dir, const ReportFrame& f, const Repo
   write_topdown(dir + "/" + id + "_topdown.png", gt_pts, pred_pts, p.max_range / 2);
   write_scan(dir + "/" + id + "_gt.ply", gt_pts);
   write_scan(dir + "/" + id + "_pred.ply", pred_pts);
+  write_viewer_data(dir + "/" + id + "_cloud.js", "v_" + id, gt_pts, pred_pts, pred, f.gt_norm, p.max_range);
   std::ostringstream h;
   h << "<section><h3>" << html_escape(f.name) << " &mdash; " << html_escape(f.method) << "</h3>\n"
     << "<p>ground truth (range, 0&ndash;" << fmt(hi, 0) << " m)</p><img class='range' src='" << id << "_gt.png'>\n"
@@ -188,6 +238,11 @@ std::string frame_panel(const std::string& dir, const ReportFrame& f, const Repo
     << " m: <span style='color:#00beff'>truth</span>, <span style='color:#ff8c00'>prediction</span>, both "
        "white</p><img src='"
     << id << "_topdown.png'>\n"
+    << "<div class='viewer'><p>3D: drag to turn, shift-drag to pan, wheel to zoom. "
+    << "<label><input type='checkbox' class='show-gt' checked> <span style='color:#00beff'>truth</span></label> "
+    << "<label><input type='checkbox' class='show-pred' checked> <span style='color:#ff8c00'>prediction</span></label> "
+    << "<label><input type='checkbox' class='show-err'> prediction coloured by |error| (blue 0, red &ge; 5 m)</label></p>"
+    << "<canvas id='v_" << id << "' class='cloud'></canvas></div><script src='" << id << "_cloud.js'></script>\n"
     << "<p>clouds: <a href='" << id << "_gt.ply'>" << id << "_gt.ply</a>, <a href='" << id << "_pred.ply'>" << id
     << "_pred.ply</a></p></section>\n";
   return h.str();
@@ -206,7 +261,8 @@ std::string write_report(const std::string& dir, const ReportInput& in) {
   h << "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" << html_escape(in.title) << "</title>\n"
     << "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}td,th{border:1px solid "
        "#bbb;padding:3px 8px;text-align:right}img.range{width:100%;max-width:1200px;image-rendering:pixelated}"
-       "</style></head><body>\n"
+       "canvas.cloud{width:100%;max-width:1200px;height:480px;display:block}@media print{div.viewer{display:none}}"
+       "</style>\n<script src='three.min.js'></script><script src='report_viewer.js'></script></head><body>\n"
     << "<h1>" << html_escape(in.title) << "</h1>\n"
     << "<p>profile " << html_escape(in.profile.name) << " " << in.profile.rows << " x " << in.profile.cols
     << ", input rows every " << in.factor << ", protocol <b>" << protocol_name(in.protocol) << "</b>"
@@ -221,6 +277,8 @@ std::string write_report(const std::string& dir, const ReportInput& in) {
   if (!in.frames.empty()) h << "<h2>Frames</h2>\n";
   for (const ReportFrame& f : in.frames) h << frame_panel(dir, f, in);
   h << "</body></html>\n";
+  write_atomic(dir + "/three.min.js", kThreeJs);
+  write_atomic(dir + "/report_viewer.js", kReportViewerJs);
   const std::string path = dir + "/index.html";
   write_atomic(path, h.str());
   return path;

@@ -23,7 +23,9 @@ find_library(PCAP_LIBRARY pcap REQUIRED)
 # The torch-free library, as the main build's tulip_base.
 file(GLOB BASE_SRC CONFIGURE_DEPENDS ${ROOT}/util/*.cpp ${ROOT}/lidar/*.cpp ${ROOT}/lidar/formats/*.cpp
      ${ROOT}/sim/*.cpp ${ROOT}/data/*.cpp ${ROOT}/eval/*.cpp)
-add_library(fuzz_base STATIC ${BASE_SRC})
+include(${ROOT}/cmake/EmbedReportAssets.cmake)
+tulip_embed_report_assets(${ROOT} ${CMAKE_BINARY_DIR}/generated)
+add_library(fuzz_base STATIC ${BASE_SRC} ${REPORT_ASSETS_SRC})
 target_include_directories(fuzz_base PUBLIC ${ROOT})
 target_compile_definitions(fuzz_base PUBLIC TULIP_VERSION="fuzz")
 target_link_libraries(fuzz_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json yaml-cpp ${PCAP_LIBRARY})

@@ -190,7 +190,10 @@ PreparePlan plan_kitti(const std::string& raw, const KittiPrepareOptions& opt) {
   }
   std::sort(train.begin(), train.end(), [](const Drive& a, const Drive& b) { return a.name < b.name; });
   std::sort(val.begin(), val.end(), [](const Drive& a, const Drive& b) { return a.name < b.name; });
-  return {sample_split(train, opt.num_train, opt.seed), sample_split(val, opt.num_val, opt.seed + 1)};
+  PreparePlan plan;
+  plan.train = sample_split(train, opt.num_train, opt.seed);
+  plan.val = sample_split(val, opt.num_val, opt.seed + 1);
+  return plan;
 }
 
 PreparePlan plan_durlar(const std::string& raw, const std::function<void(const std::string&)>& warn) {

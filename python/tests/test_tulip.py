@@ -1,0 +1,116 @@
+"""`import tulip`: scan I/O, projections, the Upsampler and metrics from Python."""
+import json
+import os
+import subprocess
+
+import numpy as np
+import pytest
+
+import tulip
+
+FIXTURES = os.environ.get("TULIP_FIXTURES", os.path.join(os.path.dirname(__file__), "..", "..", "tests", "fixtures"))
+SCAN = os.path.join(FIXTURES, "projection", "kitti_scan.bin")
+KITTI_MAX_RANGE = 80.0
+REFERENCE_IMAGE = os.path.join(FIXTURES, "projection", "kitti_scan_range_intensity_64x1024x2.npy")
+
+
+def test_read_scan_gives_the_files_records():
+    points = tulip.read_scan(SCAN)
+    raw = np.fromfile(SCAN, dtype=np.float32).reshape(-1, 4)
+    assert points.dtype == np.float32
+    assert points.shape == raw.shape
+    np.testing.assert_array_equal(points, raw)
+
+
+def test_write_scan_round_trips_every_format(tmp_path):
+    points = tulip.read_scan(SCAN)
+    for name, kwargs in [("a.pcd", {}), ("b.pcd", {"compress": True}), ("c.pcd", {"ascii": True}),
+                         ("d.ply", {}), ("e.bin", {})]:
+        path = str(tmp_path / name)
+        tulip.write_scan(path, points, **kwargs)
+        np.testing.assert_array_equal(tulip.read_scan(path), points, err_msg=name)
+
+
+def test_rings_and_times_travel_as_columns(tmp_path):
+    points = tulip.read_scan(SCAN)[:1000]
+    ring = (np.arange(len(points)) % 64).astype(np.float32)[:, None]
+    time = np.linspace(0, 0.1, len(points), dtype=np.float32)[:, None]
+    full = np.hstack([points, ring, time])
+    path = str(tmp_path / "r.bin")
+    tulip.write_scan(path, full, fields="xyzirt")
+    back = tulip.read_scan(path, fields="xyzirt")
+    assert back.shape == (1000, 6)
+    np.testing.assert_array_equal(back, full)
+
+
+def test_project_matches_the_reference_projection():
+    image = tulip.project(tulip.read_scan(SCAN), "kitti")
+    assert image.shape == (64, 1024, 2)
+    np.testing.assert_array_equal(image, np.load(REFERENCE_IMAGE))
+
+
+def test_unproject_gives_a_point_per_pixel():
+    image = tulip.project(tulip.read_scan(SCAN), "kitti")
+    points = tulip.unproject(image, "kitti")
+    assert points.shape == (64 * 1024, 4)
+    ranges = np.linalg.norm(points[:, :3], axis=1)
+    returned = image[..., 0].reshape(-1) > 0
+    assert returned.sum() > 30000
+    # Every pixel's point lies at its range (points come out in the reference's order).
+    np.testing.assert_allclose(np.sort(ranges[ranges > 0]), np.sort(image[..., 0][image[..., 0] > 0]), rtol=1e-4)
+
+
+def test_upsampler_uses_the_shipped_model_and_keeps_measured_rows():
+    up = tulip.Upsampler()
+    assert up.checkpoint.endswith("kitti-sim.pth")
+    assert up.input_shape == (16, 1024) and up.output_shape == (64, 1024)
+    full = tulip.project(tulip.read_scan(SCAN), "kitti")
+    cloud, image = up.upsample(full, return_image=True)
+    assert cloud.shape[1] == 4 and len(cloud) > 30000
+    assert image.shape == (64, 1024, 2)
+    np.testing.assert_array_equal(image[::4, :, 0], full[::4, :, 0])  # measured rows kept exactly
+    # A scan gives the same as its projection.
+    np.testing.assert_array_equal(up.upsample(tulip.read_scan(SCAN)), cloud)
+
+
+def test_upsampler_with_mc_returns_sigma():
+    up = tulip.Upsampler(mc=3, mc_batch=3)
+    full = tulip.project(tulip.read_scan(SCAN), "kitti")
+    cloud, sigma = up.upsample(full, return_sigma=True)
+    assert sigma.shape == (64, 1024)
+    assert np.all(sigma >= 0)
+
+
+def test_metrics_match_the_command_line(tmp_path):
+    gt = tulip.project(tulip.read_scan(SCAN), "kitti")
+    pred = gt.copy()
+    pred[1::4] = gt[0::4]  # a crude prediction: copy the row below
+    m = tulip.metrics(gt, pred, "kitti")
+    assert set(["all", "bins"]) <= set(m)
+    assert m["all"]["mae_m"] > 0 and 0 < m["all"]["iou"] < 1
+    np.save(tmp_path / "gt.npy", gt[..., 0] / KITTI_MAX_RANGE)  # the command takes normalized images
+    np.save(tmp_path / "pred.npy", pred[..., 0] / KITTI_MAX_RANGE)
+    out = tmp_path / "m.json"
+    subprocess.run([os.environ["TULIP_BINARY"], "metrics", "--gt", str(tmp_path / "gt.npy"), "--pred",
+                    str(tmp_path / "pred.npy"), "--profile", "kitti", "--json", str(out)], check=True,
+                   capture_output=True)
+    cli = json.load(open(out))["metrics"]
+    assert m["all"]["iou"] == pytest.approx(cli["all"]["iou"], rel=1e-6)
+    assert m["all"]["mae_m"] == pytest.approx(cli["all"]["mae_m"], rel=1e-5)
+
+
+def test_errors_are_python_exceptions_with_the_message(tmp_path):
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(b"x" * 33)
+    with pytest.raises(ValueError, match="not a multiple of 16"):
+        tulip.read_scan(str(bad))
+    with pytest.raises(ValueError, match="no model ships for profile 'durlar'"):
+        tulip.Upsampler(profile="durlar")
+    with pytest.raises(ValueError, match="N x 3..6"):
+        tulip.project(np.zeros((10, 9), np.float32), "kitti")
+    assert issubclass(tulip.DataError, ValueError)
+
+
+def test_help_is_useful():
+    assert "shipped model" in tulip.Upsampler.__doc__
+    assert "Releases the GIL" in tulip.Upsampler.upsample.__doc__

@@ -1,0 +1,228 @@
+// `import tulip`: the library's scan I/O, projections, Upsampler and metrics
+// for Python, NumPy in and out.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <nlohmann/json.hpp>
+#include <optional>
+
+#include "eval/metrics.h"
+#include "eval/summary.h"
+#include "infer/shipped_models.h"
+#include "infer/upsampler.h"
+#include "lidar/projection.h"
+#include "lidar/scan_io.h"
+#include "util/error.h"
+
+namespace py = pybind11;
+using namespace tulip;
+
+namespace {
+
+using FloatArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
+
+// A cloud as an N x C float32 array: x y z intensity [ring] [time].
+py::array_t<float> cloud_to_array(const PointCloud& c) {
+  const size_t cols = 4 + c.has_ring() + c.has_time();
+  py::array_t<float> a(std::vector<py::ssize_t>{py::ssize_t(c.size()), py::ssize_t(cols)});
+  float* out = a.mutable_data();
+  for (size_t i = 0; i < c.size(); ++i) {
+    float* row = out + i * cols;
+    row[0] = c.points[i].x, row[1] = c.points[i].y, row[2] = c.points[i].z, row[3] = c.points[i].intensity;
+    size_t k = 4;
+    if (c.has_ring()) row[k++] = float(c.ring[i]);
+    if (c.has_time()) row[k++] = c.time[i];
+  }
+  return a;
+}
+
+// N x 3 (x y z), N x 4 (+ intensity), N x 5 (+ ring), N x 6 (+ time).
+PointCloud array_to_cloud(const FloatArray& a) {
+  if (a.ndim() != 2 || a.shape(1) < 3 || a.shape(1) > 6)
+    throw UsageError("points must be an N x 3..6 array (x y z [intensity] [ring] [time])");
+  const size_t n = size_t(a.shape(0)), cols = size_t(a.shape(1));
+  PointCloud c;
+  c.points.resize(n);
+  c.has_intensity = cols >= 4;
+  if (cols >= 5) c.ring.resize(n);
+  if (cols >= 6) c.time.resize(n);
+  const float* in = a.data();
+  for (size_t i = 0; i < n; ++i) {
+    const float* row = in + i * cols;
+    c.points[i] = {row[0], row[1], row[2], cols >= 4 ? row[3] : 0.f};
+    if (cols >= 5) c.ring[i] = int(row[4]);
+    if (cols >= 6) c.time[i] = row[5];
+  }
+  return c;
+}
+
+py::array_t<float> image_to_array(const RangeImage& im) {
+  py::array_t<float> a(std::vector<py::ssize_t>{im.rows, im.cols, 2});
+  float* out = a.mutable_data();
+  for (size_t i = 0; i < im.size(); ++i) out[2 * i] = im.range[i], out[2 * i + 1] = im.intensity[i];
+  return a;
+}
+
+// H x W (range) or H x W x 2 (range, intensity), metres.
+RangeImage array_to_image(const FloatArray& a) {
+  if (!(a.ndim() == 2 || (a.ndim() == 3 && a.shape(2) == 2)))
+    throw UsageError("a range image must be an H x W or H x W x 2 array (metres)");
+  RangeImage im(int(a.shape(0)), int(a.shape(1)));
+  const float* in = a.data();
+  const size_t step = a.ndim() == 3 ? 2 : 1;
+  for (size_t i = 0; i < im.size(); ++i) {
+    im.range[i] = in[i * step];
+    if (step == 2) im.intensity[i] = in[i * step + 1];
+  }
+  return im;
+}
+
+py::object json_to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+
+class PyUpsampler {
+ public:
+  PyUpsampler(const std::optional<std::string>& checkpoint, const std::string& profile, int mc, int mc_batch,
+              std::optional<float> threshold, uint64_t seed, const std::string& device) {
+    UpsamplerOptions o;
+    o.checkpoint = checkpoint.value_or("");
+    o.profile = profile;
+    o.mc_passes = mc;
+    o.mc_batch = mc_batch;
+    o.threshold = threshold.value_or(-1.f);
+    o.seed = seed;
+    o.device = device;
+    up_ = std::make_unique<Upsampler>(o);
+  }
+
+  py::object upsample(const FloatArray& input, bool return_image, bool return_sigma) {
+    if (return_sigma && up_->options().mc_passes == 0) throw UsageError("return_sigma needs mc > 0");
+    const bool is_image = input.ndim() == 3 || (input.ndim() == 2 && input.shape(1) > 6);
+    UpsampleResult r;
+    if (is_image) {
+      const RangeImage im = array_to_image(input);
+      py::gil_scoped_release free;
+      r = up_->upsample(im);
+    } else {
+      const PointCloud scan = array_to_cloud(input);
+      py::gil_scoped_release free;
+      r = up_->upsample(scan);
+    }
+    py::array_t<float> cloud = cloud_to_array(r.cloud);
+    if (!return_image && !return_sigma) return std::move(cloud);
+    py::tuple out(1 + return_image + return_sigma);
+    size_t k = 0;
+    out[k++] = cloud;
+    if (return_image) out[k++] = image_to_array(r.image);
+    if (return_sigma) {
+      const SensorProfile& p = up_->high_profile();
+      py::array_t<float> s(std::vector<py::ssize_t>{p.rows, p.cols});
+      std::copy(r.sigma.begin(), r.sigma.end(), s.mutable_data());
+      out[k++] = s;
+    }
+    return std::move(out);
+  }
+
+  std::string checkpoint() const { return up_->options().checkpoint; }
+  py::tuple input_shape() const { return py::make_tuple(up_->low_profile().rows, up_->low_profile().cols); }
+  py::tuple output_shape() const { return py::make_tuple(up_->high_profile().rows, up_->high_profile().cols); }
+
+ private:
+  std::unique_ptr<Upsampler> up_;
+};
+
+py::object metrics(const FloatArray& gt, const FloatArray& pred, const std::string& profile_name,
+                   const std::string& protocol, int factor, bool mc) {
+  const RangeImage g = array_to_image(gt), p = array_to_image(pred);
+  if (g.rows != p.rows || g.cols != p.cols) throw UsageError("gt and pred differ in shape");
+  const SensorProfile profile = resolve_profile(profile_name, g.rows, g.cols);
+  if (profile.rows != g.rows || profile.cols != g.cols || profile.row_stride != 1)
+    throw UsageError("a " + std::to_string(g.rows) + " x " + std::to_string(g.cols) +
+                     " image is not a full-resolution image of profile " + profile_name);
+  std::vector<float> gn(g.range), pn(p.range);
+  for (float& v : gn) v /= profile.max_range;
+  for (float& v : pn) v /= profile.max_range;
+  FrameMetrics m;
+  {
+    py::gil_scoped_release free;
+    m = evaluate_frame(gn.data(), pn.data(), profile, factor, protocol_from_name(protocol), mc);
+  }
+  return json_to_python(to_json(m));
+}
+
+}  // namespace
+
+PYBIND11_MODULE(tulip, m) {
+  m.doc() = "tulip: LiDAR scan upsampling with TULIP (CVPR 2024). NumPy arrays in and out; "
+            "clouds are N x C float32 (x y z intensity [ring] [time]), range images H x W x 2 (metres, intensity).";
+  py::register_exception<DataError>(m, "DataError", PyExc_ValueError);
+  py::register_exception<UsageError>(m, "UsageError", PyExc_ValueError);
+
+  m.def(
+      "read_scan", [](const std::string& path, const std::string& fields) {
+        return cloud_to_array(read_scan(path, ReadOptions{fields}));
+      },
+      py::arg("path"), py::arg("fields") = "",
+      "Reads a scan (.bin .pcd .ply .npy points) as an N x C float32 array: x y z intensity, then ring and time\n"
+      "when the file has them. `fields` is the layout of a raw .bin (xyzi, xyzir, ...; default by name).");
+  m.def(
+      "write_scan",
+      [](const std::string& path, const FloatArray& points, const std::string& fields, bool ascii, bool compress) {
+        WriteOptions w;
+        w.binary = !ascii, w.compress = compress, w.bin_fields = fields;
+        write_scan(path, array_to_cloud(points), w);
+      },
+      py::arg("path"), py::arg("points"), py::arg("fields") = "", py::arg("ascii") = false, py::arg("compress") = false,
+      "Writes N x 3..6 points (x y z [intensity] [ring] [time]) by extension: .bin .pcd .ply .npy.\n"
+      "ascii: text PCD/PLY; compress: PCD binary_compressed (PCL's LZF).");
+  m.def(
+      "project",
+      [](const FloatArray& points, const std::string& profile, int rows, int cols) {
+        const PointCloud c = array_to_cloud(points);
+        const SensorProfile p = resolve_profile(profile, rows, cols);
+        RangeImage im;
+        {
+          py::gil_scoped_release free;
+          im = project(c, p);
+        }
+        return image_to_array(im);
+      },
+      py::arg("points"), py::arg("profile") = "kitti", py::arg("rows") = 0, py::arg("cols") = 0,
+      "Points -> H x W x 2 range image (metres, intensity) of a sensor profile (kitti, durlar, carla, vlp16, ...,\n"
+      "a profile .json or an Ouster metadata .json); rows/cols 0 = the profile's.");
+  m.def(
+      "unproject",
+      [](const FloatArray& image, const std::string& profile) {
+        const RangeImage im = array_to_image(image);
+        return cloud_to_array(unproject(im, resolve_profile(profile, im.rows, im.cols)));
+      },
+      py::arg("image"), py::arg("profile") = "kitti",
+      "H x W[ x 2] range image (metres) -> one point per pixel (zeros at the origin), N x 4.");
+  m.def("metrics", &metrics, py::arg("gt"), py::arg("pred"), py::arg("profile") = "kitti",
+        py::arg("protocol") = "official", py::arg("factor") = 4, py::arg("mc") = false,
+        "The paper's metrics of a prediction against the truth, both full-resolution range images in metres\n"
+        "(H x W or H x W x 2): {'all': {...}, 'bins': [...]} with the keys of `tulip metrics --json`.\n"
+        "protocol: official (the paper's) or valid; factor: rows 0, f, 2f, ... were the input.");
+  m.def("shipped_model", &find_shipped_model, py::arg("profile") = "kitti",
+        "Path of the model shipped for a profile, or '' when none ships.");
+
+  py::class_<PyUpsampler>(m, "Upsampler",
+                          "Dense clouds out of sparse scans.\n\n"
+                          "  up = tulip.Upsampler()                  # the shipped model for kitti\n"
+                          "  dense = up.upsample(tulip.read_scan('000042.bin'))\n\n"
+                          "checkpoint: a .pth of `tulip train` or the reference (None: the profile's shipped model);\n"
+                          "mc: Monte-Carlo dropout passes (0 = one forward); threshold: the MC rule's lambda\n"
+                          "(None: the profile's); device: cpu, cuda or cuda:N.")
+      .def(py::init<const std::optional<std::string>&, const std::string&, int, int, std::optional<float>, uint64_t,
+                    const std::string&>(),
+           py::arg("checkpoint") = py::none(), py::arg("profile") = "kitti", py::arg("mc") = 0, py::arg("mc_batch") = 8,
+           py::arg("threshold") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu")
+      .def("upsample", &PyUpsampler::upsample, py::arg("input"), py::arg("return_image") = false,
+           py::arg("return_sigma") = false,
+           "input: a scan (N x 3..6 points) or a range image in metres (low-res H x W[ x 2], or full-res, whose rows\n"
+           "0, f, 2f, ... are used). Returns the dense cloud (N x 4); with return_image / return_sigma also the\n"
+           "predicted H x W x 2 range image and the MC sigma map (H x W, metres). Releases the GIL while it runs.")
+      .def_property_readonly("checkpoint", &PyUpsampler::checkpoint, "The checkpoint in use.")
+      .def_property_readonly("input_shape", &PyUpsampler::input_shape, "The network's input rows, cols.")
+      .def_property_readonly("output_shape", &PyUpsampler::output_shape, "The network's output rows, cols.");
+}
