@@ -31,7 +31,7 @@ struct Options {
   std::string preset = "tulip_base";
   std::vector<int64_t> low{16, 1024}, high{64, 1024};
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
-  bool json = false, large = false, no_plain = false, profile = false;
+  bool json = false, large = false, no_plain = false, stages = false;  // per-phase times of the fast path
   std::string checkpoint;
 };
 
@@ -122,7 +122,7 @@ nlohmann::json forward_case(FastTulip& fast, const Options& o, int64_t batch, do
     out[plain ? "plain" : "fast"] = r;
   }
   if (out.contains("plain")) out["speedup"] = out["plain"]["median_s"].get<double>() / out["fast"]["median_s"].get<double>();
-  if (o.profile) {
+  if (o.stages) {
     // Where the fast path's time goes: seconds per call of each phase.
     fast.set_profiling(true);
     for (int i = 0; i < o.repeat; ++i) (void)fast.forward(x);
@@ -256,7 +256,7 @@ cli::BenchRegistrar reg(
        app.add_option("--checkpoint", o->checkpoint, "Weights to use (default: random weights of the preset)");
        app.add_flag("--large", o->large, "Add tulip_large 32x2048->128x2048 (forward and MC)");
        app.add_flag("--no-plain", o->no_plain, "Skip the plain path (fast path only)");
-       app.add_flag("--profile", o->profile, "Time each phase of the fast path (embed, stages, head)");
+       app.add_flag("--stages", o->stages, "Time each phase of the fast path (embed, stages, head)");
        app.add_flag("--json", o->json, "Print JSON");
        return [o] {
          Options v = *o;

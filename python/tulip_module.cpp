@@ -12,6 +12,7 @@
 #include "infer/shipped_models.h"
 #include "infer/upsampler.h"
 #include "lidar/projection.h"
+#include "lidar/rings.h"
 #include "lidar/scan_io.h"
 #include "util/error.h"
 
@@ -198,6 +199,17 @@ PYBIND11_MODULE(tulip, m) {
       },
       py::arg("image"), py::arg("profile") = "kitti",
       "H x W[ x 2] range image (metres) -> one point per pixel (zeros at the origin), N x 4.");
+  m.def(
+      "rings_from_order",
+      [](const FloatArray& points) {
+        const RingOrder o = rings_from_order(array_to_cloud(points));
+        py::array_t<int32_t> ring(py::ssize_t(o.ring.size()));
+        std::copy(o.ring.begin(), o.ring.end(), ring.mutable_data());
+        return py::make_tuple(ring, o.rings, o.ring_major);
+      },
+      py::arg("points"),
+      "Rings of a scan stored ring by ring (KITTI .bin): (ring per point, ring count, whether the order looked\n"
+      "ring by ring). A new ring starts where the azimuth jumps back across the seam.");
   m.def("metrics", &metrics, py::arg("gt"), py::arg("pred"), py::arg("profile") = "kitti",
         py::arg("protocol") = "official", py::arg("factor") = 4, py::arg("mc") = false,
         "The paper's metrics of a prediction against the truth, both full-resolution range images in metres\n"

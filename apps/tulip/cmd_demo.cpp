@@ -238,7 +238,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--drop-path", a->drop_path, "Drop path rate of the demo network")->capture_default_str();
                  app.add_option("--mc", a->mc, "Also evaluate tulip with N Monte-Carlo dropout passes (needs --drop-path > 0)")
                      ->capture_default_str();
-                 app.add_option("--crop", a->crop, "Training crop width (columns)")->capture_default_str();
+                 app.add_option("--crop-width,--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
                  app.add_option("--threads", a->threads, "Compute threads of simulation and evaluation (0 = all)");
                  app.add_option("--train-threads", a->train_threads,

@@ -73,9 +73,9 @@ int run_file(const Args& a, Upsampler& up) {
   const std::string out_ext = ext_of(a.output);
   if (fmt.empty()) fmt = out_ext;
   if (!known_cloud_format(fmt))
-    throw UsageError("--output " + a.output + ": name it .ply, .pcd, .bin or .npy, or give --format");
+    throw UsageError("--out " + a.output + ": name it .ply, .pcd, .bin or .npy, or give --format");
   if (!out_ext.empty() && known_cloud_format(out_ext) && out_ext != fmt)
-    throw UsageError("--output " + a.output + " has extension ." + out_ext + " but --format is " + fmt);
+    throw UsageError("--out " + a.output + " has extension ." + out_ext + " but --format is " + fmt);
   fs::path out = a.output;
   if (out_ext != fmt) out += "." + fmt;
   std::string rows_from;
@@ -90,9 +90,9 @@ int run_folder(const Args& a, Upsampler& up) {
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
   std::error_code ec;
   if (fs::exists(a.output, ec) && !fs::is_directory(a.output, ec))
-    throw UsageError("--input is a folder, so --output must be one; " + a.output + " is a file");
+    throw UsageError("--input is a folder, so --out must be one; " + a.output + " is a file");
   if (fs::exists(a.output, ec) && fs::equivalent(a.input, a.output, ec))
-    throw UsageError("--output must differ from the input folder " + a.input);
+    throw UsageError("--out must differ from the input folder " + a.input);
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(a.input)) {
     const std::string ext = "." + ext_of(e.path());
@@ -183,7 +183,7 @@ cli::Registrar reg(
                       "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
                       "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
            ->required();
-       app.add_option("--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
+       app.add_option("--out,--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
        app.add_option("--fields", a->read.bin_fields,
                       "Raw .bin record layout, e.g. xyzi, xyzir, xyzirt (default: by name: KITTI xyzi, nuScenes "
                       "*.pcd.bin xyzir)");
@@ -203,7 +203,7 @@ cli::Registrar reg(
        app.add_option("--threshold", a->up.threshold,
                       "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, "
                       "0.03 kitti/carla, 0.0005 durlar)");
-       app.add_option("--format", a->format, "Cloud format: ply, pcd, bin, npy (default: the --output extension; "
+       app.add_option("--format", a->format, "Cloud format: ply, pcd, bin, npy (default: the --out extension; "
                                              "ply for folders)");
        app.add_flag("--range-image", a->range_image,
                     "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");

@@ -114,3 +114,11 @@ def test_errors_are_python_exceptions_with_the_message(tmp_path):
 def test_help_is_useful():
     assert "shipped model" in tulip.Upsampler.__doc__
     assert "Releases the GIL" in tulip.Upsampler.upsample.__doc__
+
+
+def test_rings_from_storage_order():
+    points = tulip.read_scan(SCAN)
+    ring, rings, ring_major = tulip.rings_from_order(points)
+    assert ring.shape == (len(points),)
+    assert np.all(np.diff(ring) >= 0)  # ring by ring
+    assert ring[-1] == rings - 1
