@@ -74,7 +74,7 @@ class Upsampler {
   TulipNet& net() { return net_; }
 
   // The network's low-res input of a scan: its rings (ring field, or the
-  // ring order of a ring-major file) on the low-res rows in elevation order,
+  // ring order of a ring-major file) each on the low-res row nearest its elevation,
   // a full scan's rows 0, f, 2f, ..., else the low-res profile's own rows.
   // DataError naming `source` for non-finite points and for ring counts that
   // fit neither grid. `rows_from` (optional) says how rows were placed.

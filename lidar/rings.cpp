@@ -203,17 +203,22 @@ std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<in
   return med;
 }
 
-std::vector<int> rows_by_elevation(const std::vector<float>& ring_elevation, int rows, bool row0_lowest) {
-  std::vector<int> present;
-  for (size_t r = 0; r < ring_elevation.size(); ++r)
-    if (std::isfinite(ring_elevation[r])) present.push_back(int(r));
-  if (int(present.size()) != rows)
-    throw DataError("the scan has " + std::to_string(present.size()) + " rings with returns for " +
-                    std::to_string(rows) + " rows");
-  std::stable_sort(present.begin(), present.end(),
-                   [&](int a, int b) { return ring_elevation[size_t(a)] < ring_elevation[size_t(b)]; });
-  std::vector<int> row(ring_elevation.size(), -1);
-  for (int k = 0; k < rows; ++k) row[size_t(present[size_t(k)])] = row0_lowest ? k : rows - 1 - k;
+std::vector<int> rows_nearest_elevation(const std::vector<float>& elev, const SensorProfile& low) {
+  std::vector<int> row(elev.size(), -1);
+  std::vector<float> best(size_t(low.rows), INFINITY);
+  std::vector<int> owner(size_t(low.rows), -1);
+  for (size_t k = 0; k < elev.size(); ++k) {
+    if (!std::isfinite(elev[k])) continue;
+    int r = 0;
+    for (int i = 1; i < low.rows; ++i)
+      if (std::fabs(low.elevation_of_row(i) - elev[k]) < std::fabs(low.elevation_of_row(r) - elev[k])) r = i;
+    const float d = std::fabs(low.elevation_of_row(r) - elev[k]);
+    const int next = r + 1 < low.rows ? r + 1 : r - 1;
+    if (next < 0 || d > 0.5f * std::fabs(low.elevation_of_row(r) - low.elevation_of_row(next))) continue;
+    if (d >= best[size_t(r)]) continue;
+    if (owner[size_t(r)] >= 0) row[size_t(owner[size_t(r)])] = -1;
+    best[size_t(r)] = d, owner[size_t(r)] = int(k), row[k] = r;
+  }
   return row;
 }
 
@@ -225,13 +230,13 @@ std::string grid_rows(const SensorProfile& low) {
          std::to_string(low.full_rows);
 }
 
-// A scan of low.rows rings: ring k on the k-th row in elevation order.
+// A scan of low.rows rings: each ring on the row nearest its elevation.
 LowResProjection rings_on_rows(const PointCloud& scan, const std::vector<int>& ids, const std::vector<float>& elev,
                                const SensorProfile& low, const std::string& kind) {
   LowResProjection out;
   ProjectOptions o;
   o.row_source = RowSource::Ring;
-  o.ring_rows = rows_by_elevation(elev, low.rows, low.rows_ascend());
+  o.ring_rows = rows_nearest_elevation(elev, low);
   if (&ids == &scan.ring) {
     out.image = project(scan, low, o, &out.stats);
   } else {
@@ -239,7 +244,9 @@ LowResProjection rings_on_rows(const PointCloud& scan, const std::vector<int>& i
     c.ring = ids;
     out.image = project(c, low, o, &out.stats);
   }
-  out.rows_from = kind + ": " + std::to_string(low.rows) + " rings on " + grid_rows(low) + ", in elevation order";
+  const int filled = int(std::count_if(o.ring_rows.begin(), o.ring_rows.end(), [](int r) { return r >= 0; }));
+  out.rows_from = kind + ": " + std::to_string(low.rows) + " rings, each on the row of " + grid_rows(low) +
+                  " nearest its elevation (" + std::to_string(filled) + " rows filled)";
   return out;
 }
 

@@ -40,11 +40,10 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt 
 // index = ring value, NaN where a ring value has none.
 std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<int>& ring);
 
-// The rows of `rows` image rows, one per ring in elevation order (the lowest
-// ring takes row 0 when `row0_lowest`, else row rows-1); index = ring value,
-// -1 for ring values absent from the scan. DataError unless exactly `rows`
-// ring values have returns.
-std::vector<int> rows_by_elevation(const std::vector<float>& ring_elevation, int rows, bool row0_lowest);
+// The row of `low` for each ring (index = ring value): the row nearest the
+// ring's elevation, when within half a row spacing of it; a row two rings
+// would share keeps the nearer; -1 for the others and for NaN elevations.
+std::vector<int> rows_nearest_elevation(const std::vector<float>& ring_elevation, const SensorProfile& low);
 
 struct LowResProjection {
   RangeImage image;
@@ -55,8 +54,10 @@ struct LowResProjection {
 
 // A scan -> the low-res grid `low` (rows 0, f, 2f, ... of its full grid),
 // with the rings of the scan's own sensor: from its ring field, else from a
-// ring-major storage order. A scan of low.rows rings puts them on the rows in
-// elevation order; a full scan (low.full_rows rings, or at least 7/8 of them
+// ring-major storage order. A scan of low.rows rings puts each on the row
+// nearest its elevation, when within half a row spacing (a row two rings
+// would share keeps the nearer; rows without a ring stay empty, as the
+// truth's rows 0, f, 2f, ... are where a sensor has no beam); a full scan (low.full_rows rings, or at least 7/8 of them
 // when some beams saw nothing) keeps rows 0, f, 2f, ... of the full grid (by
 // ring field for ring profiles, else by elevation, as the reference derives
 // low-res inputs); other ring counts are a DataError. A

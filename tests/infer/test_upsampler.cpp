@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <set>
 
 #include "eval/metrics.h"
 #include "infer/upsampler.h"
@@ -117,16 +118,30 @@ PointCloud ring_major_scan(int rings, int keep_every) {
 
 }  // namespace
 
-TEST(Upsampler, SixteenRingScanGoesOnTheLowResRowsByRingOrder) {
+TEST(Upsampler, SixteenRingScanGoesOnTheRowsNearestItsRingsElevations) {
+  // Every 4th ring of an HDL-64E-like scan: its beams do not sit on rows 0, 4,
+  // 8, ... of the reference's bins; each ring goes on the low-res row nearest
+  // its elevation, where the truth's row of that elevation is.
   Upsampler up = tiny_upsampler();
   std::string how;
   const RangeImage low = up.low_image(ring_major_scan(64, 4), "sub.bin", &how);
   EXPECT_NE(how.find("ring order"), std::string::npos) << how;
-  for (int r = 0; r < 16; ++r) {  // lowest ring on row 0; storage runs top down
-    size_t filled = 0;
-    for (int u = 0; u < 1024; ++u) filled += low.at(r, u) > 0.f && low.intensity[size_t(r) * 1024 + u] == float(60 - 4 * r);
-    EXPECT_EQ(filled, 1024u) << "row " << r;
+  const SensorProfile& lp = up.low_profile();
+  int filled_rows = 0;
+  for (int r = 0; r < 16; ++r) {
+    std::set<float> rings;
+    for (int u = 0; u < 1024; ++u)
+      if (low.at(r, u) > 0.f) rings.insert(low.intensity[size_t(r) * 1024 + u]);
+    if (rings.empty()) continue;
+    ASSERT_EQ(rings.size(), 1u) << "row " << r;
+    const int k = int(*rings.begin());
+    const double el = k < 32 ? 2.0 - k / 3.0 : -8.83 - (k - 32) * 0.5;
+    for (int other = 0; other < 16; ++other)
+      EXPECT_LE(std::fabs(lp.elevation_of_row(r) - el), std::fabs(lp.elevation_of_row(other) - el) + 1e-6)
+          << "ring " << k << " on row " << r << ", nearer row " << other;
+    ++filled_rows;
   }
+  EXPECT_GE(filled_rows, 12);
   const RangeImage full = up.low_image(ring_major_scan(64, 1), "full.bin", &how);
   EXPECT_NE(how.find("full scan of 64 rings"), std::string::npos) << how;
   EXPECT_EQ(full.range, project(ring_major_scan(64, 1), up.low_profile()).range);

@@ -121,11 +121,12 @@ TEST(Rings, OtherOrdersAreNotRingMajor) {
   EXPECT_FALSE(rings_from_order(PointCloud{}).ring_major);
 }
 
-TEST(Rings, RowsByElevation) {
-  const std::vector<float> elev = {2.f, NAN, -10.f, 0.5f};  // ring 1 has no returns
-  EXPECT_EQ(rows_by_elevation(elev, 3, true), (std::vector<int>{2, -1, 0, 1}));
-  EXPECT_EQ(rows_by_elevation(elev, 3, false), (std::vector<int>{0, -1, 2, 1}));
-  EXPECT_THROW(rows_by_elevation(elev, 4, true), DataError);
+TEST(Rings, RowsNearestElevation) {
+  const SensorProfile low = builtin_profile("kitti", 16);
+  const float e5 = low.elevation_of_row(5), e9 = low.elevation_of_row(9);
+  // Ring 1 has no returns; rings 2 and 3 both nearest row 9 (3 nearer); ring 4 above the grid.
+  const std::vector<float> elev = {e5 + 0.1f, NAN, e9 - 0.3f, e9 + 0.05f, 30.f};
+  EXPECT_EQ(rows_nearest_elevation(elev, low), (std::vector<int>{5, -1, -1, 9, -1}));
   PointCloud c;
   c.points = {{10, 0, 1, 0}, {10, 0, -1, 0}, {10, 0, 0, 0}, {0, 0, 0, 0}};
   const std::vector<float> e = ring_elevations(c, {0, 2, 0, 1});
@@ -137,11 +138,12 @@ TEST(Rings, RowsByElevation) {
   EXPECT_THROW(ring_elevations(c, {0, -1, 0, 0}), DataError);
 }
 
-TEST(Rings, SixteenRingsOfAKittiScanGoToRowsZeroFourEight) {
+TEST(Rings, SixteenRingsOfAKittiScanGoToTheRowsNearestTheirElevations) {
   // Keeping every 4th ring of a real-like HDL-64E scan: its beams do not sit
   // on rows 0, 4, 8, ... of the reference's uniform bins, so binning by
-  // elevation scatters them (and leaves rows empty); by ring order each ring
-  // gets its own low-res row, lowest ring on row 0 (kitti's row 0 is lowest).
+  // elevation scatters them (and leaves rows empty); each ring goes on the
+  // low-res row nearest its own elevation (within half a row spacing), one
+  // ring a row: where the truth's rows 0, 4, 8, ... of that elevation are.
   RingMajorSpec spec;
   spec.elevation = hdl64_like();
   spec.steps = 1024 * 2;
@@ -152,15 +154,24 @@ TEST(Rings, SixteenRingsOfAKittiScanGoToRowsZeroFourEight) {
   EXPECT_EQ(lp.rings, 16);
   EXPECT_NE(lp.rows_from.find("ring order"), std::string::npos) << lp.rows_from;
   EXPECT_EQ(lp.stats.rows_from, RowSource::Ring);
+  int filled_rows = 0;
+  std::set<int> used;
   for (int r = 0; r < 16; ++r) {
     std::set<float> rings_in_row;
     size_t filled = 0;
     for (int u = 0; u < 1024; ++u)
       if (lp.image.at(r, u) > 0.f) rings_in_row.insert(lp.image.intensity[size_t(r) * 1024 + u]), ++filled;
+    if (rings_in_row.empty()) continue;
     ASSERT_EQ(rings_in_row.size(), 1u) << "row " << r;
-    EXPECT_EQ(*rings_in_row.begin(), float(60 - 4 * r)) << "row " << r;  // storage goes top down
+    const int k = int(*rings_in_row.begin());
+    EXPECT_TRUE(used.insert(k).second) << "ring " << k << " on two rows";
+    const double d = std::fabs(low.elevation_of_row(r) - spec.elevation[size_t(k)]);
+    for (int other = 0; other < 16; ++other)
+      EXPECT_LE(d, std::fabs(low.elevation_of_row(other) - spec.elevation[size_t(k)]) + 1e-6) << "ring " << k;
     EXPECT_GT(filled, 900u);
+    ++filled_rows;
   }
+  EXPECT_GE(filled_rows, 12);
   size_t empty_rows = 0;  // the old way: bins of the 64-row grid
   const RangeImage binned = project(sub, low);
   for (int r = 0; r < 16; ++r) {
@@ -194,7 +205,7 @@ TEST(Rings, LowResPlacementRefusesWhatItCannotPlace) {
 
 TEST(Rings, RingFieldScansPlaceTheirRingsByElevation) {
   // A 16-beam scan with its ring field (a VLP-16's, ring 0 lowest) for the
-  // kitti model: ring k on low-res row k; its own numbering does not matter.
+  // kitti model; its own numbering does not matter.
   const SensorProfile low = builtin_profile("kitti", 16);
   PointCloud c;
   for (int ring = 0; ring < 16; ++ring)
@@ -206,13 +217,25 @@ TEST(Rings, RingFieldScansPlaceTheirRingsByElevation) {
     }
   const LowResProjection lp = project_low_res(c, low);
   EXPECT_NE(lp.rows_from.find("ring field"), std::string::npos);
-  for (int r = 0; r < 16; ++r)
-    for (int u = 0; u < 1024; u += 97) EXPECT_EQ(lp.image.intensity[size_t(r) * 1024 + u], float(r)) << r << "," << u;
-  // A pandar64 scan's 16 kept rings (original numbers) on its own low-res grid.
+  // Its rings within kitti's rows go on the rows nearest their elevations;
+  // the ones above the grid (the VLP-16 looks up to +15 deg) have no row.
+  int filled_rows = 0;
+  for (int r = 0; r < 16; ++r) {
+    const float ring = lp.image.intensity[size_t(r) * 1024 + 5];
+    if (!(lp.image.at(r, 5) > 0.f)) continue;
+    for (int u = 0; u < 1024; u += 97) EXPECT_EQ(lp.image.intensity[size_t(r) * 1024 + u], ring) << r << "," << u;
+    const double el = -15.0 + 2.0 * ring;
+    EXPECT_LE(std::fabs(low.elevation_of_row(r) - el), 0.5 * std::fabs(low.elevation_of_row(1) - low.elevation_of_row(0)) + 1e-6);
+    ++filled_rows;
+  }
+  EXPECT_GE(filled_rows, 8);
+  EXPECT_LT(filled_rows, 16);
+  // A pandar64 scan of the 16 rings its own low-res grid is made of (full
+  // rows 0, 4, 8, ...; row 0 top = ring 63), original numbers: each on its row.
   const SensorProfile plow = builtin_profile("pandar64", 16);
   PointCloud p;
   const SensorProfile pfull = builtin_profile("pandar64");
-  for (int ring = 0; ring < 64; ring += 4)
+  for (int ring = 63; ring >= 0; ring -= 4)
     for (int j = 0; j < 1800; ++j) {
       const double az = j * 2 * kPi / 1800, el = pfull.elevation_of_full_row(pfull.full_row_of_ring(ring)) * kPi / 180;
       p.points.push_back({float(30 * std::cos(el) * std::cos(az)), float(30 * std::cos(el) * std::sin(az)),
@@ -221,5 +244,5 @@ TEST(Rings, RingFieldScansPlaceTheirRingsByElevation) {
     }
   const LowResProjection pp = project_low_res(p, plow);
   EXPECT_EQ(pp.rings, 16);
-  for (int r = 0; r < 16; ++r) EXPECT_EQ(pp.image.intensity[size_t(r) * 1800 + 5], float(60 - 4 * r)) << r;  // row 0 top
+  for (int r = 0; r < 16; ++r) EXPECT_EQ(pp.image.intensity[size_t(r) * 1800 + 5], float(63 - 4 * r)) << r;
 }
