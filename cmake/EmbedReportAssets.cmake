@@ -18,5 +18,6 @@ function(tulip_embed_report_assets root out_dir)
        "const char* const tulip::kThreeJs = R\"tulip_asset(${three_js})tulip_asset\";\n\n"
        "const char* const tulip::kReportViewerJs = R\"tulip_asset(${viewer_js})tulip_asset\";\n")
   file(COPY_FILE "${src}.tmp" "${src}" ONLY_IF_DIFFERENT)
+  file(REMOVE "${src}.tmp")
   set(REPORT_ASSETS_SRC "${src}" PARENT_SCOPE)
 endfunction()
