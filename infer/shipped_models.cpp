@@ -46,7 +46,7 @@ std::string find_file(const std::string& file) { return first_file(model_search_
 
 const std::vector<ShippedModel>& shipped_models() {
   static const std::vector<ShippedModel> models = {
-      {"kitti-sim.pth", {"kitti", "hdl64"}, "TULIP trained on simulated HDL-64E scans, 16x1024 -> 64x1024"},
+      {"kitti-sim.pth", {"kitti", "hdl64"}},  // TULIP trained on simulated HDL-64E scans (models/README.md)
   };
   return models;
 }

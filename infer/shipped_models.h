@@ -10,7 +10,6 @@ namespace tulip {
 struct ShippedModel {
   std::string file;                   // file name in a models folder
   std::vector<std::string> profiles;  // builtin profile names it serves
-  std::string summary;                // one line for messages and `tulip info`
 };
 
 // Every shipped model, whether or not its file is found here.

@@ -32,10 +32,10 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
   opt_.checkpoint = opt_.checkpoint.empty() ? require_shipped_model(opt_.profile) : resolve_checkpoint(opt_.checkpoint);
   device_ = parse_device(opt_.device);
   const Checkpoint ck = read_checkpoint(opt_.checkpoint);
-  net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_);
-  const ModelConfig cfg = net_->config();
+  const ModelConfig cfg = checkpoint_config(ck, opt_.checkpoint, opt_.config);
   const int64_t H = cfg.target_img_size[0], W = cfg.target_img_size[1];
   const std::string sizes = "the model upsamples " + shape(cfg.img_size[0], cfg.img_size[1]) + " to " + shape(H, W);
+  int64_t cols = 0;  // the network's width when not the config's
   try {
     high_ = resolve_profile(opt_.profile, int(H), int(W));
   } catch (const UsageError& e) {
@@ -47,11 +47,12 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
     } catch (const UsageError&) {
       throw file_error(opt_.checkpoint, why);
     }
-    net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, high_.cols);
+    cols = high_.cols;
   }
-  if (high_.rows != H || high_.cols != net_->config().target_img_size[1] || high_.row_stride != 1)
+  if (high_.rows != H || (cols == 0 && high_.cols != W) || high_.row_stride != 1)
     throw file_error(opt_.checkpoint, sizes + ", but profile '" + opt_.profile + "' is " +
                                           shape(high_.full_rows, high_.cols) + " at full resolution");
+  net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, cols);
   init();
 }
 

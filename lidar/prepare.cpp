@@ -287,6 +287,10 @@ class StagedSplits {
   bool committed_ = false;
 };
 
+void check_val_every(int val_every) {
+  if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
+}
+
 bool is_val_frame(size_t index, int val_every) { return val_every > 0 && (index + 1) % size_t(val_every) == 0; }
 
 RangeImage project_source(const PointCloud& cloud, const SensorProfile& profile, const std::string& source) {
@@ -301,7 +305,7 @@ RangeImage project_source(const PointCloud& cloud, const SensorProfile& profile,
 
 PreparePlan plan_scans(const std::string& dir, int val_every, const ReadOptions& read) {
   require_dir(dir);
-  if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
+  check_val_every(val_every);
   std::vector<std::string> files;
   std::error_code ec;
   for (auto it = fs::recursive_directory_iterator(dir, ec); !ec && it != fs::recursive_directory_iterator();
@@ -379,7 +383,7 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
 PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureOptions& capture,
                                          const SensorProfile& profile, const std::string& out, int val_every,
                                          bool force, const std::function<void(size_t, size_t)>& progress) {
-  if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
+  check_val_every(val_every);
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<std::string> names = {"train"};
   if (val_every > 0) names.push_back("val");

@@ -134,12 +134,15 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
   for (auto& [k, t] : expected) t.copy_(given[k]);
 }
 
+ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path) {
+  if (!config_path.empty()) return load_config(config_path);
+  if (ck.config) return *ck.config;
+  throw file_error(source, "checkpoint has neither tulip_config nor args; pass --config");
+}
+
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                torch::Device device, int64_t cols) {
-  ModelConfig cfg;
-  if (!config_path.empty()) cfg = load_config(config_path);
-  else if (ck.config) cfg = *ck.config;
-  else throw file_error(source, "checkpoint has neither tulip_config nor args; pass --config");
+  ModelConfig cfg = checkpoint_config(ck, source, config_path);
   if (cols > 0) {
     cfg.img_size[1] = cfg.target_img_size[1] = cols;
     try {

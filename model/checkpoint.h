@@ -42,7 +42,10 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
 // Builds the network of a checkpoint: `config_path` (a config.json) when not
 // empty, else the checkpoint's own config; eval mode, on `device`.
 TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device);
-// The same from a checkpoint already read (`source` names it in errors);
+// The architecture of a checkpoint already read: `config_path` (a
+// config.json) when not empty, else the checkpoint's own; `source` names it in errors.
+ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path);
+// load_tulip from a checkpoint already read (`source` names it in errors);
 // cols > 0 builds the network at that width (the weights do not depend on
 // it; DataError when the geometry does not allow it).
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
