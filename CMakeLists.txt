@@ -94,14 +94,15 @@ target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json:
 target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 
 # tulip: the network, training and inference (LibTorch).
-file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS serialize/*.cpp model/*.cpp train/*.cpp infer/*.cpp)
+file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS serialize/*.cpp model/*.cpp train/*.cpp infer/*.cpp infer/kernels/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
 tulip_unity(tulip 9)
-# oneDNN's sgemm for the fast CPU path (Debian: libdnnl-dev; LibTorch links
-# the same libdnnl). Without it the fast path uses LibTorch's GEMM.
-option(TULIP_WITH_DNNL "Fast CPU inference through oneDNN's sgemm" ON)
+# oneDNN's sgemm and bf16 matmul for the fast CPU path (Debian: libdnnl-dev;
+# LibTorch links the same libdnnl). Without it the fast path uses LibTorch's
+# GEMM and has no bf16.
+option(TULIP_WITH_DNNL "Fast CPU inference through oneDNN (sgemm, bf16 matmul)" ON)
 if(TULIP_WITH_DNNL)
   find_path(DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.h)
   find_library(DNNL_LIBRARY dnnl)
@@ -110,17 +111,17 @@ if(TULIP_WITH_DNNL)
   endif()
   # On the one source that uses it: a target-wide definition would differ from
   # the targets that reuse tulip's precompiled header.
-  set_source_files_properties(infer/fast_tulip.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1)
+  set_source_files_properties(infer/kernels/gemm.cpp PROPERTIES COMPILE_DEFINITIONS TULIP_HAVE_DNNL=1)
   if(NOT DNNL_INCLUDE_DIR STREQUAL "/usr/include")
-    set_source_files_properties(infer/fast_tulip.cpp PROPERTIES INCLUDE_DIRECTORIES ${DNNL_INCLUDE_DIR})
+    set_source_files_properties(infer/kernels/gemm.cpp PROPERTIES INCLUDE_DIRECTORIES ${DNNL_INCLUDE_DIR})
   endif()
   target_link_libraries(tulip PUBLIC ${DNNL_LIBRARY})
 else()
   message(STATUS "TULIP_WITH_DNNL=OFF: fast CPU inference uses LibTorch's GEMM")
 endif()
-# The fast engine compiles on its own, with or without oneDNN: its
-# engine-private types belong to its own file.
-set_source_files_properties(infer/fast_tulip.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
+# The fast engine and its GEMM compile on their own, with or without oneDNN:
+# their private types belong to their own files.
+set_source_files_properties(infer/fast_tulip.cpp infer/kernels/gemm.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 # Shipped models and the demo's real scan are found in the source tree too
 # (tests, examples, programs built against this tree); on this file only, as above.
 set_source_files_properties(infer/shipped_models.cpp PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON

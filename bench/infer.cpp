@@ -2,7 +2,8 @@
 // the plain module-by-module path, in the same run: forward time (median,
 // min, max after warm-up), achieved GFLOP/s and its ratio to a large sgemm
 // measured in the same run, peak memory; the same for Monte-Carlo dropout
-// (N passes in batches of --mc-batch). --large adds tulip_large at
+// (N passes in batches of --mc-batch). The fast path runs in fp32 and, when
+// --precision resolves to bf16, in bf16 too. --large adds tulip_large at
 // 32x2048 -> 128x2048 (forward and MC).
 #include <malloc.h>
 
@@ -19,6 +20,8 @@
 #include <torch/torch.h>
 
 #include "apps/tulip/bench.h"
+#include "apps/tulip/options.h"
+#include "infer/kernels/gemm.h"
 #include "infer/fast_tulip.h"
 #include "model/checkpoint.h"
 #include "model/config.h"
@@ -33,7 +36,37 @@ struct Options {
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
   bool json = false, large = false, no_plain = false, stages = false;  // per-phase times of the fast path
   std::string checkpoint;
+  Precision precision = Precision::automatic;
 };
+
+// The paths a case times, in order: fast fp32, fast bf16 (when asked), plain.
+struct Path {
+  std::string name;
+  Precision precision;
+  bool plain;
+};
+
+std::vector<Path> paths_of(const Options& o) {
+  std::vector<Path> p{{"fp32", Precision::fp32, false}};
+  if (resolve_precision(o.precision) == Precision::bf16) p.push_back({"bf16", Precision::bf16, false});
+  if (!o.no_plain) p.push_back({"plain", Precision::fp32, true});
+  return p;
+}
+
+// "bf16 is 1.8x fp32", "fp32 is 3.9x plain": ratios of the paths' times.
+nlohmann::json ratios(const nlohmann::json& r, const char* key) {
+  nlohmann::json out;
+  auto t = [&](const char* k) { return r[k][key].get<double>(); };
+  if (r.contains("bf16")) out["bf16_over_fp32"] = t("fp32") / t("bf16");
+  if (r.contains("plain")) out["fp32_over_plain"] = t("plain") / t("fp32");
+  if (r.contains("plain") && r.contains("bf16")) out["bf16_over_plain"] = t("plain") / t("bf16");
+  return out;
+}
+
+void print_ratios(const nlohmann::json& r) {
+  if (!r.contains("speedup")) return;
+  for (auto& [k, v] : r["speedup"].items()) std::printf("  %s: %.2fx\n", k.c_str(), v.get<double>());
+}
 
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -108,27 +141,27 @@ nlohmann::json forward_case(FastTulip& fast, const Options& o, int64_t batch, do
   auto x = torch::rand({batch, c.in_chans, c.img_size[0], c.img_size[1]});
   const double gflop = fast.flops_per_sample() * double(batch) / 1e9;
   nlohmann::json out = {{"gflop", gflop}};
-  for (int plain = 0; plain < 2; ++plain) {
-    if (plain && o.no_plain) break;
+  for (const Path& path : paths_of(o)) {
+    fast.set_precision(path.precision);
     PeakMemory mem;
     mem.start();
     Stats s = time_it(o.warmup, o.repeat, [&] {
-      torch::Tensor y = plain ? fast.forward_plain(x) : fast.forward(x);
+      torch::Tensor y = path.plain ? fast.forward_plain(x) : fast.forward(x);
       (void)y;
     });
     nlohmann::json r = {{"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max},
                         {"gflops", gflop / s.median}, {"of_sgemm", gflop / s.median / peak}};
     r.update(mem.stop());
-    out[plain ? "plain" : "fast"] = r;
+    out[path.name] = r;
+    if (o.stages && !path.plain) {
+      // Where the fast path's time goes: seconds per call of each phase.
+      fast.set_profiling(true);
+      for (int i = 0; i < o.repeat; ++i) (void)fast.forward(x);
+      for (auto& [name, t] : fast.profile()) out[path.name]["phases_s"].push_back({{"phase", name}, {"s", t / o.repeat}});
+      fast.set_profiling(false);
+    }
   }
-  if (out.contains("plain")) out["speedup"] = out["plain"]["median_s"].get<double>() / out["fast"]["median_s"].get<double>();
-  if (o.stages) {
-    // Where the fast path's time goes: seconds per call of each phase.
-    fast.set_profiling(true);
-    for (int i = 0; i < o.repeat; ++i) (void)fast.forward(x);
-    for (auto& [name, s] : fast.profile()) out["fast_phases_s"].push_back({{"phase", name}, {"s", s / o.repeat}});
-    fast.set_profiling(false);
-  }
+  out["speedup"] = ratios(out, "median_s");
   return out;
 }
 
@@ -158,47 +191,47 @@ nlohmann::json mc_case(FastTulip& fast, const Options& o, double peak) {
   auto x1 = torch::rand({1, c.in_chans, c.img_size[0], c.img_size[1]});
   const double gflop = fast.flops_per_sample() * double(o.mc) / 1e9;
   nlohmann::json out = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"gflop", gflop}};
-  mc_run(fast, x1, std::min(o.mc, o.mc_batch), o.mc_batch, false);  // warm-up
-  for (int plain = 0; plain < 2; ++plain) {
-    if (plain && o.no_plain) break;
+  for (const Path& path : paths_of(o)) {
+    fast.set_precision(path.precision);
+    if (!path.plain) mc_run(fast, x1, std::min(o.mc, o.mc_batch), o.mc_batch, false);  // warm-up
     PeakMemory mem;
     mem.start();
-    const double t = mc_run(fast, x1, o.mc, o.mc_batch, plain);
+    const double t = mc_run(fast, x1, o.mc, o.mc_batch, path.plain);
     nlohmann::json r = {{"total_s", t}, {"per_pass_s", t / o.mc}, {"gflops", gflop / t}, {"of_sgemm", gflop / t / peak}};
     r.update(mem.stop());
-    out[plain ? "plain" : "fast"] = r;
+    out[path.name] = r;
   }
-  if (out.contains("plain")) out["speedup"] = out["plain"]["total_s"].get<double>() / out["fast"]["total_s"].get<double>();
+  out["speedup"] = ratios(out, "total_s");
   return out;
 }
 
 void print_forward(const std::string& name, const nlohmann::json& r) {
   std::printf("%s: %.2f GFLOP per call\n", name.c_str(), r["gflop"].get<double>());
-  for (const char* k : {"fast", "plain"}) {
+  for (const char* k : {"fp32", "bf16", "plain"}) {
     if (!r.contains(k)) continue;
     const auto& p = r[k];
     std::printf("  %-5s median %.4f s (min %.4f, max %.4f)  %.1f GFLOP/s = %.0f%% of sgemm  peak RSS %.0f MB (+%.0f MB)\n",
                 k, p["median_s"].get<double>(), p["min_s"].get<double>(), p["max_s"].get<double>(),
                 p["gflops"].get<double>(), 100 * p["of_sgemm"].get<double>(), p["peak_rss_mb"].get<double>(),
                 p["peak_above_start_mb"].get<double>());
+    if (p.contains("phases_s"))
+      for (auto& ph : p["phases_s"])
+        std::printf("    %-16s %.4f s\n", ph["phase"].get<std::string>().c_str(), ph["s"].get<double>());
   }
-  if (r.contains("speedup")) std::printf("  fast is %.2fx the plain path\n", r["speedup"].get<double>());
-  if (r.contains("fast_phases_s"))
-    for (auto& p : r["fast_phases_s"])
-      std::printf("    %-16s %.4f s\n", p["phase"].get<std::string>().c_str(), p["s"].get<double>());
+  print_ratios(r);
 }
 
 void print_mc(const std::string& name, const nlohmann::json& r) {
   std::printf("%s: MC dropout, %d passes in batches of %d\n", name.c_str(), r["passes"].get<int>(),
               r["mc_batch"].get<int>());
-  for (const char* k : {"fast", "plain"}) {
+  for (const char* k : {"fp32", "bf16", "plain"}) {
     if (!r.contains(k)) continue;
     const auto& p = r[k];
     std::printf("  %-5s total %.3f s (%.4f s a pass)  %.1f GFLOP/s = %.0f%% of sgemm  peak RSS %.0f MB (+%.0f MB)\n", k,
                 p["total_s"].get<double>(), p["per_pass_s"].get<double>(), p["gflops"].get<double>(),
                 100 * p["of_sgemm"].get<double>(), p["peak_rss_mb"].get<double>(), p["peak_above_start_mb"].get<double>());
   }
-  if (r.contains("speedup")) std::printf("  fast is %.2fx the plain path\n", r["speedup"].get<double>());
+  print_ratios(r);
 }
 
 int run(const Options& o) {
@@ -208,13 +241,14 @@ int run(const Options& o) {
   const double peak = sgemm_gflops();
   all["threads"] = o.threads;
   all["sgemm_2048_gflops"] = peak;
+  all["cpu_isa"] = kernels::cpu_isa();
   // Busy-waiting OpenMP threads collapse on a shared, loaded machine:
   // OMP_WAIT_POLICY=passive is the setting for that case.
   const char* policy = std::getenv("OMP_WAIT_POLICY");
   all["omp_wait_policy"] = policy ? policy : "";
   if (!o.json)
-    std::printf("infer: %d threads (OMP_WAIT_POLICY=%s); sgemm 2048^3: %.1f GFLOP/s\n", o.threads,
-                policy ? policy : "unset", peak);
+    std::printf("infer: %d threads (OMP_WAIT_POLICY=%s); sgemm 2048^3: %.1f GFLOP/s; oneDNN ISA %s\n", o.threads,
+                policy ? policy : "unset", peak, kernels::cpu_isa().c_str());
 
   struct Case {
     std::string preset;
@@ -256,6 +290,8 @@ cli::BenchRegistrar reg(
        app.add_option("--checkpoint", o->checkpoint, "Weights to use (default: random weights of the preset)");
        app.add_flag("--large", o->large, "Add tulip_large 32x2048->128x2048 (forward and MC)");
        app.add_flag("--no-plain", o->no_plain, "Skip the plain path (fast path only)");
+       cli::add_precision(app, o->precision)->description(
+           "fp32: the fast path in fp32; bf16 (or auto on a CPU with native bf16): in fp32 and bf16");
        app.add_flag("--stages", o->stages, "Time each phase of the fast path (embed, stages, head)");
        app.add_flag("--json", o->json, "Print JSON");
        return [o] {

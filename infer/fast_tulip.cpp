@@ -14,17 +14,20 @@
 #include <string>
 #include <vector>
 
+#include "infer/kernels/activation.h"
+#include "infer/kernels/gemm.h"
 #include "util/error.h"
 #include "model/window_geometry.h"
 
-#if TULIP_HAVE_DNNL
-#include <oneapi/dnnl/dnnl.h>
-#endif
 
 namespace tulip {
 
 namespace {
 
+using kernels::exp_nonpositive;
+#if TULIP_X86
+using kernels::exp8_nonpositive;
+#endif
 using torch::Tensor;
 using Index = std::vector<int64_t>;
 
@@ -44,29 +47,6 @@ Tensor gather_rows(const Tensor& in, const Index& g, int64_t n_in) {
     }
   });
   return out;
-}
-
-// e^x for x <= 0 (softmax after subtracting the maximum) to ~1 ulp: Cephes'
-// expf (range reduction by ln 2, degree-6 polynomial, 2^n from the exponent
-// bits). Plain float arithmetic, so loops over it vectorize; std::exp does
-// not, and was most of the attention kernel's time.
-inline float exp_nonpositive(float x) {
-  x = std::max(x, -87.0f);
-  const float n = std::floor(x * 1.44269504088896341f + 0.5f);
-  x = x - n * 0.693359375f;
-  x = x + n * 2.12194440e-4f;
-  const float z = x * x;
-  float y = 1.9875691500e-4f;
-  y = y * x + 1.3981999507e-3f;
-  y = y * x + 8.3334519073e-3f;
-  y = y * x + 4.1665795894e-2f;
-  y = y * x + 1.6666665459e-1f;
-  y = y * x + 5.0000001201e-1f;
-  y = y * z + x + 1.0f;
-  const int32_t bits = (static_cast<int32_t>(n) + 127) << 23;
-  float scale;
-  std::memcpy(&scale, &bits, sizeof scale);
-  return y * scale;
 }
 
 struct AttnArgs {
@@ -143,24 +123,6 @@ void attention_units(const AttnArgs& a, int64_t lo, int64_t hi) {
 }
 
 #if TULIP_X86
-// e^x for x <= 0, 8 lanes (the same Cephes polynomial as exp_nonpositive).
-__attribute__((target("avx2,fma"))) inline __m256 exp8_nonpositive(__m256 x) {
-  x = _mm256_max_ps(x, _mm256_set1_ps(-87.0f));
-  const __m256 n = _mm256_floor_ps(_mm256_fmadd_ps(x, _mm256_set1_ps(1.44269504088896341f), _mm256_set1_ps(0.5f)));
-  x = _mm256_fnmadd_ps(n, _mm256_set1_ps(0.693359375f), x);
-  x = _mm256_fmadd_ps(n, _mm256_set1_ps(2.12194440e-4f), x);
-  const __m256 z = _mm256_mul_ps(x, x);
-  __m256 y = _mm256_set1_ps(1.9875691500e-4f);
-  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.3981999507e-3f));
-  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(8.3334519073e-3f));
-  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(4.1665795894e-2f));
-  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(1.6666665459e-1f));
-  y = _mm256_fmadd_ps(y, x, _mm256_set1_ps(5.0000001201e-1f));
-  y = _mm256_add_ps(_mm256_fmadd_ps(y, z, x), _mm256_set1_ps(1.0f));
-  const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)), 23);
-  return _mm256_mul_ps(y, _mm256_castsi256_ps(e));
-}
-
 __attribute__((target("avx2,fma"))) inline float hmax8(__m256 v) {
   __m128 m = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
   m = _mm_max_ps(m, _mm_movehl_ps(m, m));
@@ -290,11 +252,20 @@ struct FLevel {
   Tensor mask;            // nW x N x N (shifted blocks), float
 };
 
+// A linear layer's K x N weight (transposed from torch's N x K): fp32, and
+// its bf16 copy when the engine runs in bf16.
+struct GemmWeight {
+  Tensor f32;
+  std::shared_ptr<kernels::Bf16Matrix> bf16;
+  int64_t cols() const { return f32.size(1); }
+};
+
 struct FBlock {
   int64_t dim = 0, heads = 0, hidden = 0;
   bool shifted = false;
   double drop_path = 0;
-  Tensor ln1_w, ln1_b, qkv_wt, qkv_b, bias, proj_wt, proj_b, ln2_w, ln2_b, fc1_wt, fc1_b, fc2_wt, fc2_b;
+  Tensor ln1_w, ln1_b, qkv_b, bias, proj_b, ln2_w, ln2_b, fc1_b, fc2_b;
+  GemmWeight qkv_wt, proj_wt, fc1_wt, fc2_wt;
 };
 
 struct FStage {
@@ -303,12 +274,15 @@ struct FStage {
   int end_order = 0;  // order of the tokens after the last block
   // Encoder: patch merging to level+1 (gather into merge order, LN, reduction).
   Index merge_gather;
-  Tensor merge_ln_w, merge_ln_b, merge_wt;
+  Tensor merge_ln_w, merge_ln_b;
+  GemmWeight merge_wt;
   // Decoder: skip linear split in two (x part, skip part).
-  Tensor skip_wt_x, skip_wt_s, skip_b;
+  GemmWeight skip_wt_x, skip_wt_s;
+  Tensor skip_b;
   // Up-sampling to level-1 (decoder, or first_patch_expanding for the bottleneck).
   bool has_up = false;
-  Tensor up_wt, up_b, up_ln_w, up_ln_b;  // up_b (unmerging) or up_ln (expanding)
+  GemmWeight up_wt;
+  Tensor up_b, up_ln_w, up_ln_b;  // up_b (unmerging) or up_ln (expanding)
   Index up_gather;                        // expanded rows -> P0 of level-1
 };
 
@@ -317,15 +291,18 @@ struct FStage {
 struct FastTulip::Impl {
   ModelConfig cfg;
   bool ok = false;
+  Precision precision = Precision::fp32;  // resolved: fp32 or bf16
   std::vector<FLevel> levels;
   std::vector<FStage> enc, dec;
   // Patch embedding.
   Index embed_index;  // (L0 * K) offsets into in_chans x H x W, rows in P0 of level 0
   int64_t embed_k = 0;
-  Tensor embed_wt, embed_b, embed_ln_w, embed_ln_b;
+  GemmWeight embed_wt;
+  Tensor embed_b, embed_ln_w, embed_ln_b;
   // Head.
   int64_t head_r = 1;
-  Tensor norm_up_w, norm_up_b, head_wt, head_b, head_ln_w, head_ln_b, pred_w;
+  GemmWeight head_wt;
+  Tensor norm_up_w, norm_up_b, head_b, head_ln_w, head_ln_b, pred_w;
   Index out_pixel;  // (L0 * R) output pixel of each head row
   double flops = 0;
   // Seconds per phase of forward() when profiling (summed over calls).
@@ -338,6 +315,7 @@ struct FastTulip::Impl {
   int64_t whole_rows = 200;
 
   void build(TulipNetImpl& net);
+  GemmWeight weight(const Tensor& w, bool keep_fp32 = false) const;
   void mark(const std::string& phase, std::chrono::steady_clock::time_point& t0);
   Tensor forward(const Tensor& x, bool mc);
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
@@ -355,9 +333,17 @@ struct Weights {
   bool has(const std::string& k) const { return t.count(k) > 0; }
 };
 
-Tensor transposed(const Tensor& w) { return w.t().contiguous(); }
-
 }  // namespace
+
+// torch's N x K weight as the engine's K x N, with a bf16 copy in bf16 mode.
+// The patch embedding stays fp32: its input is the range image itself, whose
+// precision bf16's 8-bit mantissa would cut (and its GEMM is the smallest).
+GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
+  GemmWeight g{w.t().contiguous(), nullptr};
+  if (precision == Precision::bf16 && !keep_fp32)
+    g.bf16 = std::make_shared<kernels::Bf16Matrix>(g.f32.data_ptr<float>(), g.f32.size(0), g.f32.size(1));
+  return g;
+}
 
 void FastTulip::Impl::build(TulipNetImpl& net) {
   cfg = net.config();
@@ -443,7 +429,7 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
       b.ln1_b = sd.at(p + "norm1.bias");
       Tensor wq = sd.at(p + "attn.qkv.weight").clone();  // 3C x C
       wq.slice(0, 0, dim).mul_(scale);
-      b.qkv_wt = transposed(wq);
+      b.qkv_wt = weight(wq);
       if (sd.has(p + "attn.qkv.bias")) {
         b.qkv_b = sd.at(p + "attn.qkv.bias").clone();
         b.qkv_b.slice(0, 0, dim).mul_(scale);
@@ -451,13 +437,13 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
       auto table = sd.at(p + "attn.relative_position_bias_table");  // E x heads
       auto index = sd.at(p + "attn.relative_position_index").to(torch::kLong).view(-1);
       b.bias = table.index_select(0, index).view({lv.n, lv.n, heads}).permute({2, 0, 1}).contiguous();
-      b.proj_wt = transposed(sd.at(p + "attn.proj.weight"));
+      b.proj_wt = weight(sd.at(p + "attn.proj.weight"));
       b.proj_b = sd.at(p + "attn.proj.bias");
       b.ln2_w = sd.at(p + "norm2.weight");
       b.ln2_b = sd.at(p + "norm2.bias");
-      b.fc1_wt = transposed(sd.at(p + "mlp.fc1.weight"));
+      b.fc1_wt = weight(sd.at(p + "mlp.fc1.weight"));
       b.fc1_b = sd.at(p + "mlp.fc1.bias");
-      b.fc2_wt = transposed(sd.at(p + "mlp.fc2.weight"));
+      b.fc2_wt = weight(sd.at(p + "mlp.fc2.weight"));
       b.fc2_b = sd.at(p + "mlp.fc2.bias");
       if (index.size(0) != lv.n * lv.n)
         throw DataError("fast inference: " + p + "attn.relative_position_index does not match the window");
@@ -482,10 +468,10 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
     if (cfg.patch_unmerging) {
       // conv out channel c*4 + i*2 + j -> column (i*2 + j)*half + c
       auto w = sd.at(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
-      st.up_wt = transposed(w);
+      st.up_wt = weight(w);
       st.up_b = sd.at(prefix + "expand.bias").view({half, 4}).t().reshape({2 * d}).contiguous();
     } else {
-      st.up_wt = transposed(sd.at(prefix + "expand.weight"));  // columns already (i j c)
+      st.up_wt = weight(sd.at(prefix + "expand.weight"));  // columns already (i j c)
       st.up_ln_w = sd.at(prefix + "norm.weight");
       st.up_ln_b = sd.at(prefix + "norm.bias");
     }
@@ -518,7 +504,7 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
             embed_index[r * embed_k + k] = (ci * H + y) * W + x;
           }
     }
-    embed_wt = transposed(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}));
+    embed_wt = weight(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}), /*keep_fp32=*/true);
     embed_b = sd.at("patch_embed.proj.bias");
     embed_ln_w = sd.at("patch_embed.norm.weight");
     embed_ln_b = sd.at("patch_embed.norm.bias");
@@ -537,7 +523,7 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
       const std::string p = "layers." + std::to_string(i) + ".downsample.";
       st.merge_ln_w = sd.at(p + "norm.weight");
       st.merge_ln_b = sd.at(p + "norm.bias");
-      st.merge_wt = transposed(sd.at(p + "reduction.weight"));
+      st.merge_wt = weight(sd.at(p + "reduction.weight"));
       gemm_flops(nx.l, 4 * d, 2 * d);
       st.merge_gather.resize(nx.l * 4);
       const Index& cur = lv.pos[st.end_order];
@@ -561,8 +547,8 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
     int order = 0;
     FStage st = make_stage("layers_up." + std::to_string(j) + ".", k, order);
     const auto& w = sd.at("skip_connection_layers." + std::to_string(j) + ".weight");  // d x 2d
-    st.skip_wt_x = transposed(w.slice(1, 0, d));
-    st.skip_wt_s = transposed(w.slice(1, d, 2 * d));
+    st.skip_wt_x = weight(w.slice(1, 0, d));
+    st.skip_wt_s = weight(w.slice(1, d, 2 * d));
     st.skip_b = sd.at("skip_connection_layers." + std::to_string(j) + ".bias");
     gemm_flops(levels[k].l, 2 * d, d);
     if (k > 0) make_up(st, "layers_up." + std::to_string(j) + ".upsample.", k);
@@ -580,10 +566,10 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
     if (cfg.pixel_shuffle) {
       // conv channel c*rr + s -> column s*C + c
       auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
-      head_wt = transposed(w);
+      head_wt = weight(w);
       head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
     } else {
-      head_wt = transposed(sd.at("final_patch_expanding.expand.weight"));
+      head_wt = weight(sd.at("final_patch_expanding.expand.weight"));
       head_ln_w = sd.at("final_patch_expanding.norm.weight");
       head_ln_b = sd.at("final_patch_expanding.norm.bias");
     }
@@ -623,28 +609,26 @@ void add_residual(Tensor& x, const Tensor& y, const Tensor& scale) {
     x.add_(y);
 }
 
-// out (M x N) = x (M x K) @ wt (K x N) + beta * out; float32, row-major.
-// oneDNN's sgemm where available: its AVX-512 kernels ran these shapes
-// (512 x 96 @ 96 x 288 ...) at 2.1x OpenBLAS's speed on this machine.
-void gemm_into(const Tensor& x, const Tensor& wt, Tensor& out, float beta) {
-  const auto xc = x.contiguous(), wc = wt.contiguous();
-#if TULIP_HAVE_DNNL
-  const int64_t m = xc.size(0), k = xc.size(1), n = wc.size(1);
-  if (dnnl_sgemm('N', 'N', m, n, k, 1.0f, xc.data_ptr<float>(), k, wc.data_ptr<float>(), n, beta,
-                 out.data_ptr<float>(), n) != dnnl_success)
-    throw DataError("fast inference: oneDNN sgemm failed");
-#else
-  if (beta == 0)
-    at::mm_out(out, xc, wc);
+// out (M x N) = x (M x K) @ W (K x N) + beta * out, in the weight's precision.
+void gemm_into(const Tensor& x, const GemmWeight& w, Tensor& out, float beta) {
+  const auto xc = x.contiguous();
+  const int64_t m = xc.size(0), k = xc.size(1);
+  if (w.bf16)
+    w.bf16->multiply(m, xc.data_ptr<float>(), out.data_ptr<float>(), beta);
   else
-    out.addmm_(xc, wc);
-#endif
+    kernels::sgemm(m, w.cols(), k, xc.data_ptr<float>(), w.f32.data_ptr<float>(), beta, out.data_ptr<float>());
 }
 
-Tensor linear(const Tensor& x, const Tensor& wt, const Tensor& b) {
-  const int64_t m = x.size(0), n = wt.size(1);
+// GELU in place (the tensor is a fresh GEMM output).
+Tensor gelu_(Tensor x) {
+  kernels::gelu_inplace(x.data_ptr<float>(), x.numel());
+  return x;
+}
+
+Tensor linear(const Tensor& x, const GemmWeight& w, const Tensor& b) {
+  const int64_t m = x.size(0), n = w.cols();
   Tensor out = b.defined() ? b.expand({m, n}).contiguous() : torch::empty({m, n}, x.options());
-  gemm_into(x, wt, out, b.defined() ? 1.0f : 0.0f);
+  gemm_into(x, w, out, b.defined() ? 1.0f : 0.0f);
   return out;
 }
 
@@ -694,7 +678,7 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
       y = mc_drop(linear(att, b.proj_wt, b.proj_b), cfg.drop_rate, mc);
       add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
       y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
-      y = mc_drop(torch::gelu(linear(y, b.fc1_wt, b.fc1_b)), cfg.drop_rate, mc);
+      y = mc_drop(gelu_(linear(y, b.fc1_wt, b.fc1_b)), cfg.drop_rate, mc);
       y = mc_drop(linear(y, b.fc2_wt, b.fc2_b), cfg.drop_rate, mc);
       add_residual(xc, y, drop_path_rows(b.drop_path, mc, batch, rows / batch));
       return;
@@ -702,7 +686,7 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
     run_attention(a, 0, (w1 - w0) * b.heads);
     add_residual(xc, linear(att, b.proj_wt, b.proj_b), s1.defined() ? s1.slice(0, w0 * n, w1 * n) : s1);
     y = torch::layer_norm(xc, {c}, b.ln2_w, b.ln2_b, eps);
-    y = linear(torch::gelu(linear(y, b.fc1_wt, b.fc1_b)), b.fc2_wt, b.fc2_b);
+    y = linear(gelu_(linear(y, b.fc1_wt, b.fc1_b)), b.fc2_wt, b.fc2_b);
     add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
   };
   if (whole) {
@@ -834,6 +818,30 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
 
 // ---------------------------------------------------------------- FastTulip
 
+Precision parse_precision(const std::string& s) {
+  if (s == "auto") return Precision::automatic;
+  if (s == "fp32") return Precision::fp32;
+  if (s == "bf16") return Precision::bf16;
+  throw UsageError("precision must be auto, fp32 or bf16, got '" + s + "'");
+}
+
+std::string precision_name(Precision p) {
+  switch (p) {
+    case Precision::automatic: return "auto";
+    case Precision::fp32: return "fp32";
+    case Precision::bf16: return "bf16";
+  }
+  return "?";
+}
+
+Precision resolve_precision(Precision p) {
+  if (p == Precision::automatic) return kernels::bf16_supported() && kernels::bf16_native() ? Precision::bf16 : Precision::fp32;
+  if (p == Precision::bf16 && !kernels::bf16_supported())
+    throw UsageError("bf16 inference needs a build with oneDNN (TULIP_WITH_DNNL=ON) and a CPU with AVX-512; this "
+                     "one dispatches to " + kernels::cpu_isa() + "; use precision fp32");
+  return p;
+}
+
 FastTulip::FastTulip(TulipNet net) : net_(std::move(net)), impl_(std::make_unique<Impl>()) { refresh(); }
 FastTulip::~FastTulip() = default;
 FastTulip::FastTulip(FastTulip&&) noexcept = default;
@@ -842,6 +850,15 @@ FastTulip& FastTulip::operator=(FastTulip&&) noexcept = default;
 void FastTulip::refresh() {
   impl_->build(*net_);
 }
+
+void FastTulip::set_precision(Precision p) {
+  const Precision r = resolve_precision(p);
+  if (r == impl_->precision) return;
+  impl_->precision = r;
+  refresh();
+}
+
+Precision FastTulip::precision() const { return impl_->precision; }
 
 void FastTulip::set_profiling(bool on) {
   impl_->profiling = on;

@@ -20,6 +20,12 @@
 //   folded decoder_pred dot product, written straight into the output image
 //   (no pixel-shuffle copy, the C x Ht x Wt intermediate never exists).
 //
+// Precision: fp32 (the default; equal to the plain path to float rounding),
+// or bf16 GEMMs with fp32 accumulation (weights rounded to bf16 once, the
+// GEMM inputs per call); LayerNorm, softmax, GELU, attention, residuals and
+// the patch embedding stay fp32. set_precision(auto) picks bf16 where the CPU
+// has native bf16 (AVX512_BF16, AMX) and this build has oneDNN.
+//
 // The weights are a snapshot taken at construction (refresh() re-reads them).
 // Non-CPU or non-float32 networks fall back to the plain path (net->forward).
 #pragma once
@@ -35,6 +41,13 @@
 #include "model/tulip.h"
 
 namespace tulip {
+
+enum class Precision { automatic, fp32, bf16 };
+// "auto" | "fp32" | "bf16"; UsageError otherwise.
+Precision parse_precision(const std::string& s);
+std::string precision_name(Precision p);
+// automatic -> bf16 where native, else fp32; bf16 without oneDNN is a UsageError.
+Precision resolve_precision(Precision p);
 
 class FastTulip {
  public:
@@ -54,6 +67,10 @@ class FastTulip {
   // (per sample of the batch) sample from torch's global generator.
   void set_mc(bool on) { mc_ = on; }
   bool mc() const { return mc_; }
+
+  // Resolves `p` and re-reads the weights in it; precision() is fp32 or bf16.
+  void set_precision(Precision p);
+  Precision precision() const;
 
   // True when forward() runs the fast CPU path (false: plain fallback).
   bool accelerated() const;

@@ -70,6 +70,7 @@ Upsampler::Upsampler(TulipNet net, const SensorProfile& profile, const Upsampler
 
 void Upsampler::init() {
   fast_ = std::make_unique<FastTulip>(net_);
+  fast_->set_precision(opt_.precision);
   const ModelConfig& cfg = net_->config();
   const std::string where = opt_.checkpoint.empty() ? std::string("model") : opt_.checkpoint;
   if (cfg.in_chans != 1)
@@ -202,19 +203,21 @@ UpsampleResult Upsampler::finish(const RangeImage& low, const Prediction& p) con
   return r;
 }
 
+Image Upsampler::network_input(const RangeImage& low) const {
+  if (low.rows != low_.rows || low.cols != low_.cols)
+    throw UsageError("upsample() takes " + shape(low_.rows, low_.cols) + " low-res images (see low_image), got " +
+                     shape(low.rows, low.cols));
+  Image im(low.rows, low.cols);
+  im.data = low.range;
+  normalize(im, transform_);
+  to_network(im, transform_);
+  return im;
+}
+
 std::vector<UpsampleResult> Upsampler::upsample(const std::vector<RangeImage>& lows, int batch) {
   std::vector<Image> inputs;
   inputs.reserve(lows.size());
-  for (const RangeImage& low : lows) {
-    if (low.rows != low_.rows || low.cols != low_.cols)
-      throw UsageError("upsample() takes " + shape(low_.rows, low_.cols) + " low-res images (see low_image), got " +
-                       shape(low.rows, low.cols));
-    Image im(low.rows, low.cols);
-    im.data = low.range;
-    normalize(im, transform_);
-    to_network(im, transform_);
-    inputs.push_back(std::move(im));
-  }
+  for (const RangeImage& low : lows) inputs.push_back(network_input(low));
   const std::vector<Prediction> preds = predict(inputs, batch);
   std::vector<UpsampleResult> out;
   out.reserve(lows.size());

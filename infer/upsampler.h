@@ -39,6 +39,7 @@ struct UpsamplerOptions {
   int mc_passes = 0;             // 0: one deterministic forward; N >= 1: MC dropout with N passes
   int mc_batch = 8;              // passes per network call
   float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
+  Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto)
   uint64_t seed = 0;             // MC sampling: torch's generator is seeded with it before each frame, so a
                                  // frame's result (for a given mc_batch) does not depend on the frames before it
 };
@@ -94,12 +95,17 @@ class Upsampler {
   // frames without MC; per frame, mc_batch passes a call, with MC.
   std::vector<UpsampleResult> upsample(const std::vector<RangeImage>& lows, int batch = 8);
 
-  // Network-space inputs (h x W, as data's Frame::input) -> normalized predictions.
+  // The three steps of upsample(), for programs that run them apart
+  // (infer/upsample_stream.h): a low-res image (m) as the network's input
+  // (h x W, as data's Frame::input), normalized predictions of such inputs,
+  // and a prediction with its low-res image as the result. network_input and
+  // finish are safe to call from several threads.
+  Image network_input(const RangeImage& low) const;
   std::vector<Prediction> predict(const std::vector<Image>& inputs, int batch = 8);
+  UpsampleResult finish(const RangeImage& low, const Prediction& p) const;
 
  private:
   void init();
-  UpsampleResult finish(const RangeImage& low, const Prediction& p) const;
 
   UpsamplerOptions opt_;
   TulipNet net_{nullptr};

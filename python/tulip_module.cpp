@@ -84,7 +84,7 @@ py::object json_to_python(const nlohmann::json& j) { return py::module_::import(
 class PyUpsampler {
  public:
   PyUpsampler(const std::optional<std::string>& checkpoint, const std::string& profile, int mc, int mc_batch,
-              std::optional<float> threshold, uint64_t seed, const std::string& device) {
+              std::optional<float> threshold, uint64_t seed, const std::string& device, const std::string& precision) {
     UpsamplerOptions o;
     o.checkpoint = checkpoint.value_or("");
     o.profile = profile;
@@ -93,6 +93,7 @@ class PyUpsampler {
     o.threshold = threshold.value_or(-1.f);
     o.seed = seed;
     o.device = device;
+    o.precision = parse_precision(precision);
     up_ = std::make_unique<Upsampler>(o);
   }
 
@@ -224,11 +225,13 @@ PYBIND11_MODULE(tulip, m) {
                           "  dense = up.upsample(tulip.read_scan('000042.bin'))\n\n"
                           "checkpoint: a .pth of `tulip train` or the reference (None: the profile's shipped model);\n"
                           "mc: Monte-Carlo dropout passes (0 = one forward); threshold: the MC rule's lambda\n"
-                          "(None: the profile's); device: cpu, cuda or cuda:N.")
+                          "(None: the profile's); device: cpu, cuda or cuda:N; precision: the network's GEMMs,\n"
+                          "'fp32', 'bf16' (fp32 accumulation) or 'auto' (bf16 where the CPU has native bf16).")
       .def(py::init<const std::optional<std::string>&, const std::string&, int, int, std::optional<float>, uint64_t,
-                    const std::string&>(),
+                    const std::string&, const std::string&>(),
            py::arg("checkpoint") = py::none(), py::arg("profile") = "kitti", py::arg("mc") = 0, py::arg("mc_batch") = 8,
-           py::arg("threshold") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu")
+           py::arg("threshold") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu",
+           py::arg("precision") = "auto")
       .def("upsample", &PyUpsampler::upsample, py::arg("input"), py::arg("return_image") = false,
            py::arg("return_sigma") = false,
            "input: a scan (N x 3..6 points) or a range image in metres (low-res H x W[ x 2], or full-res, whose rows\n"

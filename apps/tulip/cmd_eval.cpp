@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/options.h"
 #include "eval/report.h"
 #include "infer/evaluate.h"
 #include "infer/shipped_models.h"
@@ -98,6 +99,7 @@ cli::Registrar reg(
        app.add_option("--frames", e.frames, "Only the first N validation frames (0 = all)")->capture_default_str();
        app.add_option("--batch", e.batch, "Frames per network call")->capture_default_str();
        app.add_option("--device", e.model.device, "cpu | cuda | cuda:N")->capture_default_str();
+       cli::add_precision(app, e.model.precision);
        app.add_option("--out", a->out, "Write frames.jsonl and summary.json (and the report) here");
        app.add_flag("--report", a->report, "Write an HTML report with images and .ply clouds of a few frames");
        app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();

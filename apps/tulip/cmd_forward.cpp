@@ -2,6 +2,8 @@
 #include <iostream>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/options.h"
+#include "infer/fast_tulip.h"
 #include "lidar/npy.h"
 #include "model/checkpoint.h"
 #include "model/device.h"
@@ -12,6 +14,7 @@ namespace cmd_forward {  // named per file: the CLI is a unity build
 struct Options {
   std::string checkpoint, config, input, output, device = "cpu";
   int64_t batch = 8;
+  tulip::Precision precision = tulip::Precision::automatic;
 };
 
 int run(const Options& o) {
@@ -30,9 +33,19 @@ int run(const Options& o) {
   auto x = torch::from_blob(in.data.data(), {static_cast<int64_t>(in.shape[0]), want[0], want[1], want[2]},
                             torch::kFloat32);
   torch::NoGradGuard no_grad;
+  // fp32: the module-by-module network itself; bf16: the fast engine's bf16 GEMMs (CPU).
+  const tulip::Precision precision =
+      device.is_cpu() ? tulip::resolve_precision(o.precision) : tulip::Precision::fp32;
+  std::unique_ptr<tulip::FastTulip> fast;
+  if (precision == tulip::Precision::bf16) {
+    fast = std::make_unique<tulip::FastTulip>(net);
+    fast->set_precision(precision);
+  }
   std::vector<torch::Tensor> outs;
-  for (int64_t b = 0; b < x.size(0); b += o.batch)
-    outs.push_back(net->forward(x.slice(0, b, b + o.batch).to(device)).to(torch::kCPU));
+  for (int64_t b = 0; b < x.size(0); b += o.batch) {
+    auto xb = x.slice(0, b, b + o.batch).to(device);
+    outs.push_back((fast ? fast->forward(xb) : net->forward(xb)).to(torch::kCPU));
+  }
   auto y = (outs.empty() ? torch::empty({0, 1, cfg.target_img_size[0], cfg.target_img_size[1]}) : torch::cat(outs))
                .contiguous();
   std::vector<size_t> shape(y.sizes().begin(), y.sizes().end());
@@ -52,6 +65,7 @@ tulip::cli::Registrar reg(
        app.add_option("--out,--output", o->output, "B x 1 x Ht x Wt float32 output (written atomically)")->required();
        app.add_option("--device", o->device, "cpu, cuda or cuda:N")->capture_default_str();
        app.add_option("--batch", o->batch, "images per forward pass")->capture_default_str();
+       tulip::cli::add_precision(app, o->precision);
        return [o] { return run(*o); };
      }});
 

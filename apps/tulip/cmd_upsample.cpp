@@ -7,9 +7,12 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <mutex>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/options.h"
 #include "infer/shipped_models.h"
+#include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
 #include "lidar/npy.h"
 #include "lidar/scan_io.h"
@@ -104,6 +107,7 @@ int run_folder(const Args& a, Upsampler& up) {
   fs::create_directories(a.output, ec);
   if (ec) throw file_error(a.output, "cannot create the output folder: " + ec.message());
 
+  std::mutex rows_mu;
   std::map<std::string, int> stems;
   for (const auto& f : files) ++stems[f.stem().string()];
   auto out_path = [&](const fs::path& in) {
@@ -111,42 +115,36 @@ int run_folder(const Args& a, Upsampler& up) {
     const std::string name = stems[in.stem().string()] > 1 ? in.filename().string() : in.stem().string();
     return fs::path(a.output) / (name + "." + fmt);
   };
-  const auto t0 = std::chrono::steady_clock::now();
-  size_t done = 0, failed = 0, points = 0;
+  // Reading, the network and writing overlap (infer/upsample_stream.h).
+  size_t points = 0;
   Progress line;
   std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files
-  for (size_t first = 0; first < files.size(); first += size_t(a.batch)) {
-    std::vector<RangeImage> lows;
-    std::vector<fs::path> names;
-    for (size_t i = first; i < std::min(files.size(), first + size_t(a.batch)); ++i) {
-      try {
+  StreamOptions so;
+  so.batch = a.batch;
+  const StreamStats st = upsample_stream(
+      up, files.size(),
+      [&](size_t i) {
         std::string how;
-        lows.push_back(up.read_input(files[i].string(), &how, a.read));
+        RangeImage low = up.read_input(files[i].string(), &how, a.read);
+        std::lock_guard<std::mutex> lock(rows_mu);
         ++rows_from[how];
-        names.push_back(files[i]);
-      } catch (const DataError& e) {
+        return low;
+      },
+      [&](size_t i, const UpsampleResult& r) {
+        write_outputs(a, up, r, out_path(files[i]));
+        points += r.cloud.size();
+      },
+      [&](size_t, const std::string& why) {
         line.finish();
-        std::fprintf(stderr, "error: %s (skipped)\n", e.what());
-        ++failed;
-      }
-    }
-    const std::vector<UpsampleResult> results = up.upsample(lows, a.batch);
-    for (size_t k = 0; k < results.size(); ++k) {
-      try {
-        write_outputs(a, up, results[k], out_path(names[k]));
-        points += results[k].cloud.size();
-      } catch (const DataError& e) {
-        line.finish();
-        std::fprintf(stderr, "error: %s\n", e.what());
-        ++failed;
-      }
-    }
-    done = std::min(files.size(), first + size_t(a.batch));
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (!a.quiet)
-      line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", done, files.size(), failed,
-                            s > 0 ? double(done) / s : 0.0));
-  }
+        std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
+      },
+      [&](const StreamStats& s) {
+        if (!a.quiet)
+          line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", s.frames + s.failed,
+                                files.size(), s.failed, s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
+      },
+      so);
+  const size_t failed = st.failed;
   line.finish();
   for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
   std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n",
@@ -209,6 +207,7 @@ cli::Registrar reg(
                     "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");
        app.add_flag("--sigma", a->sigma, "Also write the MC sigma map, <output>_sigma.npy (H x W, m; needs --mc)");
        app.add_option("--device", a->up.device, "cpu | cuda | cuda:N")->capture_default_str();
+       cli::add_precision(app, a->up.precision);
        app.add_option("--batch", a->batch, "Frames per network call for folders (without MC)")->capture_default_str();
        app.add_flag("--quiet", a->quiet, "No progress line");
        return [a] { return run(*a); };

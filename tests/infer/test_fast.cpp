@@ -7,6 +7,7 @@
 #include <string>
 
 #include "infer/fast_tulip.h"
+#include "infer/kernels/gemm.h"
 #include "lidar/npy.h"
 #include "model/checkpoint.h"
 #include "model/tulip.h"
@@ -247,4 +248,57 @@ TEST(FastTulip, RefreshPicksUpNewWeights) {
   fast.refresh();
   EXPECT_LT(max_diff(fast.forward(x), fast.forward_plain(x)), 1e-4);
   EXPECT_GT(max_diff(fast.forward(x), before), 1e-3);
+}
+
+// bf16 GEMMs: close to fp32 (bf16 keeps 8 bits of mantissa), not equal to it
+// (the bf16 path really ran), and fp32 again after switching back.
+TEST(FastTulip, Bf16IsCloseToFp32AndSwitchesBack) {
+  const ModelConfig c = small();
+  TulipNet net = random_net(c, 31);
+  FastTulip fast(net);
+  EXPECT_EQ(fast.precision(), Precision::fp32);  // the default: parity with the plain path
+  auto x = random_input(c, 2, 32);
+  auto fp32 = fast.forward(x);
+  if (!kernels::bf16_supported()) {
+    EXPECT_THROW(fast.set_precision(Precision::bf16), UsageError);
+    return;
+  }
+  fast.set_precision(Precision::bf16);
+  EXPECT_EQ(fast.precision(), Precision::bf16);
+  auto bf16 = fast.forward(x);
+  const double scale = fp32.abs().max().item<double>();
+  const double diff = max_diff(bf16, fp32);
+  EXPECT_GT(diff, 0.0);
+  EXPECT_LT(diff, 0.02 * scale);
+  // A random network's errors compound through every layer: 0.4% here, where
+  // the trained fixture network stays under 0.3% (the next test).
+  EXPECT_LT((bf16 - fp32).abs().mean().item<double>(), 0.01 * fp32.abs().mean().item<double>());
+  fast.set_precision(Precision::fp32);
+  EXPECT_LT(max_diff(fast.forward(x), fast.forward_plain(x)), 1e-4);
+}
+
+TEST(FastTulip, Bf16ReferenceFixtureStaysWithinBf16Error) {
+  const std::string dir = fixture("tulip_small");
+  TulipNet net = load_tulip(dir + "/checkpoint.pth", dir + "/config.json", torch::kCPU);
+  FastTulip fast(net);
+  if (!kernels::bf16_supported()) {
+    EXPECT_THROW(fast.set_precision(Precision::bf16), UsageError);
+    return;
+  }
+  fast.set_precision(Precision::bf16);
+  auto got = fast.forward(load_npy(dir + "/input.npy"));
+  auto want = load_npy(dir + "/output.npy").view_as(got);
+  EXPECT_LT((got - want).abs().mean().item<double>(), 0.003 * want.abs().mean().item<double>());
+}
+
+TEST(FastTulip, PrecisionNamesAndAuto) {
+  EXPECT_EQ(parse_precision("auto"), Precision::automatic);
+  EXPECT_EQ(parse_precision("fp32"), Precision::fp32);
+  EXPECT_EQ(parse_precision("bf16"), Precision::bf16);
+  EXPECT_THROW(parse_precision("fp16"), UsageError);
+  EXPECT_EQ(precision_name(Precision::bf16), "bf16");
+  // auto: bf16 exactly where the CPU has it natively.
+  const bool native = kernels::bf16_supported() && kernels::bf16_native();
+  EXPECT_EQ(resolve_precision(Precision::automatic), native ? Precision::bf16 : Precision::fp32);
+  EXPECT_EQ(resolve_precision(Precision::fp32), Precision::fp32);
 }

@@ -26,13 +26,41 @@ std::string tmp(const std::string& name) {
 
 TEST(CliForward, MatchesReferenceOutput) {
   std::string out = tmp("out.npy");
-  auto r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out);
+  auto r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out +
+               " --precision fp32");
   ASSERT_EQ(r.code, 0) << r.out;
   auto got = tulip::read_npy(out), want = tulip::read_npy(fx("output.npy"));
   ASSERT_EQ(got.shape, want.shape);
   float diff = 0;
   for (size_t i = 0; i < got.data.size(); ++i) diff = std::max(diff, std::abs(got.data[i] - want.data[i]));
   EXPECT_LE(diff, 1e-4f);
+  fs::remove(out);
+}
+
+// bf16 GEMMs (where the CPU runs them): within bf16's error of the reference,
+// not equal to fp32.
+TEST(CliForward, Bf16StaysCloseToTheReference) {
+  std::string out = tmp("bf16.npy");
+  auto r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out +
+               " --precision bf16");
+  if (r.code == 2) {  // refused: only where this CPU has no bf16 path, and saying why
+    EXPECT_NE(r.out.find("AVX-512"), std::string::npos) << r.out;
+    EXPECT_FALSE(fs::exists(out));
+    return;
+  }
+  ASSERT_EQ(r.code, 0) << r.out;
+  auto got = tulip::read_npy(out), want = tulip::read_npy(fx("output.npy"));
+  ASSERT_EQ(got.shape, want.shape);
+  double diff = 0, scale = 0, worst = 0;
+  for (size_t i = 0; i < got.data.size(); ++i) {
+    diff += std::abs(got.data[i] - want.data[i]);
+    scale += std::abs(want.data[i]);
+    worst = std::max(worst, double(std::abs(got.data[i] - want.data[i])));
+  }
+  EXPECT_GT(worst, 0.0);
+  EXPECT_LT(diff, 0.003 * scale);
+  EXPECT_EQ(run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " + out +
+                " --precision fp16").code, 2);
   fs::remove(out);
 }
 

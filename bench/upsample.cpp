@@ -1,0 +1,140 @@
+// `tulip bench upsample`: whole scans through `tulip upsample`'s folder path,
+// end to end (read .bin, project, network, unproject, write .ply) in frames/s,
+// beside the network alone on the same frames: one frame after another, and
+// with the stages overlapped (infer/upsample_stream.h). Simulated KITTI scans
+// written to a scratch folder, so it needs no data.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "apps/tulip/bench.h"
+#include "apps/tulip/options.h"
+#include "infer/shipped_models.h"
+#include "infer/upsample_stream.h"
+#include "infer/upsampler.h"
+#include "lidar/scan_io.h"
+#include "sim/dataset.h"
+#include "sim/scene.h"
+#include "sim/simulate.h"
+
+namespace tulip::cli {
+namespace bench_upsample {  // named per file: the CLI is a unity build
+
+namespace fs = std::filesystem;
+
+struct Options {
+  std::string checkpoint, profile = "kitti";
+  int frames = 20, batch = 1, threads = 2;
+  double sensor_hz = 10;
+  Precision precision = Precision::automatic;
+};
+
+double now_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Simulated full scans of the profile as .bin files in `dir`.
+std::vector<std::string> write_scans(const SensorProfile& p, int n, const fs::path& dir) {
+  const RayTable rays = make_ray_table(p);
+  const SceneConfig scene = default_scene_config(p);
+  std::vector<std::string> files;
+  for (int i = 0; i < n; ++i) {
+    PointCloud pts = simulate_sample_points(rays, scene, SimConfig{}, uint64_t(1000 + i));
+    if (pts.size() == 0) pts = scan_points(simulate_sample(rays, scene, SimConfig{}, uint64_t(1000 + i)), p);
+    files.push_back((dir / (std::to_string(i) + ".bin")).string());
+    write_scan(files.back(), pts);
+  }
+  return files;
+}
+
+std::string out_of(const fs::path& dir, size_t i) { return (dir / ("out" + std::to_string(i) + ".ply")).string(); }
+
+int run(const Options& o) {
+  at::set_num_threads(o.threads);
+  UpsamplerOptions uo;
+  uo.checkpoint = o.checkpoint;
+  uo.profile = o.profile;
+  uo.precision = o.precision;
+  Upsampler up(uo);
+  const fs::path dir = fs::temp_directory_path() / ("tulip_bench_upsample_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  struct Cleanup {
+    fs::path d;
+    ~Cleanup() { fs::remove_all(d); }
+  } cleanup{dir};
+  const std::vector<std::string> files = write_scans(up.high_profile(), o.frames, dir);
+  const size_t n = files.size();
+  std::printf("upsample: %zu simulated %s scans, model %s (%s), %d threads, batch %d\n", n,
+              up.high_profile().name.c_str(), up.options().checkpoint.c_str(),
+              precision_name(resolve_precision(o.precision)).c_str(), o.threads, o.batch);
+
+  // The network alone on the frames' inputs (after one warm-up call).
+  std::vector<RangeImage> lows;
+  std::vector<Image> inputs;
+  for (const auto& f : files) lows.push_back(up.read_input(f));
+  for (const auto& l : lows) inputs.push_back(up.network_input(l));
+  up.predict({inputs[0]}, 1);
+  double t0 = now_s();
+  up.predict(inputs, o.batch);
+  const double network = (now_s() - t0) / double(n);
+
+  // One frame (batch) after another: read, upsample, write.
+  t0 = now_s();
+  for (size_t first = 0; first < n; first += size_t(o.batch)) {
+    std::vector<RangeImage> b;
+    for (size_t i = first; i < std::min(n, first + size_t(o.batch)); ++i) b.push_back(up.read_input(files[i]));
+    const auto rs = up.upsample(b, o.batch);
+    for (size_t k = 0; k < rs.size(); ++k) write_scan(out_of(dir, first + k), rs[k].cloud);
+  }
+  const double serial = (now_s() - t0) / double(n);
+
+  // Overlapped.
+  StreamOptions so;
+  so.batch = o.batch;
+  const StreamStats s = upsample_stream(
+      up, n, [&](size_t i) { return up.read_input(files[i]); },
+      [&](size_t i, const UpsampleResult& r) { write_scan(out_of(dir, i), r.cloud); },
+      [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+  const double stream = s.wall_s / double(n);
+
+  std::printf("  network only      %7.1f ms a frame  %6.2f frames/s\n", 1e3 * network, 1 / network);
+  std::printf("  one after another %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate\n", 1e3 * serial,
+              1 / serial, 100 * network / serial);
+  std::printf("  overlapped        %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate\n", 1e3 * stream,
+              1 / stream, 100 * network / stream);
+  std::printf("    busy per frame: read+project %.1f ms, network %.1f ms, unproject+write %.1f ms\n",
+              1e3 * s.read_s / double(n), 1e3 * s.network_s / double(n), 1e3 * s.write_s / double(n));
+  std::printf("  a %.0f Hz sensor: %s (%.2f frames/s overlapped)\n", o.sensor_hz,
+              1 / stream >= o.sensor_hz ? "real time" : "NOT real time", 1 / stream);
+  return 0;
+}
+
+BenchRegistrar reg(
+    {"upsample", "Whole scans end to end (read, project, network, unproject, write): frames/s vs the network alone",
+     [](CLI::App& app) -> std::function<int()> {
+       auto o = std::make_shared<Options>();
+       app.add_option("--checkpoint", o->checkpoint, "Model (default: the model shipped for --profile)");
+       app.add_option("--profile", o->profile, "Sensor profile of the simulated scans")->capture_default_str();
+       app.add_option("--frames", o->frames, "Simulated scans to upsample")->capture_default_str();
+       app.add_option("--batch", o->batch, "Frames per network call")->capture_default_str();
+       app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();
+       app.add_option("--sensor-hz", o->sensor_hz, "Frame rate to compare with")->capture_default_str();
+       add_precision(app, o->precision);
+       return [o] {
+         Options v = *o;
+         v.frames = std::max(1, v.frames);
+         v.batch = std::max(1, v.batch);
+         v.threads = std::max(1, v.threads);
+         return run(v);
+       };
+     }});
+
+}  // namespace bench_upsample
+}  // namespace tulip::cli

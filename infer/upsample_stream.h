@@ -1,0 +1,43 @@
+// Many frames through an Upsampler with the stages overlapped: a reader
+// thread (read, project, normalize), the network on the calling thread, and
+// a writer thread (clip, restore rows, unproject, write), joined by bounded
+// queues of `depth` batches, so frames/s approaches the network's own rate.
+//
+//   StreamStats s = upsample_stream(up, files.size(),
+//       [&](size_t i) { return up.read_input(files[i]); },
+//       [&](size_t i, const UpsampleResult& r) { write_scan(outs[i], r.cloud); },
+//       [&](size_t i, const std::string& why) { std::cerr << why << "\n"; });
+#pragma once
+#include <cstddef>
+#include <functional>
+#include <string>
+
+#include "infer/upsampler.h"
+
+namespace tulip {
+
+struct StreamOptions {
+  int batch = 8;  // frames per network call (without MC)
+  int depth = 2;  // batches queued before the network and after it
+};
+
+struct StreamStats {
+  size_t frames = 0, failed = 0;
+  double wall_s = 0;
+  // Seconds each stage was busy (read + project, network, unproject + write).
+  double read_s = 0, network_s = 0, write_s = 0;
+};
+
+// read(i) gives frame i's low-res image (Upsampler::read_input / low_image);
+// write(i, r) stores its result, in order of i. A DataError from either is
+// that frame's failure: on_error(i, message) and the stream goes on; any other
+// error stops it and is rethrown here. progress(stats) follows every written
+// batch. read runs on the reader thread and write on the writer thread (so
+// the two run at the same time); on_error and progress run under one lock.
+StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<RangeImage(size_t)>& read,
+                            const std::function<void(size_t, const UpsampleResult&)>& write,
+                            const std::function<void(size_t, const std::string&)>& on_error,
+                            const std::function<void(const StreamStats&)>& progress = {},
+                            const StreamOptions& opt = {});
+
+}  // namespace tulip

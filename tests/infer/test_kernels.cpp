@@ -1,0 +1,160 @@
+// The fast engine's GEMM kernels (infer/kernels/gemm.h): bf16 rounding, and
+// bf16 products against the exact product of the rounded operands.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "infer/kernels/activation.h"
+#include "infer/kernels/gemm.h"
+#include "util/error.h"
+
+using namespace tulip;
+using namespace tulip::kernels;
+
+namespace {
+
+float bits_to_float(uint32_t u) {
+  float f;
+  std::memcpy(&f, &u, sizeof f);
+  return f;
+}
+
+uint16_t one_bf16(float f) {
+  uint16_t b;
+  to_bf16(&f, &b, 1);
+  return b;
+}
+
+std::vector<float> random_values(size_t n, uint32_t seed) {
+  std::mt19937 g(seed);
+  std::normal_distribution<float> d;
+  std::vector<float> v(n);
+  for (auto& x : v) x = d(g);
+  return v;
+}
+
+// x (m x k) @ w (k x n) of the bf16-rounded operands, in double.
+std::vector<double> rounded_product(const std::vector<float>& x, const std::vector<float>& w, int64_t m, int64_t k,
+                                    int64_t n) {
+  std::vector<uint16_t> xb(x.size()), wb(w.size());
+  to_bf16(x.data(), xb.data(), int64_t(x.size()));
+  to_bf16(w.data(), wb.data(), int64_t(w.size()));
+  std::vector<double> out(size_t(m * n), 0.0);
+  for (int64_t i = 0; i < m; ++i)
+    for (int64_t p = 0; p < k; ++p) {
+      const double a = bf16_to_float(xb[size_t(i * k + p)]);
+      for (int64_t j = 0; j < n; ++j) out[size_t(i * n + j)] += a * bf16_to_float(wb[size_t(p * n + j)]);
+    }
+  return out;
+}
+
+// Where bf16 cannot run (no oneDNN, no AVX-512) a Bf16Matrix is refused
+// with a UsageError: that is what those machines assert instead.
+bool bf16_runs_here() {
+  if (bf16_supported()) return true;
+  const auto w = random_values(4, 1);
+  EXPECT_THROW(Bf16Matrix(w.data(), 2, 2), UsageError);
+  return false;
+}
+
+}  // namespace
+
+TEST(Bf16, RoundsToNearestEven) {
+  EXPECT_EQ(one_bf16(1.0f), 0x3f80);
+  EXPECT_EQ(one_bf16(-2.0f), 0xc000);
+  // 1 + 2^-8 lies halfway between 1 and 1 + 2^-7: ties go to the even mantissa (1).
+  EXPECT_EQ(one_bf16(bits_to_float(0x3f808000u)), 0x3f80);
+  // 1 + 3 * 2^-8 lies halfway between 1 + 2^-7 (odd) and 1 + 2^-6: up to the even one.
+  EXPECT_EQ(one_bf16(bits_to_float(0x3f818000u)), 0x3f82);
+  EXPECT_EQ(one_bf16(bits_to_float(0x3f808001u)), 0x3f81);  // just above halfway: up
+  EXPECT_EQ(one_bf16(std::numeric_limits<float>::infinity()), 0x7f80);
+  EXPECT_TRUE(std::isnan(bf16_to_float(one_bf16(std::nanf("")))));
+  EXPECT_EQ(bf16_to_float(one_bf16(0.15625f)), 0.15625f);  // exactly representable
+}
+
+TEST(Bf16, LongArraysRoundLikeSingleValues) {
+  // The vector path (16 at a time) and the tail agree with one-at-a-time rounding.
+  auto v = random_values(1000 + 7, 3);
+  v[5] = bits_to_float(0x3f808000u);
+  v[21] = -std::numeric_limits<float>::infinity();
+  std::vector<uint16_t> all(v.size());
+  to_bf16(v.data(), all.data(), int64_t(v.size()));
+  for (size_t i = 0; i < v.size(); ++i) ASSERT_EQ(all[i], one_bf16(v[i])) << i;
+  for (size_t i = 0; i < v.size(); ++i) {
+    if (!std::isfinite(v[i])) continue;
+    ASSERT_LE(std::abs(bf16_to_float(all[i]) - v[i]), std::abs(v[i]) * (1.0f / 256) + 1e-30f) << i;
+  }
+}
+
+TEST(Bf16, MatrixProductIsTheRoundedOperandsProductInFp32) {
+  if (!bf16_runs_here()) return;
+  struct Shape {
+    int64_t m, k, n;
+  };
+  for (const Shape s : {Shape{1, 8, 3}, Shape{37, 96, 96}, Shape{512, 96, 288}, Shape{130, 384, 96}}) {
+    auto x = random_values(size_t(s.m * s.k), 10), w = random_values(size_t(s.k * s.n), 11);
+    Bf16Matrix b(w.data(), s.k, s.n);
+    EXPECT_EQ(b.rows(), s.k);
+    EXPECT_EQ(b.cols(), s.n);
+    std::vector<float> out(size_t(s.m * s.n), 0.f), acc(out.size(), 1.5f);
+    b.multiply(s.m, x.data(), out.data(), 0.f);
+    b.multiply(s.m, x.data(), acc.data(), 1.f);
+    const auto want = rounded_product(x, w, s.m, s.k, s.n);
+    for (size_t i = 0; i < out.size(); ++i) {
+      // fp32 accumulation of k terms of size ~1.
+      const double tol = 1e-5 * double(s.k);
+      ASSERT_NEAR(out[i], want[i], tol) << s.m << "x" << s.k << "x" << s.n << " at " << i;
+      ASSERT_NEAR(acc[i], want[i] + 1.5, tol) << "accumulate, at " << i;
+    }
+  }
+}
+
+TEST(Bf16, ConcurrentProductsAgree) {
+  if (!bf16_runs_here()) return;
+  const int64_t m = 64, k = 96, n = 192;
+  auto x = random_values(size_t(m * k), 20), w = random_values(size_t(k * n), 21);
+  Bf16Matrix b(w.data(), k, n);
+  std::vector<float> first(size_t(m * n));
+  b.multiply(m, x.data(), first.data(), 0.f);
+  std::vector<std::vector<float>> outs(4, std::vector<float>(first.size()));
+  std::vector<std::thread> threads;
+  for (auto& o : outs)
+    threads.emplace_back([&, p = o.data()] {
+      for (int r = 0; r < 20; ++r) b.multiply(m, x.data(), p, 0.f);
+    });
+  for (auto& t : threads) t.join();
+  for (const auto& o : outs) EXPECT_EQ(o, first);
+}
+
+TEST(Sgemm, MatchesDoubleProductAndAccumulates) {
+  const int64_t m = 33, k = 70, n = 41;
+  auto x = random_values(size_t(m * k), 30), w = random_values(size_t(k * n), 31);
+  std::vector<float> out(size_t(m * n), 2.f);
+  sgemm(m, n, k, x.data(), w.data(), 1.f, out.data());
+  for (int64_t i = 0; i < m; ++i)
+    for (int64_t j = 0; j < n; ++j) {
+      double want = 2.0;
+      for (int64_t p = 0; p < k; ++p) want += double(x[size_t(i * k + p)]) * w[size_t(p * n + j)];
+      ASSERT_NEAR(out[size_t(i * n + j)], want, 1e-4);
+    }
+}
+
+TEST(Activation, GeluAndErfMatchTheLibrary) {
+  std::vector<float> x;
+  for (float v = -12.f; v <= 12.f; v += 0.0137f) x.push_back(v);
+  x.push_back(0.f);
+  std::vector<float> g = x;
+  gelu_inplace(g.data(), int64_t(g.size()));
+  for (size_t i = 0; i < x.size(); ++i) {
+    ASSERT_NEAR(erf_approx(x[i]), std::erf(x[i]), 3e-7) << x[i];
+    const double want = 0.5 * x[i] * (1.0 + std::erf(double(x[i]) / std::sqrt(2.0)));
+    ASSERT_NEAR(g[i], want, 2e-7 * (1.0 + std::abs(x[i]))) << x[i];
+  }
+  for (float v : {-80.f, -20.f, -1.f, -0.001f, 0.f})
+    ASSERT_NEAR(exp_nonpositive(v), std::exp(v), 2e-7f * std::exp(v) + 1e-38f) << v;
+}

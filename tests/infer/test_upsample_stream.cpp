@@ -1,0 +1,114 @@
+// upsample_stream (infer/upsample_stream.h): the overlapped stages give what
+// upsample() gives, frame by frame and in order; a bad frame is counted and
+// skipped; an unexpected error stops the stream and comes back out.
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+#include <vector>
+
+#include "infer/upsample_stream.h"
+#include "infer/upsampler.h"
+#include "tests/infer/infer_test_util.h"
+#include "util/error.h"
+
+using namespace tulip;
+using tulip_infer_test::tiny_config;
+
+namespace {
+
+Upsampler stream_upsampler() { return Upsampler(make_tulip(tiny_config(), 5), builtin_profile("kitti"), {}); }
+
+// Low-res kitti images that differ from frame to frame.
+RangeImage frame_image(size_t i) {
+  RangeImage im(16, 1024);
+  for (int r = 0; r < 16; ++r)
+    for (int c = 0; c < 1024; ++c) im.at(r, c) = 4.f + float(i) + 0.7f * r + 0.005f * c;
+  return im;
+}
+
+}  // namespace
+
+TEST(UpsampleStream, EqualsUpsampleFrameByFrameInOrder) {
+  Upsampler up = stream_upsampler();
+  const size_t n = 7;
+  std::vector<size_t> order;
+  std::vector<UpsampleResult> got(n);
+  StreamOptions o;
+  o.batch = 3;
+  o.depth = 1;
+  size_t progress_calls = 0;
+  const StreamStats s = upsample_stream(
+      up, n, [](size_t i) { return frame_image(i); },
+      [&](size_t i, const UpsampleResult& r) {
+        order.push_back(i);
+        got[i] = r;
+      },
+      [](size_t i, const std::string& why) { ADD_FAILURE() << "frame " << i << ": " << why; },
+      [&](const StreamStats&) { ++progress_calls; }, o);
+  EXPECT_EQ(s.frames, n);
+  EXPECT_EQ(s.failed, 0u);
+  EXPECT_EQ(progress_calls, 3u);  // batches of 3, 3, 1
+  EXPECT_GT(s.network_s, 0.0);
+  EXPECT_GE(s.wall_s, s.network_s);
+  EXPECT_EQ(order, (std::vector<size_t>{0, 1, 2, 3, 4, 5, 6}));
+  for (size_t i = 0; i < n; ++i) {
+    const UpsampleResult want = up.upsample(std::vector<RangeImage>{frame_image(i)}, 1)[0];
+    EXPECT_EQ(got[i].image.range, want.image.range) << i;
+    EXPECT_EQ(got[i].cloud.size(), want.cloud.size()) << i;
+  }
+}
+
+TEST(UpsampleStream, BadFramesAreCountedAndTheRestGoOn) {
+  Upsampler up = stream_upsampler();
+  std::vector<size_t> written, failed;
+  StreamOptions o;
+  o.batch = 2;
+  const StreamStats s = upsample_stream(
+      up, 6,
+      [](size_t i) {
+        if (i == 1) throw DataError("frame one is unreadable");
+        return frame_image(i);
+      },
+      [&](size_t i, const UpsampleResult&) {
+        if (i == 4) throw DataError("disk full for frame four");
+        written.push_back(i);
+      },
+      [&](size_t i, const std::string& why) {
+        failed.push_back(i);
+        EXPECT_TRUE(why.find(i == 1 ? "unreadable" : "disk full") != std::string::npos) << why;
+      },
+      {}, o);
+  EXPECT_EQ(s.frames, 4u);
+  EXPECT_EQ(s.failed, 2u);
+  EXPECT_EQ(written, (std::vector<size_t>{0, 2, 3, 5}));
+  EXPECT_EQ(failed.size(), 2u);
+}
+
+TEST(UpsampleStream, UnexpectedErrorsStopTheStreamAndAreRethrown) {
+  Upsampler up = stream_upsampler();
+  StreamOptions o;
+  o.batch = 1;
+  o.depth = 1;
+  size_t written = 0;
+  // From the writer: the network must not block on a full queue.
+  EXPECT_THROW(upsample_stream(
+                   up, 20, [](size_t i) { return frame_image(i); },
+                   [&](size_t i, const UpsampleResult&) {
+                     if (i == 2) throw std::runtime_error("writer broke");
+                     ++written;
+                   },
+                   {}, {}, o),
+               std::runtime_error);
+  EXPECT_EQ(written, 2u);
+  // From the reader.
+  EXPECT_THROW(upsample_stream(
+                   up, 20,
+                   [](size_t i) {
+                     if (i == 3) throw std::logic_error("reader broke");
+                     return frame_image(i);
+                   },
+                   [](size_t, const UpsampleResult&) {}, {}, {}, o),
+               std::logic_error);
+  EXPECT_THROW(upsample_stream(up, 1, frame_image, [](size_t, const UpsampleResult&) {}, {}, {}, StreamOptions{0, 1}),
+               UsageError);
+}
