@@ -336,8 +336,10 @@ struct Weights {
 }  // namespace
 
 // torch's N x K weight as the engine's K x N, with a bf16 copy in bf16 mode.
-// The patch embedding stays fp32: its input is the range image itself, whose
-// precision bf16's 8-bit mantissa would cut (and its GEMM is the smallest).
+// The patch embedding and the head stay fp32: the embedding's input is the
+// range image itself, whose precision bf16's 8-bit mantissa would cut, and
+// the head writes the ranges (in bf16 it cost 0.003 IoU more on simulated
+// KITTI scans with the shipped model); together they are ~8% of the GEMM work.
 GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
   GemmWeight g{w.t().contiguous(), nullptr};
   if (precision == Precision::bf16 && !keep_fp32)
@@ -566,10 +568,10 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
     if (cfg.pixel_shuffle) {
       // conv channel c*rr + s -> column s*C + c
       auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
-      head_wt = weight(w);
+      head_wt = weight(w, /*keep_fp32=*/true);
       head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
     } else {
-      head_wt = weight(sd.at("final_patch_expanding.expand.weight"));
+      head_wt = weight(sd.at("final_patch_expanding.expand.weight"), /*keep_fp32=*/true);
       head_ln_w = sd.at("final_patch_expanding.norm.weight");
       head_ln_b = sd.at("final_patch_expanding.norm.bias");
     }

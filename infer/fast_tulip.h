@@ -22,8 +22,8 @@
 //
 // Precision: fp32 (the default; equal to the plain path to float rounding),
 // or bf16 GEMMs with fp32 accumulation (weights rounded to bf16 once, the
-// GEMM inputs per call); LayerNorm, softmax, GELU, attention, residuals and
-// the patch embedding stay fp32. set_precision(auto) picks bf16 where the CPU
+// GEMM inputs per call); LayerNorm, softmax, GELU, attention, residuals,
+// the patch embedding and the head stay fp32. set_precision(auto) picks bf16 where the CPU
 // has native bf16 (AVX512_BF16, AMX) and this build has oneDNN.
 //
 // The weights are a snapshot taken at construction (refresh() re-reads them).
