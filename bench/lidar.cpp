@@ -14,6 +14,7 @@
 #include "apps/tulip/bench.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
+#include "util/parallel_for.h"
 
 namespace tulip::cli {
 namespace bench_lidar {  // named per file: the CLI is a unity build
@@ -50,18 +51,15 @@ Rate throughput(int threads, double seconds, F once) {
   double cpu = 0;
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t)
-    pool.emplace_back([&] {
-      const double c0 = thread_cpu_seconds();
-      size_t local = 0;
-      do local += once();
-      while (elapsed() < seconds);
-      points += local;
-      std::lock_guard<std::mutex> lock(mu);
-      cpu += thread_cpu_seconds() - c0;
-    });
-  for (auto& t : pool) t.join();
+  parallel_for_each(size_t(threads), threads, [&](size_t) {
+    const double c0 = thread_cpu_seconds();
+    size_t local = 0;
+    do local += once();
+    while (elapsed() < seconds);
+    points += local;
+    std::lock_guard<std::mutex> lock(mu);
+    cpu += thread_cpu_seconds() - c0;
+  });
   return {double(points) / elapsed(), cpu > 0 ? double(points) / cpu : 0.0};
 }
 
@@ -100,7 +98,7 @@ BenchRegistrar reg({"lidar", "projection / unprojection throughput (points/s) on
                     [](CLI::App& app) {
                       auto scan = std::make_shared<std::string>();
                       auto seconds = std::make_shared<double>(0.5);
-                      auto threads = std::make_shared<int>(int(std::max(1u, std::thread::hardware_concurrency())));
+                      auto threads = std::make_shared<int>(resolve_threads(0));
                       app.add_option("--scan", *scan, "time this scan file instead of a synthetic one");
                       app.add_option("--seconds", *seconds, "time per measurement (default 0.5)");
                       app.add_option("--threads", *threads, "threads for the all-threads figure");

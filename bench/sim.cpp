@@ -7,6 +7,7 @@
 
 #include "apps/tulip/bench.h"
 #include "sim/dataset.h"
+#include "util/parallel_for.h"
 
 namespace tulip::cli {
 namespace bench_sim {  // named per file: the CLI is a unity build
@@ -18,19 +19,16 @@ double scans_per_second(const RayTable& rays, const SceneConfig& scene, const Si
   const Scene fixed = make_scene(1, scene);
   const auto t0 = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(); };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < threads; ++t)
-    pool.emplace_back([&] {
-      SimConfig one = sim;
-      one.threads = 1;
-      do {
-        const uint64_t seed = uint64_t(next++);
-        if (cast_only) simulate_scan(fixed, rays, one, seed);
-        else simulate_sample(rays, scene, sim, seed);
-        ++done;
-      } while (elapsed() < seconds);
-    });
-  for (auto& t : pool) t.join();
+  parallel_for_each(size_t(threads), threads, [&](size_t) {
+    SimConfig one = sim;
+    one.threads = 1;
+    do {
+      const uint64_t seed = uint64_t(next++);
+      if (cast_only) simulate_scan(fixed, rays, one, seed);
+      else simulate_sample(rays, scene, sim, seed);
+      ++done;
+    } while (elapsed() < seconds);
+  });
   return done / elapsed();
 }
 
@@ -64,7 +62,7 @@ int run_bench(const std::string& profile_name, double seconds, int threads) {
 BenchRegistrar reg({"sim", "LiDAR simulator throughput (scans/s) on fresh procedural scenes", [](CLI::App& app) {
                       auto profile = std::make_shared<std::string>();
                       auto seconds = std::make_shared<double>(1.0);
-                      auto threads = std::make_shared<int>(int(std::max(1u, std::thread::hardware_concurrency())));
+                      auto threads = std::make_shared<int>(resolve_threads(0));
                       app.add_option("--profile", *profile, "one profile (default: kitti and durlar)");
                       app.add_option("--seconds", *seconds, "time per figure (default 1)");
                       app.add_option("--threads", *threads, "threads for the all-threads figures");

@@ -65,7 +65,7 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
   }
   for (const std::string& m : requested) {
     if (m == "tulip") {
-      if (!have_checkpoint) throw UsageError("--method tulip needs --checkpoint");
+      if (!have_checkpoint) throw UsageError("method tulip needs a model checkpoint");
     } else {
       interp_from_name(m);  // UsageError naming the allowed values
     }
@@ -75,7 +75,7 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
 }
 
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress) {
-  if (opt.frames < 0) throw UsageError("--frames must be >= 0");
+  if (opt.frames < 0) throw UsageError("the number of frames must be >= 0, got " + std::to_string(opt.frames));
   const bool have_model = !opt.model.checkpoint.empty();
   EvalResult r;
   r.protocol = opt.protocol;

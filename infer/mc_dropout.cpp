@@ -56,7 +56,7 @@ const ModelConfig& config_of(FastTulip& n) { return n.config(); }
 template <class Net>
 McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch) {
   if (passes < 1) throw UsageError("Monte-Carlo dropout needs at least 1 pass, got " + std::to_string(passes));
-  if (mc_batch < 1) throw UsageError("--mc-batch must be at least 1, got " + std::to_string(mc_batch));
+  if (mc_batch < 1) throw UsageError("MC passes per network call must be >= 1, got " + std::to_string(mc_batch));
   if (input.dim() != 4 || input.size(0) != 1) throw UsageError("mc_dropout takes one input (1 x C x h x W)");
   const bool before = mc_of(net);
   set_mc_of(net, true);

@@ -83,8 +83,8 @@ void Upsampler::init() {
   low_ = high_.downsampled(factor_);
   transform_ = reference_transform(high_, factor_, cfg.log_transform);
   lambda_ = opt_.threshold >= 0.f ? opt_.threshold : high_.mc_threshold;
-  if (opt_.mc_passes < 0) throw UsageError("--mc must be >= 0, got " + std::to_string(opt_.mc_passes));
-  if (opt_.mc_batch < 1) throw UsageError("--mc-batch must be >= 1, got " + std::to_string(opt_.mc_batch));
+  if (opt_.mc_passes < 0) throw UsageError("the number of MC passes must be >= 0, got " + std::to_string(opt_.mc_passes));
+  if (opt_.mc_batch < 1) throw UsageError("MC passes per network call must be >= 1, got " + std::to_string(opt_.mc_batch));
 }
 
 RangeImage Upsampler::low_image(const PointCloud& scan, const std::string& source, std::string* rows_from) const {
@@ -132,7 +132,7 @@ RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from
 }
 
 std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {
-  if (batch < 1) throw UsageError("--batch must be >= 1, got " + std::to_string(batch));
+  if (batch < 1) throw UsageError("frames per network call must be >= 1, got " + std::to_string(batch));
   const int h = low_.rows, W = low_.cols, H = high_.rows;
   for (const Image& im : inputs)
     if (im.rows != h || im.cols != W)

@@ -18,6 +18,7 @@
 #include "lidar/scan_io.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/parallel_for.h"
 
 namespace fs = std::filesystem;
 
@@ -161,7 +162,7 @@ PreparePlan plan_kitti(const std::string& raw, const KittiPrepareOptions& opt) {
   std::vector<Drive> train, val;
   if (!opt.train_list.empty() || !opt.val_list.empty()) {
     if (opt.train_list.empty() || opt.val_list.empty())
-      throw UsageError("--train-list and --val-list go together");
+      throw UsageError("the train and val drive lists go together: give both or neither");
     auto pick = [&](const std::string& list, std::vector<Drive>& into) {
       for (const std::string& n : read_list(list)) {
         auto it = std::find_if(drives.begin(), drives.end(), [&](const Drive& d) { return d.name == n; });
@@ -176,7 +177,7 @@ PreparePlan plan_kitti(const std::string& raw, const KittiPrepareOptions& opt) {
         if (t.name == v.name) throw file_error(opt.val_list, "drive " + v.name + " is also in " + opt.train_list);
   } else {
     if (drives.size() < 2)
-      throw UsageError(raw + ": one drive cannot be split into train and val; give --train-list and --val-list");
+      throw UsageError(raw + ": one drive cannot be split into train and val; give train and val drive lists");
     std::vector<size_t> order(drives.size());
     for (size_t i = 0; i < order.size(); ++i) order[i] = i;
     portable_shuffle(order, opt.seed);
@@ -347,32 +348,14 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
     for (size_t i = 0; i < src->size(); ++i) jobs.push_back({&(*src)[i], staged.file(name, i)});
 
   const auto t0 = std::chrono::steady_clock::now();
-  std::atomic<size_t> next{0}, done{0};
-  std::atomic<bool> failed{false};
-  std::exception_ptr error;
   std::mutex mu;
-  auto work = [&] {
-    for (size_t j; !failed && (j = next++) < jobs.size();) {
-      try {
-        write_range_image(jobs[j].dst.string(), project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src));
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (!error) error = std::current_exception();
-        failed = true;
-        return;
-      }
-      const size_t d = ++done;
-      if (progress) {
-        std::lock_guard<std::mutex> lock(mu);
-        progress(d, jobs.size());
-      }
-    }
-  };
-  const int n = std::max(1, std::min<int>(threads, int(jobs.size())));
-  std::vector<std::thread> pool;
-  for (int i = 0; i < n; ++i) pool.emplace_back(work);
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
+  size_t done = 0;
+  parallel_for_each(jobs.size(), std::max(1, threads), [&](size_t j) {
+    write_range_image(jobs[j].dst.string(), project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src));
+    std::lock_guard<std::mutex> lock(mu);
+    ++done;
+    if (progress) progress(done, jobs.size());
+  });
   staged.commit();
   PrepareResult r;
   r.frames = jobs.size();

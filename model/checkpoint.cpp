@@ -76,7 +76,7 @@ ModelConfig config_from_args(const pickle::Value& args, const std::string& sourc
     base = preset(select, base.img_size, base.target_img_size);
   } else if (!arch.contains("depths") || !arch.contains("embed_dim")) {
     throw file_error(source, "cannot tell the architecture from args (model_select '" + select +
-                                 "' is not a known preset and depths/embed_dim are absent); pass --config");
+                                 "' is not a known preset and depths/embed_dim are absent); give a model config");
   }
   nlohmann::json merged = config_to_json(base);
   for (auto& [k, v] : arch.items()) merged[k] = v;
@@ -137,7 +137,7 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
 ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path) {
   if (!config_path.empty()) return load_config(config_path);
   if (ck.config) return *ck.config;
-  throw file_error(source, "checkpoint has neither tulip_config nor args; pass --config");
+  throw file_error(source, "checkpoint has neither tulip_config nor args; give a model config");
 }
 
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,

@@ -14,6 +14,7 @@
 #include "sim/rng.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/parallel_for.h"
 #include "util/png.h"
 
 namespace fs = std::filesystem;
@@ -21,44 +22,19 @@ namespace fs = std::filesystem;
 namespace tulip {
 namespace {
 
-// Runs job(i) for i in [0, n) on `threads` workers, reporting progress from
-// the calling thread; the first exception stops the rest and is rethrown.
+// job(i) for i in [0, n) on `threads` workers (0: all cores), progress
+// reported from the calling thread; the first exception is rethrown.
 void parallel_scans(int n, int threads, const std::function<void(int)>& job, const ProgressFn& progress) {
-  if (threads <= 0) threads = int(std::max(1u, std::thread::hardware_concurrency()));
-  threads = std::max(1, std::min(threads, n));
-  std::atomic<int> next{0}, done{0};
-  std::exception_ptr error;
-  std::mutex mu;
-  auto worker = [&] {
-    for (int i; (i = next++) < n;) {
-      try {
-        job(i);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (!error) error = std::current_exception();
-        next = n;
-      }
-      ++done;
-    }
-  };
-  auto t0 = std::chrono::steady_clock::now();
-  auto report = [&] {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto report = [&](size_t done) {
     if (!progress) return;
     DatasetProgress p;
-    p.done = done, p.total = n;
+    p.done = int(done), p.total = n;
     p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     p.scans_per_s = p.seconds > 0 ? p.done / p.seconds : 0;
     progress(p);
   };
-  std::vector<std::thread> pool;
-  for (int k = 0; k < threads; ++k) pool.emplace_back(worker);
-  while (done < n && !error) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    report();
-  }
-  for (auto& t : pool) t.join();
-  if (error) std::rethrow_exception(error);
-  report();
+  parallel_for_each(size_t(std::max(0, n)), threads, [&](size_t i) { job(int(i)); }, report);
 }
 
 std::string style_name(SceneStyle s) {
@@ -67,12 +43,12 @@ std::string style_name(SceneStyle s) {
 }
 
 void check_spec(const DatasetSpec& s) {
-  if (s.out_dir.empty()) throw UsageError("--out: an output folder is required");
-  if (s.train < 0 || s.val < 0) throw UsageError("--train/--val: scan counts must be >= 0");
-  if (s.train + s.val == 0) throw UsageError("--train/--val: nothing to simulate (both are 0)");
-  if (s.previews < 0) throw UsageError("--preview: must be >= 0");
+  if (s.out_dir.empty()) throw UsageError("an output folder is required");
+  if (s.train < 0 || s.val < 0) throw UsageError("the train and val scan counts must be >= 0, got " + std::to_string(s.train) + " and " + std::to_string(s.val));
+  if (s.train + s.val == 0) throw UsageError("nothing to simulate: the train and val scan counts are both 0");
+  if (s.previews < 0) throw UsageError("the number of previews must be >= 0, got " + std::to_string(s.previews));
   if (s.format != "npy" && s.format != "bin" && s.format != "pcd" && s.format != "ply")
-    throw UsageError("--format: '" + s.format + "' is not one of npy, bin, pcd, ply");
+    throw UsageError("format '" + s.format + "' is not one of npy, bin, pcd, ply");
   if (s.sim.range_noise_m < 0 || s.sim.range_noise_per_m < 0 || s.sim.dropout_random < 0 || s.sim.dropout_random > 1 || s.sim.dropout_grazing < 0 ||
       s.sim.dropout_grazing > 1)
     throw UsageError("simulation: noise and dropout parameters must be >= 0 (dropouts <= 1)");

@@ -7,6 +7,7 @@
 #include "sim/raycast.h"
 #include "sim/rng.h"
 #include "util/error.h"
+#include "util/parallel_for.h"
 
 namespace tulip {
 namespace {
@@ -125,15 +126,13 @@ void scan_pixels(const Scene& scene, const RayTable& beams, const SimConfig& c, 
 // Runs job(begin, end) over [0, n) in `threads` contiguous chunks.
 template <class Job>
 void parallel_chunks(size_t n, int threads, Job job) {
-  threads = threads > 0 ? threads : int(std::max(1u, std::thread::hardware_concurrency()));
-  const size_t chunk = (n + size_t(threads) - 1) / size_t(threads);
-  if (threads == 1 || n < 2) return job(size_t(0), n);
-  std::vector<std::thread> pool;
-  for (int k = 0; k < threads; ++k) {
-    const size_t b = size_t(k) * chunk, e = std::min(n, b + chunk);
-    if (b < e) pool.emplace_back(job, b, e);
-  }
-  for (auto& t : pool) t.join();
+  const size_t parts = size_t(resolve_threads(threads));
+  const size_t chunk = (n + parts - 1) / parts;
+  if (parts == 1 || n < 2) return job(size_t(0), n);
+  parallel_for_each(parts, int(parts), [&](size_t k) {
+    const size_t b = k * chunk, e = std::min(n, b + chunk);
+    if (b < e) job(b, e);
+  });
 }
 
 Pose scan_pose(const Scene& scene, const SimConfig& c, uint64_t seed) {

@@ -163,10 +163,12 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const torch::Device device = parse_device(opt.device);
   configure_threads(opt.threads, dist.world_size());
   if (opt.batch < 1 || opt.accum_iter < 1 || opt.epochs < 1)
-    throw UsageError("--batch, --accum-iter and --epochs must be at least 1");
+    throw UsageError("batch, accum_iter and epochs must be at least 1, got " + std::to_string(opt.batch) + ", " +
+                     std::to_string(opt.accum_iter) + " and " + std::to_string(opt.epochs));
   if (opt.budget_minutes < 0 || opt.warmup_minutes < 0 ||
       (opt.warmup_minutes > 0 && opt.warmup_minutes >= opt.budget_minutes))
-    throw UsageError("--warmup-minutes needs a larger --budget-minutes, and neither may be negative");
+    throw UsageError("the warmup (" + std::to_string(opt.warmup_minutes) + " min) needs a larger time budget (" +
+                     std::to_string(opt.budget_minutes) + " min), and neither may be negative");
   const bool main = dist.is_main();
 
   // Data: the model's sizes must match what the dataset yields.
@@ -188,7 +190,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
                      std::to_string(opt.model.img_size[1]) + " -> " + std::to_string(opt.model.target_img_size[0]) +
                      "x" + std::to_string(opt.model.target_img_size[1]) + " do not fit the data (" +
                      std::to_string(in_h) + "x" + std::to_string(w) + " -> " + std::to_string(out_h) + "x" +
-                     std::to_string(w) + "); set --low/--high or --crop-width to match");
+                     std::to_string(w) + "); set the low / high image sizes or the crop width to match");
   if (train_set.size() < size_t(opt.batch) * dist.world_size())
     throw DataError(opt.data + ": " + std::to_string(train_set.size()) + " training files, fewer than one batch of " +
                     std::to_string(opt.batch * dist.world_size()));
@@ -264,7 +266,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   lo.workers = opt.workers;
   Loader loader(train_set, lo);
   const size_t steps_per_epoch = loader.batches();
-  if (steps_per_epoch == 0) throw DataError(opt.data + ": no full batch per rank; lower --batch");
+  if (steps_per_epoch == 0) throw DataError(opt.data + ": no full batch per rank; lower the batch size");
 
   // By time, the schedule's axis is minutes of training instead of epochs.
   const bool by_time = opt.budget_minutes > 0;

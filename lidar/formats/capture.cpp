@@ -135,8 +135,8 @@ CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& op
                           const std::function<bool(CaptureFrame&)>& on_frame) {
   const bool ouster = !opt.ouster_metadata.empty(), velodyne = !opt.velodyne_sensor.empty();
   if (ouster == velodyne)
-    throw UsageError(pcap_path + ": give either the Ouster metadata (--meta META.json) or the Velodyne model "
-                                 "(--sensor vlp16|vlp32c|hdl32|hdl64)");
+    throw UsageError(pcap_path + ": give either the Ouster metadata (a META.json) or the Velodyne model "
+                                 "(vlp16, vlp32c, hdl32 or hdl64)");
   return ouster ? read_ouster(pcap_path, opt, on_frame) : read_velodyne(pcap_path, opt, on_frame);
 }
 

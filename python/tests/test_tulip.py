@@ -122,3 +122,20 @@ def test_rings_from_storage_order():
     assert ring.shape == (len(points),)
     assert np.all(np.diff(ring) >= 0)  # ring by ring
     assert ring[-1] == rings - 1
+
+
+def test_upsampler_precision_fp32_and_bf16_agree_closely():
+    full = tulip.project(tulip.read_scan(SCAN), "kitti")
+    _, fp32 = tulip.Upsampler(precision="fp32").upsample(full, return_image=True)
+    try:
+        bf16_up = tulip.Upsampler(precision="bf16")
+    except ValueError as e:  # only where this CPU has no bf16 path, saying why
+        assert "AVX-512" in str(e)
+        return
+    _, bf16 = bf16_up.upsample(full, return_image=True)
+    both = (fp32[..., 0] > 0) & (bf16[..., 0] > 0)
+    assert both.sum() > 0.95 * (fp32[..., 0] > 0).sum()
+    err = np.abs(fp32[..., 0] - bf16[..., 0])[both]
+    assert 0 < err.mean() < 0.01 * fp32[..., 0][both].mean()
+    with pytest.raises(ValueError, match="precision must be auto, fp32 or bf16"):
+        tulip.Upsampler(precision="fp16")
