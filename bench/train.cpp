@@ -1,6 +1,5 @@
 // `tulip bench train`: one training step (forward, backward, AdamW) of
 // tulip_base at 16x1024 -> 64x1024 and the demo's small network.
-#include <ATen/autocast_mode.h>
 #include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <algorithm>
@@ -33,9 +32,8 @@ double median_of(std::vector<double> v) {
 
 // libtorch_ops: the step as LibTorch alone would run it (its bmm, its
 // per-parameter AdamW), the baseline of tulip's kernels in the same run.
-// autocast_bf16: the forward under LibTorch's CPU autocast to bf16 (fp32 weights and loss).
 StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device,
-                     bool libtorch_ops = false, const std::string& trace = "", bool autocast_bf16 = false) {
+                     bool libtorch_ops = false, const std::string& trace = "") {
   set_small_matmul_enabled(!libtorch_ops);
   TulipNet net = make_tulip(cfg, 0);
   net->to(device);
@@ -59,17 +57,7 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
     if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = mark();
     flat ? flat->zero_grad() : optim.zero_grad();
-    if (autocast_bf16) {
-      at::autocast::set_cpu_enabled(true);
-      at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
-    }
-    auto pred = net->forward(x);
-    if (autocast_bf16) {
-      at::autocast::set_cpu_enabled(false);
-      at::autocast::clear_cache();
-      pred = pred.to(torch::kFloat);
-    }
-    auto loss = mean_abs_error(pred, y);
+    auto loss = mean_abs_error(net->forward(x), y);
     const auto t1 = mark();
     loss.backward();
     const auto t2 = mark();
@@ -95,15 +83,13 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                       auto batch = std::make_shared<int>(8);
                       auto repeat = std::make_shared<int>(3);
                       auto device = std::make_shared<std::string>("cpu");
-                      auto skip_base = std::make_shared<bool>(false), autocast = std::make_shared<bool>(false);
+                      auto skip_base = std::make_shared<bool>(false);
                       auto trace = std::make_shared<std::string>();
                       auto demo_batch = std::make_shared<int>(1), demo_threads = std::make_shared<int>(1);
                       app.add_option("--batch", *batch, "Batch of the tulip_base step")->capture_default_str();
                       app.add_option("--repeat", *repeat, "Timed steps after one warm-up")->capture_default_str();
                       app.add_option("--device", *device)->capture_default_str();
                       app.add_flag("--demo-only", *skip_base, "Only the demo network");
-                      app.add_flag("--bf16-autocast", *autocast,
-                                   "Also time the tulip_base step with its forward under CPU bf16 autocast");
                       app.add_option("--demo-batch", *demo_batch, "Batch of the demo network's step (the demo's)")
                           ->capture_default_str();
                       app.add_option("--demo-threads", *demo_threads, "Threads of the demo network's step (the demo's)")
@@ -123,12 +109,6 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                           std::printf("  with LibTorch's bmm and AdamW: median %.2f s/step (tulip's kernels %.2fx)\n",
                                       l.median, l.median / s.median);
                           print_phases(l);
-                          if (*autocast && d.is_cpu()) {
-                            StepTimes a = time_steps(base, *batch, *repeat, d, false, "", /*autocast_bf16=*/true);
-                            std::printf("  under CPU bf16 autocast: median %.2f s/step (%.2fx the fp32 step)\n", a.median,
-                                        s.median / a.median);
-                            print_phases(a);
-                          }
                         }
                         // The demo's network on its 256-column crops, as the demo trains it.
                         const ModelConfig demo = demo_model(16, 256);
