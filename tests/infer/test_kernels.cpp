@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "infer/kernels/activation.h"
+#include "infer/kernels/attention.h"
 #include "infer/kernels/gemm.h"
 #include "util/error.h"
 
@@ -157,4 +158,57 @@ TEST(Activation, GeluAndErfMatchTheLibrary) {
   }
   for (float v : {-80.f, -20.f, -1.f, -0.001f, 0.f})
     ASSERT_NEAR(exp_nonpositive(v), std::exp(v), 2e-7f * std::exp(v) + 1e-38f) << v;
+}
+
+// softmax(q k^T + bias + mask) (dropped, rescaled) v per (window, head), in double.
+std::vector<double> naive_attention(const AttnArgs& a, int64_t windows) {
+  std::vector<double> out(size_t(windows * a.n * a.c), 0.0);
+  const int64_t c3 = 3 * a.c;
+  for (int64_t w = 0; w < windows; ++w)
+    for (int64_t h = 0; h < a.heads; ++h)
+      for (int64_t i = 0; i < a.n; ++i) {
+        std::vector<double> l(size_t(a.n));
+        double m = -1e300;
+        for (int64_t j = 0; j < a.n; ++j) {
+          double v = a.bias[(h * a.n + i) * a.n + j];
+          if (a.mask) v += a.mask[(((a.w0 + w) % a.nw) * a.n + i) * a.n + j];
+          for (int64_t p = 0; p < a.hd; ++p)
+            v += double(a.qkv[(w * a.n + i) * c3 + h * a.hd + p]) * a.qkv[(w * a.n + j) * c3 + a.c + h * a.hd + p];
+          l[size_t(j)] = v;
+          m = std::max(m, v);
+        }
+        double sum = 0;
+        for (auto& v : l) sum += (v = std::exp(v - m));
+        for (int64_t j = 0; j < a.n; ++j) {
+          double p_ij = l[size_t(j)] / sum;
+          if (a.drop) p_ij *= a.drop[((w * a.heads + h) * a.n + i) * a.n + j] * a.drop_scale;
+          for (int64_t p = 0; p < a.hd; ++p)
+            out[size_t((w * a.n + i) * a.c + h * a.hd + p)] +=
+                p_ij * a.qkv[(w * a.n + j) * c3 + 2 * a.c + h * a.hd + p];
+        }
+      }
+  return out;
+}
+
+TEST(Attention, BothKernelsMatchTheFormula) {
+  struct Shape {
+    int64_t n, hd, heads;
+  };
+  // 16 x 32: the AVX2 kernel; 8 x 12: the generic one.
+  for (const Shape sh : {Shape{16, 32, 3}, Shape{8, 12, 2}}) {
+    for (bool extras : {false, true}) {
+      const int64_t windows = 5, nw = 3, c = sh.hd * sh.heads;
+      auto qkv = random_values(size_t(windows * sh.n * 3 * c), 40), bias = random_values(size_t(sh.heads * sh.n * sh.n), 41);
+      auto mask = random_values(size_t(nw * sh.n * sh.n), 42), drop = random_values(size_t(windows * sh.heads * sh.n * sh.n), 43);
+      for (auto& v : mask) v = v > 0.5f ? -100.f : 0.f;
+      for (auto& v : drop) v = v > -1.f ? 1.f : 0.f;
+      std::vector<float> out(size_t(windows * sh.n * c));
+      AttnArgs a{qkv.data(), bias.data(), extras ? mask.data() : nullptr, extras ? drop.data() : nullptr, 1.25f, out.data(),
+                 sh.n, c, sh.heads, sh.hd, nw, 1};
+      run_attention(a, 0, windows * sh.heads);
+      const auto want = naive_attention(a, windows);
+      for (size_t i = 0; i < out.size(); ++i)
+        ASSERT_NEAR(out[i], want[i], 2e-5 * (1.0 + std::abs(want[i]))) << sh.n << "x" << sh.hd << " extras " << extras << " at " << i;
+    }
+  }
 }
