@@ -71,9 +71,10 @@ cli::Registrar reg(
      [](CLI::App& app) -> std::function<int()> {
        auto a = std::make_shared<Args>();
        auto& e = a->e;
-       app.add_option("--checkpoint", e.model.checkpoint, "Model checkpoint or a shipped model's name (default: the model shipped for --profile; with "
-                      "none, and with --method naming only baselines, no model runs)");
-       app.add_option("--config", e.model.config, "Model config JSON overriding the checkpoint's architecture");
+       cli::add_model_options(app, e.model);
+       app.get_option("--checkpoint")
+           ->description("Model checkpoint or a shipped model's name (default: the model shipped for --profile; with "
+                         "none, and with --method naming only baselines, no model runs)");
        app.add_option("--data", e.data, "Dataset root (ROOT/val/*.npy, or a CARLA tree)")->required();
        app.add_option("--low-data", e.low_data, "Separate low-res root (default: rows 0, f, 2f, ... of --data)");
        app.add_option("--profile", e.profile, "Sensor profile: kitti, durlar, carla or a .json file")
@@ -86,20 +87,10 @@ cli::Registrar reg(
                       "official: the paper's (every pixel a point, zeros at the origin, MAE over all pixels); "
                       "valid: returned points only, MAE over pixels with a true return")
            ->capture_default_str();
-       app.add_option("--mc", e.model.mc_passes,
-                      "Monte-Carlo dropout passes for tulip (0 = plain forward); dropout and drop path sample, so "
-                      "a model with dropout rates 0 still varies through drop path")
-           ->capture_default_str();
-       app.add_option("--mc-batch", e.model.mc_batch, "MC passes per network call")->capture_default_str();
-       app.add_option("--seed", e.model.seed, "MC sampling seed (each frame reseeded: results are reproducible)")
-           ->capture_default_str();
-       app.add_option("--threshold", e.model.threshold, "MC rule lambda (default: the profile's)");
        app.add_option("--factor", e.factor, "Vertical factor without a checkpoint (with one: the model's)")
            ->capture_default_str();
        app.add_option("--frames", e.frames, "Only the first N validation frames (0 = all)")->capture_default_str();
        app.add_option("--batch", e.batch, "Frames per network call")->capture_default_str();
-       app.add_option("--device", e.model.device, "cpu | cuda | cuda:N")->capture_default_str();
-       cli::add_precision(app, e.model.precision);
        app.add_option("--out", a->out, "Write frames.jsonl and summary.json (and the report) here");
        app.add_flag("--report", a->report, "Write an HTML report with images and .ply clouds of a few frames");
        app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();

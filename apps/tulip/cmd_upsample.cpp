@@ -174,9 +174,7 @@ cli::Registrar reg(
     {"upsample", "Upsample LiDAR scans (or low-res range images, or folders of them) to dense point clouds",
      [](CLI::App& app) -> std::function<int()> {
        auto a = std::make_shared<Args>();
-       app.add_option("--checkpoint", a->up.checkpoint,
-                      "Model checkpoint (.pth of tulip train or the reference, or a shipped model's name such as "
-                      "kitti-sim); default: the model shipped for --profile");
+       cli::add_model_options(app, a->up);
        app.add_option("--input", a->input,
                       "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
                       "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
@@ -185,29 +183,14 @@ cli::Registrar reg(
        app.add_option("--fields", a->read.bin_fields,
                       "Raw .bin record layout, e.g. xyzi, xyzir, xyzirt (default: by name: KITTI xyzi, nuScenes "
                       "*.pcd.bin xyzir)");
-       app.add_option("--config", a->up.config, "Model config JSON overriding the checkpoint's architecture");
        app.add_option("--profile", a->up.profile,
                       "Sensor profile: " + builtin_profile_names() + ", a profile .json or an Ouster metadata .json")
            ->capture_default_str();
-       app.add_option("--mc", a->up.mc_passes,
-                      "Monte-Carlo dropout passes (0 = one plain forward). Dropout AND drop path sample in every "
-                      "pass, so a model trained with dropout rates 0 still varies through drop path; with "
-                      "drop_path_rate 0 too, sigma = 0 and every pixel is kept")
-           ->capture_default_str();
-       app.add_option("--mc-batch", a->up.mc_batch, "MC passes per network call (bounds the memory)")
-           ->capture_default_str();
-       app.add_option("--seed", a->up.seed, "MC sampling seed: the same scan, model and seed give the same output")
-           ->capture_default_str();
-       app.add_option("--threshold", a->up.threshold,
-                      "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, "
-                      "0.03 kitti/carla, 0.0005 durlar)");
        app.add_option("--format", a->format, "Cloud format: ply, pcd, bin, npy (default: the --out extension; "
                                              "ply for folders)");
        app.add_flag("--range-image", a->range_image,
                     "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");
        app.add_flag("--sigma", a->sigma, "Also write the MC sigma map, <output>_sigma.npy (H x W, m; needs --mc)");
-       app.add_option("--device", a->up.device, "cpu | cuda | cuda:N")->capture_default_str();
-       cli::add_precision(app, a->up.precision);
        app.add_option("--batch", a->batch, "Frames per network call for folders (without MC)")->capture_default_str();
        app.add_flag("--quiet", a->quiet, "No progress line");
        return [a] { return run(*a); };

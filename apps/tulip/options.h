@@ -4,6 +4,7 @@
 #include <string>
 
 #include "infer/fast_tulip.h"
+#include "infer/upsampler.h"
 
 namespace tulip::cli {
 
@@ -16,6 +17,37 @@ inline CLI::Option* add_precision(CLI::App& app, Precision& p) {
           "(AVX512_BF16 or AMX), else fp32")
       ->check(CLI::IsMember({"auto", "fp32", "bf16"}))
       ->default_str("auto");
+}
+
+// The model and how it runs, shared by `upsample` and `eval` (a "Model"
+// section of their --help): --checkpoint --config --mc --mc-batch --seed
+// --threshold --device --precision.
+inline void add_model_options(CLI::App& app, UpsamplerOptions& o) {
+  const std::string g = "Model";
+  app.add_option("--checkpoint", o.checkpoint,
+                 "Model checkpoint (.pth of tulip train or the reference, or a shipped model's name such as "
+                 "kitti-sim); default: the model shipped for --profile")
+      ->group(g);
+  app.add_option("--config", o.config, "Model config JSON overriding the checkpoint's architecture")->group(g);
+  app.add_option("--mc", o.mc_passes,
+                 "Monte-Carlo dropout passes (0 = one plain forward). Dropout AND drop path sample in every pass, "
+                 "so a model trained with dropout rates 0 still varies through drop path; with drop_path_rate 0 "
+                 "too, sigma = 0 and every pixel is kept")
+      ->capture_default_str()
+      ->group(g);
+  app.add_option("--mc-batch", o.mc_batch, "MC passes per network call (bounds the memory)")
+      ->capture_default_str()
+      ->group(g);
+  app.add_option("--seed", o.seed, "MC sampling seed, set again for every frame: the same input, model and seed give "
+                                   "the same output")
+      ->capture_default_str()
+      ->group(g);
+  app.add_option("--threshold", o.threshold,
+                 "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, 0.03 "
+                 "kitti/carla, 0.0005 durlar)")
+      ->group(g);
+  app.add_option("--device", o.device, "cpu | cuda | cuda:N")->capture_default_str()->group(g);
+  add_precision(app, o.precision)->group(g);
 }
 
 }  // namespace tulip::cli
