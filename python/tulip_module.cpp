@@ -134,7 +134,7 @@ class PyUpsampler {
 };
 
 py::object metrics(const FloatArray& gt, const FloatArray& pred, const std::string& profile_name,
-                   const std::string& protocol, int factor, bool mc) {
+                   const std::string& protocol, int factor, int mc) {
   const RangeImage g = array_to_image(gt), p = array_to_image(pred);
   if (g.rows != p.rows || g.cols != p.cols) throw UsageError("gt and pred differ in shape");
   const SensorProfile profile = resolve_profile(profile_name, g.rows, g.cols);
@@ -147,7 +147,7 @@ py::object metrics(const FloatArray& gt, const FloatArray& pred, const std::stri
   FrameMetrics m;
   {
     py::gil_scoped_release free;
-    m = evaluate_frame(gn.data(), pn.data(), profile, factor, protocol_from_name(protocol), mc);
+    m = evaluate_frame(gn.data(), pn.data(), profile, factor, protocol_from_name(protocol), mc > 0);
   }
   return json_to_python(to_json(m));
 }
@@ -212,10 +212,11 @@ PYBIND11_MODULE(tulip, m) {
       "Rings of a scan stored ring by ring (KITTI .bin): (ring per point, ring count, whether the order looked\n"
       "ring by ring). A new ring starts where the azimuth jumps back across the seam.");
   m.def("metrics", &metrics, py::arg("gt"), py::arg("pred"), py::arg("profile") = "kitti",
-        py::arg("protocol") = "official", py::arg("factor") = 4, py::arg("mc") = false,
+        py::arg("protocol") = "official", py::arg("factor") = 4, py::arg("mc") = 0,
         "The paper's metrics of a prediction against the truth, both full-resolution range images in metres\n"
         "(H x W or H x W x 2): {'all': {...}, 'bins': [...]} with the keys of `tulip metrics --json`.\n"
-        "protocol: official (the paper's) or valid; factor: rows 0, f, 2f, ... were the input.");
+        "protocol: official (the paper's) or valid; factor: rows 0, f, 2f, ... were the input; mc: the MC\n"
+        "dropout passes the prediction came from (0: one plain forward).");
   m.def("shipped_model", &find_shipped_model, py::arg("profile") = "kitti",
         "Path of the model shipped for a profile, or '' when none ships.");
 

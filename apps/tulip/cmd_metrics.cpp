@@ -15,7 +15,7 @@ namespace cmd_metrics {  // named per file: the CLI is a unity build
 struct Args {
   std::string gt, pred, profile, protocol = "official", json;
   int downsample = 4;
-  bool mc = false;
+  int mc = 0;  // MC passes the prediction came from (0: one plain forward)
 };
 
 // The profile for an image of this size; a size the profile cannot take is a data error.
@@ -60,14 +60,14 @@ int run(const Args& a) {
   if (a.downsample < 1 || gt.rows % a.downsample != 0)
     throw UsageError("--downsample " + std::to_string(a.downsample) + " does not divide the " +
                      std::to_string(gt.rows) + " rows of " + a.gt);
-  const FrameMetrics m = evaluate_frame(gt.data.data(), pred.data.data(), profile, a.downsample, protocol, a.mc);
+  const FrameMetrics m = evaluate_frame(gt.data.data(), pred.data.data(), profile, a.downsample, protocol, a.mc > 0);
   std::printf("%s vs %s: profile %s %dx%d, downsample %d, protocol %s%s\n", a.pred.c_str(), a.gt.c_str(),
-              profile.name.c_str(), gt.rows, gt.cols, a.downsample, protocol_name(protocol), a.mc ? ", mc" : "");
+              profile.name.c_str(), gt.rows, gt.cols, a.downsample, protocol_name(protocol), a.mc > 0 ? ", mc" : "");
   print_table(m);
   if (!a.json.empty()) {
     nlohmann::json j = {{"gt", a.gt},          {"pred", a.pred},         {"profile", profile.name},
                         {"rows", gt.rows},     {"cols", gt.cols},        {"downsample", a.downsample},
-                        {"protocol", protocol_name(protocol)}, {"mc", a.mc}, {"metrics", to_json(m)}};
+                        {"protocol", protocol_name(protocol)}, {"mc_passes", a.mc}, {"metrics", to_json(m)}};
     write_atomic(a.json, j.dump(1) + "\n");
   }
   return 0;
@@ -87,7 +87,11 @@ cli::Registrar reg({"metrics", "Upsampling metrics (MAE, chamfer, voxel IoU/F1, 
                                      "official: the paper's (every pixel a point, zeros at the origin, MAE over all "
                                      "pixels); valid: returned points only, MAE over pixels with a true return")
                           ->capture_default_str();
-                      app.add_flag("--mc", a->mc, "Prediction comes from MC dropout (kitti keeps [0, 1] then)");
+                      app.add_option("--mc", a->mc,
+                                     "MC dropout passes the prediction came from, as in upsample and eval (0: one "
+                                     "plain forward; > 0: kitti keeps [0, 1])")
+                          ->check(CLI::NonNegativeNumber)
+                          ->capture_default_str();
                       app.add_option("--json", a->json, "Also write the metrics here as JSON");
                       return [a] { return run(*a); };
                     }});

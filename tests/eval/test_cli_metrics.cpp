@@ -103,3 +103,16 @@ TEST_F(CliMetrics, UsageErrorsExitTwo) {
   EXPECT_EQ(run("--gt " + gt + " --profile kitti").rc, 2);  // --pred missing
   EXPECT_EQ(run("--gt " + (tmp / "absent.npy").string() + " --pred " + pred + " --profile kitti").rc, 1);
 }
+
+// --mc is a pass count, as in upsample and eval.
+TEST_F(CliMetrics, McIsAPassCount) {
+  const std::string gt = kDir + "gt_64x1024.npy", pred = kDir + "pred_64x1024.npy", json = (tmp / "mc.json").string();
+  const CliResult r = run("--gt " + gt + " --pred " + pred + " --profile kitti --mc 50 --json " + json);
+  ASSERT_EQ(r.rc, 0) << r.err;
+  EXPECT_NE(r.out.find(", mc"), std::string::npos) << r.out;
+  nlohmann::json got;
+  std::ifstream(json) >> got;
+  EXPECT_EQ(got["mc_passes"], 50);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --mc -1").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --mc").rc, 2);  // a count, not a flag
+}
