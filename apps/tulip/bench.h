@@ -1,24 +1,17 @@
-// `tulip bench <target>`: each bench/*.cpp registers its targets here.
+// `tulip bench <target>`: each bench/*.cpp registers its target, a Command
+// like any subcommand's, in a registry of its own.
 #pragma once
-#include <functional>
-#include <string>
+#include <utility>
 #include <vector>
 
-#include <CLI/CLI.hpp>
+#include "apps/tulip/command.h"
 
 namespace tulip::cli {
 
-struct Bench {
-  std::string name;
-  std::string help;
-  // Adds the target's own options to `sub`; returns the runner (exit code).
-  std::function<std::function<int()>(CLI::App& sub)> setup;
-};
-
-std::vector<Bench>& bench_registry();
+std::vector<Command>& bench_registry();
 
 struct BenchRegistrar {
-  explicit BenchRegistrar(Bench b) { bench_registry().push_back(std::move(b)); }
+  explicit BenchRegistrar(Command c) { bench_registry().push_back(std::move(c)); }
 };
 
 }  // namespace tulip::cli

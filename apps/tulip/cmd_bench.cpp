@@ -6,13 +6,13 @@
 
 namespace tulip::cli {
 
-std::vector<Bench>& bench_registry() {
-  static std::vector<Bench> r;
+std::vector<Command>& bench_registry() {
+  static std::vector<Command> r;
   return r;
 }
 
 namespace cmd_bench {  // named per file: the CLI is a unity build
-Registrar reg({"bench", "Built-in benchmarks (lidar, sim, metrics, infer, train, all)", [](CLI::App& app) {
+Registrar reg({"bench", "Built-in benchmarks (lidar, sim, metrics, infer, upsample, train, all)", [](CLI::App& app) {
                  auto runners = std::make_shared<std::map<CLI::App*, std::function<int()>>>();
                  auto& benches = bench_registry();
                  std::sort(benches.begin(), benches.end(), [](auto& a, auto& b) { return a.name < b.name; });
