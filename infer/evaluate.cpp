@@ -18,19 +18,19 @@ const std::vector<std::string> kBaselines = {"bilinear", "nearest", "bicubic"};
 
 // The high-res profile of the dataset's files (no checkpoint): sized by the first val file.
 SensorProfile data_profile(const EvalOptions& opt) {
-  DataConfig probe = data_config(opt.data, resolve_profile(opt.profile), 1);
+  DataConfig probe = data_config(opt.data, resolve_profile(opt.model.profile), 1);
   probe.low_root = opt.low_data;
   const std::vector<FileEntry> files = list_split(probe, Split::Val);
   const RangeImage first = read_range_image(files.front().high);
   try {
-    SensorProfile p = resolve_profile(opt.profile, first.rows, first.cols);
+    SensorProfile p = resolve_profile(opt.model.profile, first.rows, first.cols);
     if (p.row_stride == 1) return p;
   } catch (const UsageError& e) {
     throw file_error(files.front().high, std::to_string(first.rows) + "x" + std::to_string(first.cols) +
-                                             " does not fit profile '" + opt.profile + "': " + e.what());
+                                             " does not fit profile '" + opt.model.profile + "': " + e.what());
   }
   throw file_error(files.front().high, std::to_string(first.rows) + "x" + std::to_string(first.cols) +
-                                           " is not a full-resolution image of profile '" + opt.profile + "'");
+                                           " is not a full-resolution image of profile '" + opt.model.profile + "'");
 }
 
 struct PaperRow {
@@ -83,8 +83,7 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
   const bool run_tulip = std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end();
   std::unique_ptr<Upsampler> up;
   if (run_tulip) {
-    UpsamplerOptions mo = opt.model;
-    mo.profile = opt.profile;
+    const UpsamplerOptions& mo = opt.model;
     up = std::make_unique<Upsampler>(mo);
     r.profile = up->high_profile();
     r.factor = up->factor();

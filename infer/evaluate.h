@@ -20,14 +20,13 @@ namespace tulip {
 struct EvalOptions {
   std::string data;                  // dataset root (reference layout or CARLA tree)
   std::string low_data;              // optional separate low-res root
-  std::string profile = "kitti";     // builtin name or profile .json
   std::vector<std::string> methods;  // tulip, bilinear, nearest, bicubic; empty: all that can run
   Protocol protocol = Protocol::Official;
   int frames = 0;                    // first N validation frames, 0 = all
   int factor = 4;                    // without a checkpoint (with one, the model's)
   int batch = 8;                     // frames per network call (without MC)
   int keep_samples = 0;              // keep images of the first K frames (reports)
-  UpsamplerOptions model;            // model.checkpoint empty: baselines only
+  UpsamplerOptions model;            // the sensor (model.profile) and the model; model.checkpoint empty: baselines only
 };
 
 // Images of one kept frame, normalized.

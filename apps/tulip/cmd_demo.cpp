@@ -70,7 +70,7 @@ nlohmann::json real_scan(const DemoArgs& a, const fs::path& out, const std::stri
   write_range_image((data / "val" / "000000.npy").string(), project(read_scan(scan), kitti));
   EvalOptions e;
   e.data = data.string();
-  e.profile = "kitti";
+  e.model.profile = "kitti";
   e.methods = {"bilinear"};
   e.keep_samples = 1;
   EvalResult r = evaluate_split(e);
@@ -186,7 +186,7 @@ int run(const DemoArgs& a) {
   for (Protocol p : {Protocol::Official, Protocol::Valid}) {
     EvalOptions e;
     e.data = data.string();
-    e.profile = "kitti";
+    e.model.profile = "kitti";
     e.protocol = p;
     e.methods = {"tulip", "bilinear", "nearest"};
     e.keep_samples = p == Protocol::Official ? a.report_frames : 0;

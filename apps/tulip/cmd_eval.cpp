@@ -33,11 +33,11 @@ void use_shipped_model(EvalOptions& e) {
   if (!e.model.checkpoint.empty()) return;
   const bool asked = std::find(e.methods.begin(), e.methods.end(), "tulip") != e.methods.end();
   if (!e.methods.empty() && !asked) return;
-  e.model.checkpoint = asked ? require_shipped_model(e.profile, "--checkpoint") : find_shipped_model(e.profile);
+  e.model.checkpoint = asked ? require_shipped_model(e.model.profile, "--checkpoint") : find_shipped_model(e.model.profile);
   if (!e.model.checkpoint.empty())
-    std::printf("model: %s (shipped for profile %s)\n", e.model.checkpoint.c_str(), e.profile.c_str());
+    std::printf("model: %s (shipped for profile %s)\n", e.model.checkpoint.c_str(), e.model.profile.c_str());
   else
-    std::printf("no model ships for profile %s: baselines only (give --checkpoint for tulip)\n", e.profile.c_str());
+    std::printf("no model ships for profile %s: baselines only (give --checkpoint for tulip)\n", e.model.profile.c_str());
 }
 
 int run(Args& a) {
@@ -77,7 +77,7 @@ cli::Registrar reg(
                          "none, and with --method naming only baselines, no model runs)");
        app.add_option("--data", e.data, "Dataset root (ROOT/val/*.npy, or a CARLA tree)")->required();
        app.add_option("--low-data", e.low_data, "Separate low-res root (default: rows 0, f, 2f, ... of --data)");
-       app.add_option("--profile", e.profile, "Sensor profile: kitti, durlar, carla or a .json file")
+       app.add_option("--profile", e.model.profile, "Sensor profile: kitti, durlar, carla or a .json file")
            ->capture_default_str();
        app.add_option("--method", e.methods,
                       "tulip | bilinear | nearest | bicubic, repeatable (default: tulip when a model is given or "

@@ -143,7 +143,7 @@ TEST(Train, ValidationMaeBeatsBilinear) {
       << slurp(log);
   EvalOptions e;
   e.data = spec.out_dir;
-  e.profile = "kitti";
+  e.model.profile = "kitti";
   e.protocol = Protocol::Valid;
   e.methods = {"tulip", "bilinear"};
   e.model.checkpoint = (dir / "run" / "last.pth").string();
