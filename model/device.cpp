@@ -37,4 +37,12 @@ void configure_threads(int n, int processes) {
   torch::set_num_threads(n);
 }
 
+ScopedThreads::ScopedThreads(int n, int processes) : before_(torch::get_num_threads()) {
+  configure_threads(n, processes);
+}
+
+ScopedThreads::~ScopedThreads() {
+  if (torch::get_num_threads() != before_) torch::set_num_threads(before_);
+}
+
 }  // namespace tulip

@@ -14,4 +14,16 @@ torch::Device parse_device(const std::string& name);
 // divided among `processes` (Debian's LibTorch starts with one thread).
 void configure_threads(int n = 0, int processes = 1);
 
+// configure_threads for one scope: the caller's thread count comes back on exit.
+class ScopedThreads {
+ public:
+  ScopedThreads(int n, int processes);
+  ~ScopedThreads();
+  ScopedThreads(const ScopedThreads&) = delete;
+  ScopedThreads& operator=(const ScopedThreads&) = delete;
+
+ private:
+  int before_;
+};
+
 }  // namespace tulip

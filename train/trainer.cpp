@@ -161,7 +161,7 @@ void request_stop() { g_stop = true; }
 
 TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const torch::Device device = parse_device(opt.device);
-  configure_threads(opt.threads, dist.world_size());
+  const ScopedThreads threads(opt.threads, dist.world_size());  // the caller's count back on return
   if (opt.batch < 1 || opt.accum_iter < 1 || opt.epochs < 1)
     throw UsageError("batch, accum_iter and epochs must be at least 1, got " + std::to_string(opt.batch) + ", " +
                      std::to_string(opt.accum_iter) + " and " + std::to_string(opt.epochs));

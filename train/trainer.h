@@ -34,7 +34,7 @@ struct TrainOptions {
   std::string device = "cpu";
   bool amp = true;              // fp16 autocast + loss scaling (CUDA only)
   int workers = 2;
-  int threads = 0;              // intra-op threads per process, 0 = default
+  int threads = 0;              // intra-op threads per process during the run (0 = default); the caller's come back after
   int eval_every = 1;           // validation every K epochs (0 = never)
   int save_every = 1;           // checkpoint-<epoch>.pth every K epochs
   int keep_checkpoints = 0;     // 0 = keep all checkpoint-<epoch>.pth

@@ -163,7 +163,6 @@ int run(const DemoArgs& a) {
     Distributed single(DistEnv{}, torch::kCPU);
     install_stop_handlers();
     TrainResult r = train(o, single);
-    configure_threads(a.threads);  // training set its own
     std::printf("  loss %.4f -> %.4f over %lld steps (%.4f s a step, median), %.1f min of training\n", r.first_loss,
                 r.last_loss, (long long)r.steps, r.step_seconds, r.train_seconds / 60);
     if (r.interrupted) {

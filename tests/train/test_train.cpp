@@ -372,7 +372,11 @@ TEST(Train, ResultGivesTheStepTimeAfterTheFirst20Steps) {
   o.epochs = 20;
   Distributed single(DistEnv{}, torch::kCPU);
   o.max_steps = 15;
+  o.threads = 1;
+  torch::set_num_threads(2);
   EXPECT_EQ(train(o, single).step_seconds, 0.0) << "fewer than 20 steps: nothing timed";
+  EXPECT_EQ(torch::get_num_threads(), 2) << "train() gives the caller's thread count back";
+  o.threads = 0;
   fs::remove_all(dir / "run");
   o.max_steps = 40;
   const auto t0 = std::chrono::steady_clock::now();
