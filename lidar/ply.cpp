@@ -154,12 +154,18 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
   bool later_data = false;
   for (size_t i = vi + 1; i < elems.size(); ++i) later_data |= elems[i].count > 0;
 
+  // The count against the bytes present before allocating: a binary vertex
+  // takes `record` bytes, an ascii one at least one byte per property.
+  const size_t n = size_t(v.count), have = b.size() - std::min(pos, b.size());
+  const size_t per = binary ? v.record : std::max<size_t>(1, v.props.size());
+  if (per > 0 && n > have / per)
+    throw file_error(path, "truncated PLY data: the header claims " + std::to_string(n) + " vertices, the " +
+                               std::to_string(have) + " bytes after it hold at most " + std::to_string(have / per));
   PointCloud cloud;
   cloud.has_intensity = ii >= 0;
-  cloud.points.resize(size_t(v.count));
-  const size_t n = size_t(v.count);
+  cloud.points.resize(n);
   if (binary) {
-    const size_t need = v.record * n, have = b.size() - std::min(pos, b.size());
+    const size_t need = v.record * n;
     if (have < need)
       throw file_error(path, "truncated PLY data: expected " + std::to_string(need) + " vertex bytes, found " +
                                  std::to_string(have));

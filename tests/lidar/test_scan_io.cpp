@@ -196,6 +196,10 @@ TEST(ScanIoErrors, Ply) {
       {"ply\nformat ascii 1.0\nelement face 3\nend_header\n", "no vertex element"},
       {"ply\nformat ascii 1.0\nelement vertex 2\n" + xyz + "1 2 3\n4 5\n", "truncated data"},
       {"ply\nelement vertex 1\n" + xyz, "no format line"},
+      // Counts far beyond the bytes present (a fuzzer's find: the ascii reader allocated them first).
+      {"ply\nformat ascii 1.0\nelement vertex 4444444444444444443\n" + xyz + "2 0.5 0\n", "header claims"},
+      {"ply\nformat binary_little_endian 1.0\nelement vertex 4444444444444444443\n" + xyz + std::string(24, '\0'),
+       "header claims"},
   };
   for (const auto& c : cases) {
     write_bytes(dir / "bad.ply", c.body);
