@@ -16,7 +16,6 @@
 
 #include "apps/tulip/bench.h"
 #include "apps/tulip/options.h"
-#include "infer/shipped_models.h"
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
 #include "lidar/scan_io.h"

@@ -165,10 +165,7 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
   cloud.has_intensity = ii >= 0;
   cloud.points.resize(n);
   if (binary) {
-    const size_t need = v.record * n;
-    if (have < need)
-      throw file_error(path, "truncated PLY data: expected " + std::to_string(need) + " vertex bytes, found " +
-                                 std::to_string(have));
+    const size_t need = v.record * n;  // <= have: checked above
     if (have > need && !later_data)
       throw file_error(path, "oversized PLY file: " + std::to_string(have - need) + " bytes after the vertices");
     const char* base = b.data() + pos;

@@ -1,7 +1,6 @@
 // `tulip upsample`: dense point clouds out of sparse scans (infer/upsampler.h).
 #include <algorithm>
 #include <cctype>
-#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
