@@ -10,7 +10,7 @@ endif
 # Debian packages the project needs (see README).
 PACKAGES = cmake g++ make libtorch-dev libopenblas0-openmp libnanoflann-dev libpng-dev libyaml-cpp-dev \
            libcli11-dev nlohmann-json3-dev libgtest-dev libgloo-dev libdnnl-dev pcl-tools libpcap-dev \
-           pybind11-dev python3-dev python3-numpy python3-pytest chromium
+           pybind11-dev python3-dev python3-numpy python3-pytest python3-torch chromium
 # `make fuzz` only: clang with libFuzzer and the sanitizer runtimes.
 FUZZ_PACKAGES = clang libclang-rt-14-dev
 

@@ -21,16 +21,19 @@
 
 #include "apps/tulip/bench.h"
 #include "apps/tulip/options.h"
-#include "infer/kernels/gemm.h"
 #include "infer/fast_tulip.h"
+#include "infer/kernels/gemm.h"
+#include "infer/mc_dropout.h"
 #include "model/checkpoint.h"
 #include "model/config.h"
+#include "model/networks.h"
 #include "model/tulip.h"
 
 namespace tulip {
 namespace bench_infer {  // named per file: the CLI is a unity build
 
 struct Options {
+  std::string model = "tulip";  // lidarsr / iln: the plain LibTorch network (no fast path)
   std::string preset = "tulip_base";
   std::vector<int64_t> low{16, 1024}, high{64, 1024};
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
@@ -234,6 +237,45 @@ void print_mc(const std::string& name, const nlohmann::json& r) {
   print_ratios(r);
 }
 
+// LiDAR-SR or ILN (random weights of the authors' architecture, or a
+// checkpoint's): the plain network's forward and MC dropout times.
+nlohmann::json baseline_case(const Options& o, ModelKind kind) {
+  Network net = o.checkpoint.empty() ? make_network(default_spec(kind, {o.low[0], o.low[1]}, {o.high[0], o.high[1]}), 0)
+                                     : load_network(o.checkpoint, "", torch::kCPU);
+  net->eval();
+  const Size2 low = net->input_size();
+  torch::manual_seed(1);
+  auto x = torch::rand({o.batch, 1, low[0], low[1]});
+  nlohmann::json out = {{"case", kind_name(kind) + " " + size_text(low) + "->" + size_text(net->output_size())},
+                        {"parameters", net->parameter_count()}};
+  PeakMemory mem;
+  mem.start();
+  Stats s = time_it(o.warmup, o.repeat, [&] { (void)net->forward(x); });
+  out["forward"] = {{"batch", o.batch}, {"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max}};
+  out["forward"].update(mem.stop());
+  if (o.mc > 0) {
+    auto x1 = x.narrow(0, 0, 1);
+    mem.start();
+    const double t0 = now_s();
+    (void)mc_dropout(net, x1, o.mc, o.mc_batch);
+    const double t = now_s() - t0;
+    out["mc"] = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"total_s", t}, {"per_pass_s", t / o.mc}};
+    out["mc"].update(mem.stop());
+  }
+  return out;
+}
+
+void print_baseline(const nlohmann::json& r) {
+  const auto& f = r["forward"];
+  std::printf("%s (%lld parameters), plain LibTorch, batch %d: median %.4f s (min %.4f, max %.4f)  peak RSS %.0f MB\n",
+              r["case"].get<std::string>().c_str(), (long long)r["parameters"].get<int64_t>(), f["batch"].get<int>(),
+              f["median_s"].get<double>(), f["min_s"].get<double>(), f["max_s"].get<double>(),
+              f["peak_rss_mb"].get<double>());
+  if (r.contains("mc"))
+    std::printf("  MC dropout, %d passes in batches of %d: total %.3f s (%.4f s a pass)\n", r["mc"]["passes"].get<int>(),
+                r["mc"]["mc_batch"].get<int>(), r["mc"]["total_s"].get<double>(), r["mc"]["per_pass_s"].get<double>());
+}
+
 int run(const Options& o) {
   at::set_num_threads(o.threads);
   torch::NoGradGuard no_grad;
@@ -250,6 +292,12 @@ int run(const Options& o) {
     std::printf("infer: %d threads (OMP_WAIT_POLICY=%s); sgemm 2048^3: %.1f GFLOP/s; oneDNN ISA %s\n", o.threads,
                 policy ? policy : "unset", peak, kernels::cpu_isa().c_str());
 
+  if (const ModelKind kind = parse_kind(o.model); kind != ModelKind::tulip) {
+    all["cases"].push_back(baseline_case(o, kind));
+    if (o.json) std::printf("%s\n", all.dump(2).c_str());
+    else print_baseline(all["cases"][0]);
+    return 0;
+  }
   struct Case {
     std::string preset;
     Size2 low, high;
@@ -278,6 +326,8 @@ cli::BenchRegistrar reg(
     {"infer", "Fast vs plain network inference: forward and MC dropout time, GFLOP/s, peak memory",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
+       app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: plain LibTorch, forward and MC)")
+           ->capture_default_str();
        app.add_option("--preset", o->preset, "Preset of the first case")->capture_default_str();
        app.add_option("--low", o->low, "Low-res input H W")->expected(2)->capture_default_str();
        app.add_option("--high", o->high, "High-res output H W")->expected(2)->capture_default_str();

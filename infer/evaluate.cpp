@@ -45,6 +45,9 @@ const PaperRow kPaper[] = {
     {"kitti", 64, 1024, "TULIP-L", 0.3708, 0.4329, 0.0992},  {"carla", 128, 2048, "bilinear", 1.8128, 0.1382, 0.7262},
     {"carla", 128, 2048, "TULIP-L", 0.7539, 0.5301, 0.1001}, {"durlar", 128, 2048, "bilinear", 2.4384, 0.1266, 0.6346},
     {"durlar", 128, 2048, "TULIP", 1.5432, 0.3562, 0.06484},
+    {"kitti", 64, 1024, "LiDAR-SR", 0.5674, 0.1005, 0.2165}, {"kitti", 64, 1024, "ILN", 1.0528, 0.3342, 0.2787},
+    {"carla", 128, 2048, "LiDAR-SR", 0.8216, 0.2581, 0.2044}, {"carla", 128, 2048, "ILN", 0.8592, 0.5006, 0.1855},
+    {"durlar", 128, 2048, "LiDAR-SR", 1.5312, 0.1370, 0.1128}, {"durlar", 128, 2048, "ILN", 1.5720, 0.3430, 0.0893},
 };
 
 std::string pm(const Stat& s, int prec) {
@@ -56,16 +59,24 @@ std::string pm(const Stat& s, int prec) {
 
 }  // namespace
 
-std::vector<std::string> eval_methods(const std::vector<std::string>& requested, bool have_checkpoint) {
+namespace {
+bool is_model_method(const std::string& m) {
+  const auto kinds = kind_names();
+  return std::find(kinds.begin(), kinds.end(), m) != kinds.end();
+}
+}  // namespace
+
+std::vector<std::string> eval_methods(const std::vector<std::string>& requested, const std::string& model) {
   std::vector<std::string> out;
   if (requested.empty()) {
-    if (have_checkpoint) out.push_back("tulip");
+    if (!model.empty()) out.push_back(model);
     out.insert(out.end(), kBaselines.begin(), kBaselines.end());
     return out;
   }
   for (const std::string& m : requested) {
-    if (m == "tulip") {
-      if (!have_checkpoint) throw UsageError("method tulip needs a model checkpoint");
+    if (is_model_method(m)) {
+      if (model.empty()) throw UsageError("method " + m + " needs a model checkpoint");
+      if (m != model) throw UsageError("method " + m + " needs a " + m + " checkpoint; the one given is " + model);
     } else {
       interp_from_name(m);  // UsageError naming the allowed values
     }
@@ -76,13 +87,11 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
 
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress) {
   if (opt.frames < 0) throw UsageError("the number of frames must be >= 0, got " + std::to_string(opt.frames));
-  const bool have_model = !opt.model.checkpoint.empty();
+  const bool wants_model = opt.methods.empty() || std::any_of(opt.methods.begin(), opt.methods.end(), is_model_method);
   EvalResult r;
   r.protocol = opt.protocol;
-  r.methods = eval_methods(opt.methods, have_model);
-  const bool run_tulip = std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end();
   std::unique_ptr<Upsampler> up;
-  if (run_tulip) {
+  if (!opt.model.checkpoint.empty() && wants_model) {
     const UpsamplerOptions& mo = opt.model;
     up = std::make_unique<Upsampler>(mo);
     r.profile = up->high_profile();
@@ -93,7 +102,8 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
     r.profile = data_profile(opt);
     r.factor = opt.factor;
   }
-  DataConfig cfg = data_config(opt.data, r.profile, r.factor, up ? up->net()->config().log_transform : true);
+  r.methods = eval_methods(opt.methods, up ? up->model_name() : "");
+  DataConfig cfg = data_config(opt.data, r.profile, r.factor, up ? up->net()->log_transform() : true);
   cfg.low_root = opt.low_data;
   const Dataset val(cfg, Split::Val);  // checks the first file's shape against the profile
   const size_t n = opt.frames > 0 ? std::min(val.size(), size_t(opt.frames)) : val.size();
@@ -107,18 +117,18 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
       frames.push_back(val.frame(i));
       inputs.push_back(frames.back().input);
     }
-    std::vector<Prediction> tulip_pred;
-    if (up) tulip_pred = up->predict(inputs, batch);
+    std::vector<Prediction> model_pred;  // the model's
+    if (up) model_pred = up->predict(inputs, batch);
     for (size_t k = 0; k < frames.size(); ++k) {
       const Frame& f = frames[k];
       const bool keep = r.samples.size() < size_t(std::max(0, opt.keep_samples));
       if (keep) r.samples.push_back({f.name, f.high, f.low, {}});
       for (size_t m = 0; m < r.methods.size(); ++m) {
-        const bool is_tulip = r.methods[m] == "tulip";
+        const bool is_model = up && r.methods[m] == up->model_name();
         const std::vector<float> pred =
-            is_tulip ? tulip_pred[k].mean.data
+            is_model ? model_pred[k].mean.data
                      : upsample_rows(f.low.data, low_rows, f.low.cols, r.factor, interp_from_name(r.methods[m]));
-        const bool mc = is_tulip && r.mc;
+        const bool mc = is_model && r.mc;
         r.frames[m].push_back(evaluate_frame(f.high.data.data(), pred.data(), r.profile, r.factor, r.protocol, mc));
         if (keep) r.samples.back().pred.push_back(pred);
       }
@@ -248,13 +258,15 @@ std::string comparison_table(const EvalResult& r) {
     os << "\n";
   }
   bool first = true;
-  if (std::find(r.methods.begin(), r.methods.end(), "tulip") != r.methods.end())
+  const auto model = std::find_if(r.methods.begin(), r.methods.end(), is_model_method);
+  if (model != r.methods.end())
     for (const std::string& m : r.methods) {
-      if (m == "tulip" || m == "untrained") continue;  // baselines only
-      const HeadToHead h = head_to_head(r, "tulip", m);
+      if (is_model_method(m) || m == "untrained") continue;  // baselines only
+      const HeadToHead h = head_to_head(r, *model, m);
       std::snprintf(line, sizeof line,
-                    "%s frame by frame: tulip better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",
-                    m.c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames, h.iou_gain, h.iou_gain_sd);
+                    "%s frame by frame: %s better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",
+                    m.c_str(), model->c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames, h.iou_gain,
+                    h.iou_gain_sd);
       os << (first ? "\n" : "") << line;
       first = false;
     }

@@ -20,7 +20,7 @@ namespace tulip {
 struct EvalOptions {
   std::string data;                  // dataset root (reference layout or CARLA tree)
   std::string low_data;              // optional separate low-res root
-  std::vector<std::string> methods;  // tulip, bilinear, nearest, bicubic; empty: all that can run
+  std::vector<std::string> methods;  // the model's kind (tulip, lidarsr, iln), bilinear, nearest, bicubic; empty: all that can run
   Protocol protocol = Protocol::Official;
   int frames = 0;                    // first N validation frames, 0 = all
   int factor = 4;                    // without a checkpoint (with one, the model's)
@@ -49,9 +49,10 @@ struct EvalResult {
   std::vector<EvalSample> samples;
 };
 
-// The method list `requested` resolves to (UsageError for unknown names or
-// tulip without a checkpoint).
-std::vector<std::string> eval_methods(const std::vector<std::string>& requested, bool have_checkpoint);
+// The method list `requested` resolves to; `model` is the checkpoint's kind
+// (tulip, lidarsr, iln) or "" without one. UsageError for unknown names and
+// for a model method the checkpoint is not.
+std::vector<std::string> eval_methods(const std::vector<std::string>& requested, const std::string& model);
 
 // Progress: frames done, frames in all.
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress = {});

@@ -6,7 +6,7 @@
 
 namespace tulip {
 
-torch::Tensor run_network(TulipNet& net, const torch::Tensor& input) {
+torch::Tensor run_network(Network net, const torch::Tensor& input) {
   torch::NoGradGuard no_grad;
   return net->forward(input);
 }
@@ -46,12 +46,12 @@ torch::Tensor McAccumulator::sigma() const {
 
 namespace {
 // MC sampling on for a scope, the previous setting restored after.
-bool mc_of(TulipNet& n) { return n->mc_dropout(); }
-void set_mc_of(TulipNet& n, bool on) { n->set_mc_dropout(on); }
-const ModelConfig& config_of(TulipNet& n) { return n->config(); }
+bool mc_of(Network& n) { return n->mc_dropout(); }
+void set_mc_of(Network& n, bool on) { n->set_mc_dropout(on); }
+bool log_of(Network& n) { return n->log_transform(); }
 bool mc_of(FastTulip& n) { return n.mc(); }
 void set_mc_of(FastTulip& n, bool on) { n.set_mc(on); }
-const ModelConfig& config_of(FastTulip& n) { return n.config(); }
+bool log_of(FastTulip& n) { return n.config().log_transform; }
 
 template <class Net>
 McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch) {
@@ -65,7 +65,7 @@ McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int m
     bool b;
     ~Restore() { set_mc_of(n, b); }
   } restore{net, before};
-  const bool log = config_of(net).log_transform;
+  const bool log = log_of(net);
   McAccumulator acc;
   McResult r;
   for (int done = 0; done < passes; done += mc_batch) {
@@ -81,7 +81,7 @@ McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int m
 }
 }  // namespace
 
-McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int mc_batch) {
+McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch) {
   return mc_dropout_with(net, input, passes, mc_batch);
 }
 

@@ -15,14 +15,14 @@
 #include <cstdint>
 
 #include "infer/fast_tulip.h"
-#include "model/tulip.h"
+#include "model/network.h"
 
 namespace tulip {
 
 // The one plain network call: network-space input B x 1 x h x W on the net's
 // device -> network-space output B x 1 x H x W. No gradients. Kept alone so a
 // faster inference path (fp16, TorchScript, TensorRT...) can replace it.
-torch::Tensor run_network(TulipNet& net, const torch::Tensor& input);
+torch::Tensor run_network(Network net, const torch::Tensor& input);
 // The same through the fast inference engine (the default for inference).
 torch::Tensor run_network(FastTulip& net, const torch::Tensor& input);
 
@@ -53,7 +53,7 @@ struct McResult {
 // N stochastic passes of one input (1 x 1 x h x W network space, on the net's
 // device), mc_batch at a time. Switches MC sampling on for the call and
 // restores the net's previous setting. UsageError for N < 1 or mc_batch < 1.
-McResult mc_dropout(TulipNet& net, const torch::Tensor& input, int passes, int mc_batch);
+McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch);
 McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch);
 
 // The decision rule: mean where σ < λ·mean, else 0.

@@ -10,6 +10,7 @@
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
 #include "model/checkpoint.h"
+#include "model/networks.h"
 #include "model/device.h"
 #include "util/error.h"
 
@@ -32,9 +33,13 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
   opt_.checkpoint = opt_.checkpoint.empty() ? require_shipped_model(opt_.profile) : resolve_checkpoint(opt_.checkpoint);
   device_ = parse_device(opt_.device);
   const Checkpoint ck = read_checkpoint(opt_.checkpoint);
-  const ModelConfig cfg = checkpoint_config(ck, opt_.checkpoint, opt_.config);
-  const int64_t H = cfg.target_img_size[0], W = cfg.target_img_size[1];
-  const std::string sizes = "the model upsamples " + shape(cfg.img_size[0], cfg.img_size[1]) + " to " + shape(H, W);
+  NetworkSpec spec = checkpoint_spec(ck, opt_.checkpoint, opt_.config);
+  const bool resize = opt_.rows > 0 || opt_.cols > 0;
+  if (resize && spec.kind != ModelKind::iln)
+    throw UsageError("a " + spec.name() + " model upsamples to the size it was trained for; only ILN takes another output size");
+  if (resize) spec.iln.target_img_size = {opt_.rows > 0 ? opt_.rows : spec.high()[0], opt_.cols > 0 ? opt_.cols : spec.high()[1]};
+  const int64_t H = spec.high()[0], W = spec.high()[1];
+  const std::string sizes = "the model upsamples " + shape(spec.low()[0], spec.low()[1]) + " to " + shape(H, W);
   int64_t cols = 0;  // the network's width when not the config's
   try {
     high_ = resolve_profile(opt_.profile, int(H), int(W));
@@ -52,36 +57,40 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
   if (high_.rows != H || (cols == 0 && high_.cols != W) || high_.row_stride != 1)
     throw file_error(opt_.checkpoint, sizes + ", but profile '" + opt_.profile + "' is " +
                                           shape(high_.full_rows, high_.cols) + " at full resolution");
-  net_ = tulip_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, cols);
+  net_ = network_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, cols);
+  if (resize) std::dynamic_pointer_cast<IlnNetImpl>(net_.ptr())->set_output_size({H, cols > 0 ? cols : W});
   init();
 }
 
-Upsampler::Upsampler(TulipNet net, const SensorProfile& profile, const UpsamplerOptions& opt)
+Upsampler::Upsampler(Network net, const SensorProfile& profile, const UpsamplerOptions& opt)
     : opt_(opt), net_(std::move(net)), high_(profile) {
   device_ = parse_device(opt_.device);
   net_->to(device_);
   net_->eval();
-  const ModelConfig& cfg = net_->config();
-  if (cfg.target_img_size[0] != high_.rows || cfg.target_img_size[1] != high_.cols)
-    throw UsageError("the model's output " + shape(cfg.target_img_size[0], cfg.target_img_size[1]) +
-                     " does not fit profile " + high_.name + " (" + shape(high_.rows, high_.cols) + ")");
+  const Size2 out = net_->output_size();
+  if (out[0] != high_.rows || out[1] != high_.cols)
+    throw UsageError("the model's output " + shape(out[0], out[1]) + " does not fit profile " + high_.name + " (" +
+                     shape(high_.rows, high_.cols) + ")");
   init();
 }
 
 void Upsampler::init() {
-  fast_ = std::make_unique<FastTulip>(net_);
-  fast_->set_precision(opt_.precision);
-  const ModelConfig& cfg = net_->config();
   const std::string where = opt_.checkpoint.empty() ? std::string("model") : opt_.checkpoint;
-  if (cfg.in_chans != 1)
-    throw file_error(where, "the model takes " + std::to_string(cfg.in_chans) + " input channels; only range (1) is supported");
+  if (auto tulip = std::dynamic_pointer_cast<TulipNetImpl>(net_.ptr())) {
+    if (tulip->config().in_chans != 1)
+      throw file_error(where, "the model takes " + std::to_string(tulip->config().in_chans) +
+                                  " input channels; only range (1) is supported");
+    fast_ = std::make_unique<FastTulip>(TulipNet(tulip));
+    fast_->set_precision(opt_.precision);
+  }
+  const Size2 in = net_->input_size();
   try {
-    factor_ = upsampling_factor(int(cfg.img_size[0]), int(cfg.img_size[1]), high_.rows, high_.cols);
+    factor_ = upsampling_factor(int(in[0]), int(in[1]), high_.rows, high_.cols);
   } catch (const UsageError& e) {
     throw file_error(where, e.what());
   }
   low_ = high_.downsampled(factor_);
-  transform_ = reference_transform(high_, factor_, cfg.log_transform);
+  transform_ = reference_transform(high_, factor_, net_->log_transform());
   lambda_ = opt_.threshold >= 0.f ? opt_.threshold : high_.mc_threshold;
   if (opt_.mc_passes < 0) throw UsageError("the number of MC passes must be >= 0, got " + std::to_string(opt_.mc_passes));
   if (opt_.mc_batch < 1) throw UsageError("MC passes per network call must be >= 1, got " + std::to_string(opt_.mc_batch));
@@ -152,17 +161,20 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
   std::vector<Prediction> out;
   out.reserve(inputs.size());
   if (opt_.mc_passes == 0) {
-    fast_->set_mc(false);
+    if (fast_) fast_->set_mc(false);
+    net_->set_mc_dropout(false);
     for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
       const size_t n = std::min(inputs.size() - first, size_t(batch));
-      auto pred = to_normalized(run_network(*fast_, tensor_of(first, n)), net_->config().log_transform);
+      auto x = tensor_of(first, n);
+      auto pred = to_normalized(fast_ ? run_network(*fast_, x) : run_network(net_, x), net_->log_transform());
       for (size_t i = 0; i < n; ++i) out.push_back({image_of(pred[int64_t(i)]), Image(), 0});
     }
     return out;
   }
   for (size_t i = 0; i < inputs.size(); ++i) {
     torch::manual_seed(opt_.seed);
-    McResult mc = mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
+    McResult mc = fast_ ? mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch)
+                        : mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
     Prediction p{image_of(kept), image_of(mc.sigma), 0};
     p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());

@@ -27,7 +27,7 @@
 #include "lidar/point_cloud.h"
 #include "lidar/profile.h"
 #include "lidar/scan_io.h"
-#include "model/tulip.h"
+#include "model/network.h"
 
 namespace tulip {
 
@@ -40,6 +40,7 @@ struct UpsamplerOptions {
   int mc_batch = 8;              // passes per network call
   float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
   Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto)
+  int rows = 0, cols = 0;        // output size other than the model's (models that answer any size: ILN)
   uint64_t seed = 0;             // MC sampling: torch's generator is seeded with it before each frame, so a
                                  // frame's result (for a given mc_batch) does not depend on the frames before it
 };
@@ -65,14 +66,16 @@ class Upsampler {
   // sizes do not fit the profile; UsageError for bad options.
   explicit Upsampler(const UpsamplerOptions& opt);
   // An already built network (tests, programs that train and infer).
-  Upsampler(TulipNet net, const SensorProfile& profile, const UpsamplerOptions& opt = {});
+  Upsampler(Network net, const SensorProfile& profile, const UpsamplerOptions& opt = {});
 
   const SensorProfile& high_profile() const { return high_; }
   const SensorProfile& low_profile() const { return low_; }
   int factor() const { return factor_; }
   float threshold() const { return lambda_; }
   const UpsamplerOptions& options() const { return opt_; }
-  TulipNet& net() { return net_; }
+  Network& net() { return net_; }
+  // "tulip", "lidarsr" or "iln": the model's kind.
+  std::string model_name() const { return kind_name(net_->kind()); }
 
   // The network's low-res input of a scan: its rings (ring field, or the
   // ring order of a ring-major file) each on the low-res row nearest its elevation,
@@ -108,8 +111,8 @@ class Upsampler {
   void init();
 
   UpsamplerOptions opt_;
-  TulipNet net_{nullptr};
-  std::unique_ptr<FastTulip> fast_;  // the inference path (plain fallback on CUDA)
+  Network net_{nullptr};
+  std::unique_ptr<FastTulip> fast_;  // TULIP's inference path (plain fallback on CUDA); null for other kinds
   torch::Device device_{torch::kCPU};
   SensorProfile high_, low_;
   Transform transform_;

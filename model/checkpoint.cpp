@@ -18,6 +18,13 @@ std::string shape_str(c10::IntArrayRef s) {
   return out + "]";
 }
 
+// TULIP's relative position index: fixed by the window size, so a
+// checkpoint's must equal the network's (other integer buffers are state).
+bool is_window_index(const std::string& key) {
+  const std::string tail = "relative_position_index";
+  return key.size() >= tail.size() && key.compare(key.size() - tail.size(), tail.size(), tail) == 0;
+}
+
 }  // namespace
 
 pickle::Value state_dict_value(const NamedTensors& sd) {
@@ -92,6 +99,12 @@ Checkpoint read_checkpoint(const std::string& path) {
   if (!sd->is(pickle::Kind::dict))
     throw file_error(path, "checkpoint holds a " + ck.root->describe() + ", not a state dict or {'model': ...}");
   ck.model = state_dict_from_value(sd, path);
+  if (auto tn = ck.get("tulip_network")) {
+    ck.network = spec_from_json(pickle::to_json(tn), path + " (tulip_network)");
+    ck.config_source = "tulip_network";
+    if (ck.network->kind == ModelKind::tulip) ck.config = ck.network->tulip;
+    return ck;
+  }
   if (auto tc = ck.get("tulip_config")) {
     ck.config = config_from_json(pickle::to_json(tc), path + " (tulip_config)");
     ck.config_source = "tulip_config";
@@ -102,7 +115,7 @@ Checkpoint read_checkpoint(const std::string& path) {
   return ck;
 }
 
-void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::string& source) {
+void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source) {
   NamedTensors expected = net.state_dict();
   std::map<std::string, torch::Tensor> given;
   for (auto& [k, t] : sd) given[k] = t;
@@ -119,7 +132,7 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
     } else if (t.is_floating_point() != it->second.is_floating_point()) {
       problems.push_back("dtype of " + k + ": expected " + std::string(c10::toString(t.scalar_type())) + ", found " +
                          c10::toString(it->second.scalar_type()));
-    } else if (!t.is_floating_point() && !torch::equal(t.cpu(), it->second.to(t.scalar_type()))) {
+    } else if (is_window_index(k) && !torch::equal(t.cpu(), it->second.to(t.scalar_type()))) {
       problems.push_back(k + " differs from the index this window size gives");
     }
   }
@@ -137,6 +150,7 @@ void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::strin
 ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path) {
   if (!config_path.empty()) return load_config(config_path);
   if (ck.config) return *ck.config;
+  if (ck.network) throw file_error(source, "holds a " + ck.network->name() + " network; this needs a TULIP one");
   throw file_error(source, "checkpoint has neither tulip_config nor args; give a model config");
 }
 
@@ -162,6 +176,35 @@ TulipNet load_tulip(const std::string& checkpoint_path, const std::string& confi
   return tulip_from_checkpoint(read_checkpoint(checkpoint_path), checkpoint_path, config_path, device);
 }
 
+NetworkSpec checkpoint_spec(const Checkpoint& ck, const std::string& source, const std::string& config_path) {
+  if (!config_path.empty()) return load_config(config_path);
+  if (ck.network) return *ck.network;
+  return checkpoint_config(ck, source, config_path);
+}
+
+Network network_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
+                                torch::Device device, int64_t cols) {
+  NetworkSpec spec = checkpoint_spec(ck, source, config_path);
+  if (spec.kind == ModelKind::tulip) return tulip_from_checkpoint(ck, source, config_path, device, cols);
+  if (cols > 0) {
+    spec.set_sizes({spec.low()[0], cols}, {spec.high()[0], cols});
+    try {
+      spec.validate();
+    } catch (const UsageError& e) {
+      throw file_error(source, "the network cannot run at " + std::to_string(cols) + " columns: " + e.what());
+    }
+  }
+  Network net = build_network(spec);
+  load_state_dict(*net, ck.model, source);
+  net->to(device);
+  net->eval();
+  return net;
+}
+
+Network load_network(const std::string& checkpoint_path, const std::string& config_path, torch::Device device) {
+  return network_from_checkpoint(read_checkpoint(checkpoint_path), checkpoint_path, config_path, device);
+}
+
 bool trained_on_crops(const Checkpoint& ck) {
   const pickle::Value args = ck.get("args");
   const pickle::Node* attrs = args ? args->attributes() : nullptr;
@@ -169,12 +212,16 @@ bool trained_on_crops(const Checkpoint& ck) {
   return crop && crop->is(pickle::Kind::boolean) && crop->b;
 }
 
-void save_checkpoint(const std::string& path, const TulipNetImpl& net,
+void save_checkpoint(const std::string& path, const NetworkImpl& net,
                      const std::vector<std::pair<std::string, pickle::Value>>& extra) {
   std::vector<std::pair<pickle::Value, pickle::Value>> entries;
   entries.emplace_back(pickle::string("model"), state_dict_value(net.state_dict()));
   for (auto& [k, v] : extra) entries.emplace_back(pickle::string(k), v);
-  entries.emplace_back(pickle::string("tulip_config"), pickle::from_json(config_to_json(net.config())));
+  const NetworkSpec spec = spec_of(net);
+  if (spec.kind == ModelKind::tulip)
+    entries.emplace_back(pickle::string("tulip_config"), pickle::from_json(config_to_json(spec.tulip)));
+  else
+    entries.emplace_back(pickle::string("tulip_network"), pickle::from_json(spec_to_json(spec)));
   write_torch_archive(path, pickle::dict(std::move(entries)));
 }
 

@@ -13,6 +13,7 @@
 #include "model/config.h"
 #include "serialize/archive.h"
 #include "serialize/pickle.h"
+#include "model/networks.h"
 #include "model/tulip.h"
 
 namespace tulip {
@@ -21,7 +22,8 @@ struct Checkpoint {
   NamedTensors model;                 // state dict, reference names, file order
   pickle::Value root;                 // everything else, as inert data
   std::optional<ModelConfig> config;  // from 'tulip_config', else from 'args'
-  std::string config_source;          // "tulip_config", "args" or ""
+  std::string config_source;          // "tulip_config", "args", "tulip_network" or ""
+  std::optional<NetworkSpec> network; // any kind: 'tulip_network', else the TULIP config
   pickle::Value get(const std::string& key) const { return root ? root->get(key) : nullptr; }
 };
 
@@ -37,7 +39,7 @@ ModelConfig config_from_args(const pickle::Value& args, const std::string& sourc
 
 // Copies `sd` into `net`. One DataError listing every missing, unexpected
 // and mis-shaped key (expected vs found shape) when they do not match.
-void load_state_dict(TulipNetImpl& net, const NamedTensors& sd, const std::string& source);
+void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source);
 
 // Builds the network of a checkpoint: `config_path` (a config.json) when not
 // empty, else the checkpoint's own config; eval mode, on `device`.
@@ -50,13 +52,23 @@ ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, c
 // it; DataError when the geometry does not allow it).
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                torch::Device device, int64_t cols = 0);
+// The network of a checkpoint, any kind: `config_path` (a TULIP config.json)
+// when not empty, else the checkpoint's own description; DataError naming
+// `source` when it has none.
+NetworkSpec checkpoint_spec(const Checkpoint& ck, const std::string& source, const std::string& config_path);
+// As tulip_from_checkpoint, for any kind.
+Network network_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
+                                torch::Device device, int64_t cols = 0);
+Network load_network(const std::string& checkpoint_path, const std::string& config_path, torch::Device device);
+
 // True when `tulip train` trained it on crops of its data (args.crop): its
 // config then holds the crop's width, not the sensor's.
 bool trained_on_crops(const Checkpoint& ck);
 
 // {'model': OrderedDict state dict, 'tulip_config': dict, **extra} with
-// extra e.g. {"optimizer", ...}, {"epoch", pickle::integer(n)}, {"args", ...}.
-void save_checkpoint(const std::string& path, const TulipNetImpl& net,
+// extra e.g. {"optimizer", ...}, {"epoch", pickle::integer(n)}, {"args", ...};
+// other kinds than TULIP write 'tulip_network' ({kind, config}) instead.
+void save_checkpoint(const std::string& path, const NetworkImpl& net,
                      const std::vector<std::pair<std::string, pickle::Value>>& extra = {});
 
 // State dict as an OrderedDict value tree, and back.

@@ -8,6 +8,8 @@
 
 namespace tulip {
 
+std::string size_text(Size2 s) { return std::to_string(s[0]) + "x" + std::to_string(s[1]); }
+
 Size2 ModelConfig::stage_resolution(int64_t i) const {
   return {img_size[0] / patch_size[0] >> i, img_size[1] / patch_size[1] >> i};
 }
@@ -31,7 +33,6 @@ bool ModelConfig::operator==(const ModelConfig& o) const { return config_to_json
 
 namespace {
 
-std::string size_str(Size2 s) { return std::to_string(s[0]) + "x" + std::to_string(s[1]); }
 
 // Which image-size field a problem is about, so validate() can search it.
 enum class Field { none, img_h, img_w, target_h, target_w };
@@ -86,8 +87,8 @@ std::string problem(const ModelConfig& c, Field* field) {
     if (r[0] % w[0] != 0 || r[1] % w[1] != 0) {
       bool narrow = w != c.window_size;
       Field f = r[1] % w[1] != 0 ? Field::img_w : Field::img_h;
-      return fail(f, "stage " + std::to_string(i) + " token grid " + size_str(r) + " must be divisible by its window " +
-                         size_str(w) +
+      return fail(f, "stage " + std::to_string(i) + " token grid " + size_text(r) + " must be divisible by its window " +
+                         size_text(w) +
                          (narrow ? " (stages lower than the window height use window 1 x Mh*Mw)" : ""));
     }
   }
@@ -158,7 +159,7 @@ void ModelConfig::validate() const {
     }
     msg += s.str();
   }
-  throw UsageError("invalid TULIP configuration (" + size_str(img_size) + " -> " + size_str(target_img_size) +
+  throw UsageError("invalid TULIP configuration (" + size_text(img_size) + " -> " + size_text(target_img_size) +
                    "): " + msg);
 }
 

@@ -11,6 +11,8 @@
 namespace tulip {
 
 using Size2 = std::array<int64_t, 2>;  // (height, width)
+// "16x1024".
+std::string size_text(Size2 s);
 
 struct ModelConfig {
   Size2 img_size{16, 1024};         // low-resolution input H x W

@@ -21,16 +21,6 @@ torch::Tensor SwinStageImpl::forward(torch::Tensor x) {
   return x;
 }
 
-namespace {
-
-std::string shape_str(const torch::Tensor& t) {
-  std::string s;
-  for (auto d : t.sizes()) s += (s.empty() ? "" : " x ") + std::to_string(d);
-  return s;
-}
-
-}  // namespace
-
 TulipNetImpl::TulipNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
   cfg.validate();
   int64_t stages = cfg.num_stages();
@@ -80,7 +70,7 @@ torch::Tensor TulipNetImpl::forward(torch::Tensor x) {
   if (x.dim() != 4 || x.size(1) != cfg_.in_chans || x.size(2) != cfg_.img_size[0] || x.size(3) != cfg_.img_size[1])
     throw UsageError("network input must be B x " + std::to_string(cfg_.in_chans) + " x " +
                      std::to_string(cfg_.img_size[0]) + " x " + std::to_string(cfg_.img_size[1]) + ", got " +
-                     shape_str(x));
+                     dims_text(x));
   x = pos_drop(patch_embed(x));
   std::vector<torch::Tensor> skips;
   for (auto& layer : *layers) {
@@ -105,24 +95,6 @@ void TulipNetImpl::set_mc_dropout(bool on) {
     if (auto d = std::dynamic_pointer_cast<McDropoutImpl>(m)) d->set_mc(on);
     if (auto d = std::dynamic_pointer_cast<DropPathImpl>(m)) d->set_mc(on);
   }
-}
-
-NamedTensors TulipNetImpl::state_dict() const {
-  NamedTensors out;
-  auto add = [&](const std::string& prefix, const torch::nn::Module& m) {
-    for (auto& p : m.named_parameters(false)) out.emplace_back(prefix + p.key(), p.value());
-    for (auto& b : m.named_buffers(false))
-      if (b.key() != kNonPersistentBuffer) out.emplace_back(prefix + b.key(), b.value());
-  };
-  add("", *this);
-  for (auto& item : named_modules(std::string(), /*include_self=*/false)) add(item.key() + ".", *item.value());
-  return out;
-}
-
-int64_t TulipNetImpl::parameter_count() const {
-  int64_t n = 0;
-  for (auto& p : parameters()) n += p.numel();
-  return n;
 }
 
 TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed) {

@@ -10,6 +10,7 @@
 
 #include "model/blocks.h"
 #include "model/config.h"
+#include "model/network.h"
 #include "model/patch.h"
 
 namespace tulip {
@@ -27,25 +28,22 @@ class SwinStageImpl : public torch::nn::Module {
 };
 TORCH_MODULE(SwinStage);
 
-using NamedTensors = std::vector<std::pair<std::string, torch::Tensor>>;
-
-class TulipNetImpl : public torch::nn::Module {
+class TulipNetImpl : public NetworkImpl {
  public:
   // Validates `cfg` (UsageError with the rule and nearest working sizes) and
   // initializes weights as the reference (docs/reference.md, Network) from torch's global generator: call
   // torch::manual_seed(seed) first (or use make_tulip) for a fixed init.
   explicit TulipNetImpl(const ModelConfig& cfg);
   // B x in_chans x H x W -> B x 1 x Ht x Wt (UsageError on a wrong shape).
-  torch::Tensor forward(torch::Tensor x);
+  torch::Tensor forward(torch::Tensor x) override;
 
   // Monte-Carlo dropout: Dropout and DropPath sample even in eval mode.
-  void set_mc_dropout(bool on);
-  bool mc_dropout() const { return mc_; }
+  void set_mc_dropout(bool on) override;
 
-  // Parameters then persistent buffers of each module, in the reference's
-  // state-dict order and names (no attn_mask).
-  NamedTensors state_dict() const;
-  int64_t parameter_count() const;
+  ModelKind kind() const override { return ModelKind::tulip; }
+  Size2 input_size() const override { return cfg_.img_size; }
+  Size2 output_size() const override { return cfg_.target_img_size; }
+  bool log_transform() const override { return cfg_.log_transform; }
   const ModelConfig& config() const { return cfg_; }
 
   McDropout pos_drop{nullptr};
@@ -59,7 +57,6 @@ class TulipNetImpl : public torch::nn::Module {
 
  private:
   ModelConfig cfg_;
-  bool mc_ = false;
 };
 TORCH_MODULE(TulipNet);
 

@@ -103,6 +103,30 @@ void restore_optimizer(torch::optim::AdamW& optim, const P::Value& v, const std:
   }
 }
 
+// The model part of args as the reference's argparse holds it (its tools read
+// TULIP runs); other kinds name themselves and their sizes.
+std::vector<std::pair<std::string, P::Value>> model_args(const TrainOptions& opt) {
+  const Size2 low = opt.model.low(), high = opt.model.high();
+  std::vector<std::pair<std::string, P::Value>> a = {
+      {"model_select", P::string(opt.model.kind == ModelKind::tulip ? opt.model_name : opt.model.name())},
+      {"img_size_low_res", P::list({P::integer(low[0]), P::integer(low[1])})},
+      {"img_size_high_res", P::list({P::integer(high[0]), P::integer(high[1])})},
+  };
+  if (opt.model.kind != ModelKind::tulip) return a;
+  const ModelConfig& m = opt.model.tulip;
+  const std::vector<std::pair<std::string, P::Value>> t = {
+      {"window_size", P::list({P::integer(m.window_size[0]), P::integer(m.window_size[1])})},
+      {"patch_size", P::list({P::integer(m.patch_size[0]), P::integer(m.patch_size[1])})},
+      {"in_chans", P::integer(m.in_chans)},
+      {"pixel_shuffle", P::boolean(m.pixel_shuffle)},
+      {"circular_padding", P::boolean(m.circular_padding)},
+      {"log_transform", P::boolean(m.log_transform)},
+      {"patch_unmerging", P::boolean(m.patch_unmerging)},
+  };
+  a.insert(a.end(), t.begin(), t.end());
+  return a;
+}
+
 double number(const P::Value& v, double fallback) {
   if (!v) return fallback;
   if (v->is(P::Kind::floating)) return v->f;
@@ -112,21 +136,11 @@ double number(const P::Value& v, double fallback) {
 
 }  // namespace
 
-void save_train_checkpoint(const std::string& path, TulipNet& net, torch::optim::AdamW& optim,
+void save_train_checkpoint(const std::string& path, Network& net, torch::optim::AdamW& optim,
                            const TrainState& st, const TrainOptions& opt) {
   // args: what the reference's argparse would hold, so its tools read the run.
-  std::vector<std::pair<std::string, P::Value>> args = {
-      {"model_select", P::string(opt.model_name)},
-      {"img_size_low_res", P::list({P::integer(opt.model.img_size[0]), P::integer(opt.model.img_size[1])})},
-      {"img_size_high_res",
-       P::list({P::integer(opt.model.target_img_size[0]), P::integer(opt.model.target_img_size[1])})},
-      {"window_size", P::list({P::integer(opt.model.window_size[0]), P::integer(opt.model.window_size[1])})},
-      {"patch_size", P::list({P::integer(opt.model.patch_size[0]), P::integer(opt.model.patch_size[1])})},
-      {"in_chans", P::integer(opt.model.in_chans)},
-      {"pixel_shuffle", P::boolean(opt.model.pixel_shuffle)},
-      {"circular_padding", P::boolean(opt.model.circular_padding)},
-      {"log_transform", P::boolean(opt.model.log_transform)},
-      {"patch_unmerging", P::boolean(opt.model.patch_unmerging)},
+  std::vector<std::pair<std::string, P::Value>> args = model_args(opt);
+  const std::vector<std::pair<std::string, P::Value>> run = {
       {"dataset_select", P::string(opt.profile.name)},
       {"data_path_low_res", P::string(opt.low_data)},
       {"data_path_high_res", P::string(opt.data)},
@@ -141,6 +155,7 @@ void save_train_checkpoint(const std::string& path, TulipNet& net, torch::optim:
       {"crop", P::boolean(opt.crop_width > 0)},
       {"roll", P::boolean(opt.roll)},
   };
+  args.insert(args.end(), run.begin(), run.end());
   Entries arg_entries;
   for (auto& [k, v] : args) arg_entries.emplace_back(P::string(k), v);
   P::Value ns = P::object("argparse", "Namespace", P::dict(std::move(arg_entries)));
@@ -173,7 +188,7 @@ void save_train_checkpoint(const std::string& path, TulipNet& net, torch::optim:
                    {"tulip_train", kv_dict(resume)}});
 }
 
-void load_train_checkpoint(const std::string& path, TulipNet& net, torch::optim::AdamW& optim, TrainState& st) {
+void load_train_checkpoint(const std::string& path, Network& net, torch::optim::AdamW& optim, TrainState& st) {
   Checkpoint ck = read_checkpoint(path);
   load_state_dict(*net, ck.model, path);
   restore_optimizer(optim, ck.get("optimizer"), path);

@@ -6,7 +6,7 @@
 
 #include <string>
 
-#include "model/tulip.h"
+#include "model/network.h"
 #include "train/trainer.h"
 
 namespace tulip {
@@ -36,12 +36,12 @@ struct TrainState {
   LossScaler scaler;
 };
 
-void save_train_checkpoint(const std::string& path, TulipNet& net, torch::optim::AdamW& optimizer,
+void save_train_checkpoint(const std::string& path, Network& net, torch::optim::AdamW& optimizer,
                            const TrainState& state, const TrainOptions& opt);
 
 // Restores net, optimizer and state from `path` (a .pth, or a run folder:
 // its last.pth). DataError naming the file on anything wrong.
-void load_train_checkpoint(const std::string& path, TulipNet& net, torch::optim::AdamW& optimizer,
+void load_train_checkpoint(const std::string& path, Network& net, torch::optim::AdamW& optimizer,
                            TrainState& state);
 
 // The checkpoint file a --resume argument names.

@@ -52,7 +52,7 @@ torch::Tensor to_tensor(std::vector<float>& v, size_t b, int rows, int cols, con
 }
 
 // AdamW groups of the reference: weight decay on tensors with >= 2 dims only.
-std::vector<torch::optim::OptimizerParamGroup> param_groups(TulipNet& net, double wd) {
+std::vector<torch::optim::OptimizerParamGroup> param_groups(Network& net, double wd) {
   std::vector<torch::Tensor> decay, no_decay;
   for (auto& p : net->named_parameters()) {
     if (!p.value().requires_grad()) continue;
@@ -79,14 +79,14 @@ struct ValResult {
 };
 
 // Official-protocol metrics of the network on the validation frames.
-ValResult validate(TulipNet& net, const Dataset& val, const TrainOptions& opt, const torch::Device& device) {
+ValResult validate(Network& net, const Dataset& val, const TrainOptions& opt, const torch::Device& device) {
   torch::NoGradGuard ng;
   net->eval();
   ValResult r;
   const size_t n = opt.val_frames > 0 ? std::min<size_t>(val.size(), opt.val_frames) : val.size();
   const bool full = opt.crop_width == 0;  // a crop breaks the azimuth geometry, so MAE only
   r.full = full;
-  const bool log = opt.model.log_transform;
+  const bool log = opt.model.log_transform();
   for (size_t start = 0; start < n; start += size_t(opt.batch)) {
     const size_t b = std::min<size_t>(opt.batch, n - start);
     std::vector<Frame> frames;
@@ -172,7 +172,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const bool main = dist.is_main();
 
   // Data: the model's sizes must match what the dataset yields.
-  DataConfig dc = data_config(opt.data, opt.profile, opt.factor, opt.model.log_transform);
+  DataConfig dc = data_config(opt.data, opt.profile, opt.factor, opt.model.log_transform());
   dc.low_root = opt.low_data;
   dc.transform.roll = opt.roll;
   dc.transform.crop_width = opt.crop_width;
@@ -184,18 +184,17 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     if (main && opt.eval_every > 0) std::cerr << "note: no validation split (" << e.what() << ")\n";
   }
   const int64_t in_h = train_set.input_rows(), out_h = train_set.target_rows(), w = train_set.cols();
-  if (opt.model.img_size[0] != in_h || opt.model.img_size[1] != w || opt.model.target_img_size[0] != out_h ||
-      opt.model.target_img_size[1] != w)
-    throw UsageError("model sizes " + std::to_string(opt.model.img_size[0]) + "x" +
-                     std::to_string(opt.model.img_size[1]) + " -> " + std::to_string(opt.model.target_img_size[0]) +
-                     "x" + std::to_string(opt.model.target_img_size[1]) + " do not fit the data (" +
+  const Size2 low = opt.model.low(), high = opt.model.high();
+  if (low[0] != in_h || low[1] != w || high[0] != out_h || high[1] != w)
+    throw UsageError("model sizes " + std::to_string(low[0]) + "x" + std::to_string(low[1]) + " -> " +
+                     std::to_string(high[0]) + "x" + std::to_string(high[1]) + " do not fit the data (" +
                      std::to_string(in_h) + "x" + std::to_string(w) + " -> " + std::to_string(out_h) + "x" +
                      std::to_string(w) + "); set the low / high image sizes or the crop width to match");
   if (train_set.size() < size_t(opt.batch) * dist.world_size())
     throw DataError(opt.data + ": " + std::to_string(train_set.size()) + " training files, fewer than one batch of " +
                     std::to_string(opt.batch * dist.world_size()));
 
-  TulipNet net = make_tulip(opt.model, opt.seed);
+  Network net = make_network(opt.model, opt.seed);
   net->to(device);
   net->train();
   {
@@ -227,9 +226,10 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
     nlohmann::json run = {{"data", opt.data},
                           {"low_data", opt.low_data},
                           {"profile", opt.profile.name},
-                          {"model", opt.model_name},
+                          {"model", opt.model.name()},
+                          {"architecture", opt.model_name},
                           {"init", opt.init},
-                          {"model_config", config_to_json(opt.model)},
+                          {"model_config", spec_to_json(opt.model)["config"]},
                           {"factor", opt.factor},
                           {"epochs", opt.epochs},
                           {"batch", opt.batch},
@@ -315,8 +315,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
       torch::Tensor loss;
       {
         if (st.scaler.enabled) at::autocast::set_enabled(true);
-        auto pred = net->forward(x);
-        loss = mean_abs_error(pred.to(torch::kFloat32), y);
+        loss = net->training_loss(x, y);
         if (st.scaler.enabled) {
           at::autocast::clear_cache();
           at::autocast::set_enabled(false);

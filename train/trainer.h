@@ -8,7 +8,7 @@
 #include <string>
 
 #include "lidar/profile.h"
-#include "model/config.h"
+#include "model/networks.h"
 #include "train/distributed.h"
 
 namespace tulip {
@@ -18,7 +18,7 @@ struct TrainOptions {
   std::string low_data;         // optional separate low-res root
   std::string out;              // run folder
   SensorProfile profile;        // high-res profile
-  ModelConfig model;            // architecture (preset or config file)
+  NetworkSpec model;            // which network and its architecture (a TULIP ModelConfig converts)
   std::string model_name;       // preset name or config path, for the log
   int factor = 4;               // vertical upsampling (input = rows 0, f, 2f, ...)
   int epochs = 600;

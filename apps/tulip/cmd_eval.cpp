@@ -80,8 +80,9 @@ cli::Registrar reg(
        app.add_option("--profile", e.model.profile, "Sensor profile: kitti, durlar, carla or a .json file")
            ->capture_default_str();
        app.add_option("--method", e.methods,
-                      "tulip | bilinear | nearest | bicubic, repeatable (default: tulip when a model is given or "
-                      "ships, and the three baselines). Baselines interpolate between the kept rows")
+                      "tulip | lidarsr | iln (the checkpoint's kind) | bilinear | nearest | bicubic, repeatable "
+                      "(default: the model when one is given or ships, and the three interpolations, which "
+                      "interpolate between the kept rows)")
            ->take_all();
        app.add_option("--protocol", a->protocol,
                       "official: the paper's (every pixel a point, zeros at the origin, MAE over all pixels); "

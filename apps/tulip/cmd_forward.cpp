@@ -6,6 +6,7 @@
 #include "infer/fast_tulip.h"
 #include "lidar/npy.h"
 #include "model/checkpoint.h"
+#include "model/networks.h"
 #include "model/device.h"
 #include "util/error.h"
 
@@ -20,10 +21,11 @@ struct Options {
 int run(const Options& o) {
   torch::Device device = tulip::parse_device(o.device);
   if (o.batch < 1) throw tulip::UsageError("--batch must be >= 1");
-  tulip::TulipNet net = tulip::load_tulip(o.checkpoint, o.config, device);
-  const tulip::ModelConfig& cfg = net->config();
+  tulip::Network net = tulip::load_network(o.checkpoint, o.config, device);
+  auto tulip_net = std::dynamic_pointer_cast<tulip::TulipNetImpl>(net.ptr());
+  const tulip::Size2 low = net->input_size(), high = net->output_size();
   tulip::NpyArray in = tulip::read_npy(o.input);
-  std::vector<int64_t> want = {cfg.in_chans, cfg.img_size[0], cfg.img_size[1]};
+  std::vector<int64_t> want = {tulip_net ? tulip_net->config().in_chans : 1, low[0], low[1]};
   if (in.shape.size() != 4 || std::vector<int64_t>(in.shape.begin() + 1, in.shape.end()) != want) {
     std::string got;
     for (auto d : in.shape) got += (got.empty() ? "" : " x ") + std::to_string(d);
@@ -33,12 +35,12 @@ int run(const Options& o) {
   auto x = torch::from_blob(in.data.data(), {static_cast<int64_t>(in.shape[0]), want[0], want[1], want[2]},
                             torch::kFloat32);
   torch::NoGradGuard no_grad;
-  // fp32: the module-by-module network itself; bf16: the fast engine's bf16 GEMMs (CPU).
+  // fp32: the module-by-module network itself; bf16: the fast engine's bf16 GEMMs (CPU, TULIP).
   const tulip::Precision precision =
-      device.is_cpu() ? tulip::resolve_precision(o.precision) : tulip::Precision::fp32;
+      device.is_cpu() && tulip_net ? tulip::resolve_precision(o.precision) : tulip::Precision::fp32;
   std::unique_ptr<tulip::FastTulip> fast;
   if (precision == tulip::Precision::bf16) {
-    fast = std::make_unique<tulip::FastTulip>(net);
+    fast = std::make_unique<tulip::FastTulip>(tulip::TulipNet(tulip_net));
     fast->set_precision(precision);
   }
   std::vector<torch::Tensor> outs;
@@ -46,7 +48,7 @@ int run(const Options& o) {
     auto xb = x.slice(0, b, b + o.batch).to(device);
     outs.push_back((fast ? fast->forward(xb) : net->forward(xb)).to(torch::kCPU));
   }
-  auto y = (outs.empty() ? torch::empty({0, 1, cfg.target_img_size[0], cfg.target_img_size[1]}) : torch::cat(outs))
+  auto y = (outs.empty() ? torch::empty({0, 1, high[0], high[1]}) : torch::cat(outs))
                .contiguous();
   std::vector<size_t> shape(y.sizes().begin(), y.sizes().end());
   tulip::write_npy(o.output, y.data_ptr<float>(), shape);
@@ -58,7 +60,8 @@ tulip::cli::Registrar reg(
     {"forward", "Run the raw network (eval mode) on a B x 1 x H x W float32 .npy array",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip)")->required();
+       app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip; TULIP, LiDAR-SR or ILN)")
+           ->required();
        app.add_option("--config", o->config,
                       "model config JSON (keys of fixtures/parity/*/config.json); overrides the checkpoint's");
        app.add_option("--input", o->input, "B x in_chans x H x W array, H x W = the model's img_size")->required();

@@ -5,6 +5,7 @@
 
 #include "apps/tulip/command.h"
 #include "model/checkpoint.h"
+#include "model/networks.h"
 #include "model/summary.h"
 #include "util/error.h"
 
@@ -15,8 +16,6 @@ struct Options {
   std::vector<int64_t> low, high;
 };
 
-std::string size_str(tulip::Size2 s) { return std::to_string(s[0]) + "x" + std::to_string(s[1]); }
-
 std::string grouped(int64_t n) {
   std::string s = std::to_string(n), out;
   for (size_t i = 0; i < s.size(); ++i) {
@@ -26,13 +25,25 @@ std::string grouped(int64_t n) {
   return out;
 }
 
+// LiDAR-SR and ILN: their kind, sizes, configuration and parameters.
+int baseline_info(const std::string& path, const tulip::Network& net) {
+  const tulip::NetworkSpec spec = tulip::spec_of(*net);
+  std::cout << "model: " << path << " (" << spec.name() << ")\n"
+            << "input 1 x " << tulip::size_text(spec.low()) << " -> output 1 x " << tulip::size_text(spec.high()) << "\n"
+            << "config: " << tulip::spec_to_json(spec)["config"].dump() << "\n"
+            << "parameters: " << grouped(net->parameter_count()) << "\n";
+  return 0;
+}
+
 int run(const Options& o) {
   tulip::ModelConfig cfg;
   std::string source;
   int64_t params = 0;
   if (!o.checkpoint.empty()) {
     if (!o.preset.empty()) throw tulip::UsageError("give either --checkpoint or --preset, not both");
-    tulip::TulipNet net = tulip::load_tulip(o.checkpoint, o.config, torch::kCPU);
+    tulip::Network any = tulip::load_network(o.checkpoint, o.config, torch::kCPU);
+    auto net = std::dynamic_pointer_cast<tulip::TulipNetImpl>(any.ptr());
+    if (!net) return baseline_info(o.checkpoint, any);
     cfg = net->config();
     params = net->parameter_count();
     source = o.checkpoint + (o.config.empty() ? "" : " with " + o.config);
@@ -48,10 +59,10 @@ int run(const Options& o) {
   tulip::Size2 r = cfg.head_factors();
   std::ostringstream out;
   out << "model: " << source << "\n"
-      << "input " << cfg.in_chans << " x " << size_str(cfg.img_size) << " -> output 1 x " << size_str(cfg.target_img_size)
+      << "input " << cfg.in_chans << " x " << tulip::size_text(cfg.img_size) << " -> output 1 x " << tulip::size_text(cfg.target_img_size)
       << "\n"
-      << "patch " << size_str(cfg.patch_size) << (cfg.circular_padding ? " (circular padding)" : "") << ", window "
-      << size_str(cfg.window_size) << ", embed_dim " << cfg.embed_dim << ", mlp_ratio " << cfg.mlp_ratio
+      << "patch " << tulip::size_text(cfg.patch_size) << (cfg.circular_padding ? " (circular padding)" : "") << ", window "
+      << tulip::size_text(cfg.window_size) << ", embed_dim " << cfg.embed_dim << ", mlp_ratio " << cfg.mlp_ratio
       << ", patch " << (cfg.patch_unmerging ? "unmerging" : "expanding") << ", head "
       << (cfg.pixel_shuffle ? "pixel shuffle " : "patch expanding ") << r[0] << "x" << r[1]
       << ", log_transform " << (cfg.log_transform ? "on" : "off") << "\n"
@@ -59,13 +70,13 @@ int run(const Options& o) {
       << std::left << std::setw(22) << "stage" << std::setw(10) << "tokens" << std::setw(6) << "dim" << std::setw(7)
       << "heads" << std::setw(7) << "depth" << std::setw(9) << "window" << std::setw(8) << "shift"
       << "multiply-adds\n";
-  out << std::setw(22) << "patch_embed" << std::setw(10) << size_str(cfg.stage_resolution(0)) << std::setw(6)
+  out << std::setw(22) << "patch_embed" << std::setw(10) << tulip::size_text(cfg.stage_resolution(0)) << std::setw(6)
       << cfg.embed_dim << std::setw(37) << "" << grouped(s.embed_macs) << "\n";
   for (auto& st : s.stages)
-    out << std::setw(22) << st.name << std::setw(10) << size_str(st.grid) << std::setw(6) << st.dim << std::setw(7)
-        << st.heads << std::setw(7) << st.depth << std::setw(9) << size_str(st.window) << std::setw(8)
-        << size_str(st.shift) << grouped(st.macs) << "\n";
-  out << std::setw(22) << "head + decoder_pred" << std::setw(10) << size_str(cfg.target_img_size) << std::setw(6)
+    out << std::setw(22) << st.name << std::setw(10) << tulip::size_text(st.grid) << std::setw(6) << st.dim << std::setw(7)
+        << st.heads << std::setw(7) << st.depth << std::setw(9) << tulip::size_text(st.window) << std::setw(8)
+        << tulip::size_text(st.shift) << grouped(st.macs) << "\n";
+  out << std::setw(22) << "head + decoder_pred" << std::setw(10) << tulip::size_text(cfg.target_img_size) << std::setw(6)
       << cfg.embed_dim << std::setw(37) << "" << grouped(s.head_macs) << "\n\n"
       << "parameters: " << grouped(params) << "\n"
       << "multiply-adds per image: " << grouped(s.macs) << " (" << std::fixed << std::setprecision(2)
@@ -86,7 +97,7 @@ tulip::cli::Registrar reg(
     {"info", "Architecture, per-stage shapes, parameters and multiply-adds of a checkpoint or preset",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       auto* ck = app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip)");
+       auto* ck = app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip; TULIP, LiDAR-SR or ILN)");
        app.add_option("--config", o->config, "model config JSON overriding the checkpoint's architecture");
        auto* pr = app.add_option("--preset", o->preset, "preset name (see below)");
        app.add_option("--low", o->low, "input height and width")->expected(2);

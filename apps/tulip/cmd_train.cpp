@@ -3,6 +3,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
@@ -15,6 +16,7 @@
 #include "model/checkpoint.h"
 #include "model/config.h"
 #include "train/distributed.h"
+#include "train/state.h"
 #include "train/trainer.h"
 #include "util/atomic_file.h"
 #include "util/config_file.h"
@@ -41,7 +43,8 @@ int free_port() {
 
 struct Args {
   TrainOptions o;
-  std::string profile = "kitti", preset, config, run_config;
+  std::string profile = "kitti", preset, config, run_config, model = "tulip";
+  nlohmann::json run_model_config;  // a run config's model_config, read once the model kind is known
   std::vector<int> low, high, window, patch;
   int embed_dim = 0;
   std::vector<int> depths, heads;
@@ -63,11 +66,15 @@ void apply_run_config(CLI::App& app, Args& a) {
       if (c == '_') c = '-';
     if (key == "model_config") {
       if (a.preset.empty() && a.config.empty()) {
-        a.o.model = config_from_json(v, a.run_config + " (model_config)");
+        a.run_model_config = v;
         a.config = "(run config)";
       }
       continue;
     }
+    // Older run.json files hold the preset's name under "model".
+    const auto kinds = kind_names();
+    if (key == "model" && (!v.is_string() || std::find(kinds.begin(), kinds.end(), v.get<std::string>()) == kinds.end()))
+      continue;
     CLI::Option* opt = nullptr;
     try {
       opt = app.get_option("--" + name);
@@ -90,6 +97,72 @@ void apply_run_config(CLI::App& app, Args& a) {
   }
 }
 
+// TULIP's architecture: --config, a run config's, the --init checkpoint's, or
+// a preset; then the per-field options.
+void tulip_architecture(Args& a, Size2 low, Size2 high) {
+  TrainOptions& o = a.o;
+  if (a.config == "(run config)") {
+    o.model = config_from_json(a.run_model_config, a.run_config + " (model_config)");
+    o.model_name = a.run_config;
+  } else if (!a.config.empty()) {
+    o.model = load_config(a.config);
+    o.model_name = a.config;
+  } else if (!o.init.empty() && a.preset.empty()) {
+    // Fine-tuning: the checkpoint's own architecture at the data's sizes.
+    const Checkpoint ck = read_checkpoint(o.init);
+    if (!ck.config) throw file_error(o.init, "has no TULIP architecture to start from; give --config or --model");
+    o.model = *ck.config;
+    o.model_name = o.init;
+  } else {
+    const std::string p = a.preset.empty() ? "tulip_base" : a.preset;
+    o.model = preset(p, low, high);
+    o.model_name = p;
+  }
+  if (a.config.empty()) o.model.set_sizes(low, high);
+  ModelConfig& m = o.model.tulip;
+  if (!a.window.empty()) m.window_size = {a.window[0], a.window[1]};
+  if (!a.patch.empty()) m.patch_size = {a.patch[0], a.patch[1]};
+  if (a.embed_dim > 0) m.embed_dim = a.embed_dim;
+  if (!a.depths.empty()) m.depths.assign(a.depths.begin(), a.depths.end());
+  if (!a.heads.empty()) m.num_heads.assign(a.heads.begin(), a.heads.end());
+  if (a.drop_path >= 0) m.drop_path_rate = a.drop_path;
+  if (a.drop >= 0) m.drop_rate = a.drop;
+  if (a.attn_drop >= 0) m.attn_drop_rate = a.attn_drop;
+  if (a.no_cp) m.circular_padding = false;
+  if (a.no_pu) m.patch_unmerging = false;
+  if (a.no_ps) m.pixel_shuffle = false;
+  if (a.no_log) m.log_transform = false;
+}
+
+// LiDAR-SR or ILN: their authors' defaults (or a run config's, or the --init
+// checkpoint's) at the data's sizes, and their optimizer settings (Adam, lr
+// 1e-4) unless given. TULIP's architecture options do not apply.
+void baseline_architecture(CLI::App& app, Args& a, ModelKind kind, Size2 low, Size2 high) {
+  TrainOptions& o = a.o;
+  const bool tulip_options = !a.preset.empty() || (!a.config.empty() && a.config != "(run config)") ||
+                             !a.window.empty() || !a.patch.empty() || a.embed_dim > 0 || !a.depths.empty() ||
+                             !a.heads.empty() || a.drop_path >= 0 || a.attn_drop >= 0 || a.no_cp || a.no_pu ||
+                             a.no_ps || a.no_log;
+  if (tulip_options)
+    throw UsageError("--preset, --config and the architecture options are TULIP's; --model " + kind_name(kind) +
+                     " takes its authors' architecture (--drop sets its dropout)");
+  if (a.config == "(run config)") {
+    o.model = spec_from_json({{"kind", kind_name(kind)}, {"config", a.run_model_config}}, a.run_config + " (model_config)");
+  } else if (!o.init.empty() || !o.resume.empty()) {
+    const std::string from = o.resume.empty() ? o.init : resume_path(o.resume);
+    const Checkpoint ck = read_checkpoint(from);
+    if (!ck.network || ck.network->kind != kind) throw file_error(from, "is not a " + kind_name(kind) + " checkpoint");
+    o.model = *ck.network;
+  } else {
+    o.model = default_spec(kind, low, high);
+  }
+  o.model.set_sizes(low, high);
+  o.model_name = kind_name(kind);
+  if (a.drop >= 0) (kind == ModelKind::lidarsr ? o.model.lidarsr.dropout : o.model.iln.dropout) = a.drop;
+  if (app.get_option("--lr")->count() == 0) o.lr = 1e-4;
+  if (app.get_option("--weight-decay")->count() == 0) o.weight_decay = 0;
+}
+
 Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N local ranks, or torchrun variables)",
                [](CLI::App& app) {
                  auto a = std::make_shared<Args>();
@@ -100,6 +173,8 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                  app.add_option("--profile", a->profile, "kitti | durlar | carla | custom profile .json")
                      ->capture_default_str();
                  app.add_option("--out", o.out, "Run folder: checkpoints, log.jsonl, run.json")->required();
+                 app.add_option("--model", a->model, "tulip | lidarsr | iln (the paper's baselines)")
+                     ->capture_default_str();
                  app.add_option("--preset", a->preset,
                                 "tulip_base (default) | tulip_large | swin_unet | model1 | model2 | model3 | model4");
                  app.add_option("--config", a->config, "Model config JSON (keys of fixtures/parity/*/config.json)");
@@ -177,45 +252,19 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                      throw UsageError("--low rows x --factor must equal --high rows");
                    int w = o.crop_width > 0 ? o.crop_width : a->high[1];
                    Size2 low{a->low[0], w}, high{a->high[0], w};
-                   if (a->config == "(run config)") {
-                     // the run config's model_config, set by apply_run_config
-                   } else if (!a->config.empty()) {
-                     o.model = load_config(a->config);
-                     o.model_name = a->config;
-                   }
                    if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
-                   if (a->config.empty() && a->preset.empty() && !o.init.empty()) {
-                     // Fine-tuning: the checkpoint's own architecture at the data's sizes.
-                     const Checkpoint ck = read_checkpoint(o.init);
-                     if (!ck.config) throw file_error(o.init, "has no architecture to start from; give --config");
-                     o.model = *ck.config;
-                     o.model.img_size = low;
-                     o.model.target_img_size = high;
-                     o.model_name = o.init;
-                   } else if (a->config.empty()) {
-                     const std::string p = a->preset.empty() ? "tulip_base" : a->preset;
-                     o.model = preset(p, low, high);
-                     o.model_name = p;
-                   } else if (a->config == "(run config)") {
-                     o.model_name = a->run_config;
+                   if (!o.resume.empty() && app.get_option("--model")->count() == 0) {
+                     // A resumed run is the kind it was.
+                     const Checkpoint ck = read_checkpoint(resume_path(o.resume));
+                     if (ck.network) a->model = ck.network->name();
                    }
-                   auto& m = o.model;
-                   if (!a->window.empty()) m.window_size = {a->window[0], a->window[1]};
-                   if (!a->patch.empty()) m.patch_size = {a->patch[0], a->patch[1]};
-                   if (a->embed_dim > 0) m.embed_dim = a->embed_dim;
-                   if (!a->depths.empty()) m.depths.assign(a->depths.begin(), a->depths.end());
-                   if (!a->heads.empty()) m.num_heads.assign(a->heads.begin(), a->heads.end());
-                   if (a->drop_path >= 0) m.drop_path_rate = a->drop_path;
-                   if (a->drop >= 0) m.drop_rate = a->drop;
-                   if (a->attn_drop >= 0) m.attn_drop_rate = a->attn_drop;
-                   if (a->no_cp) m.circular_padding = false;
-                   if (a->no_pu) m.patch_unmerging = false;
-                   if (a->no_ps) m.pixel_shuffle = false;
-                   if (a->no_log) m.log_transform = false;
+                   const ModelKind kind = parse_kind(a->model);
+                   if (kind == ModelKind::tulip) tulip_architecture(*a, low, high);
+                   else baseline_architecture(app, *a, kind, low, high);
                    o.amp = !a->no_amp;
                    if (o.device.rfind("cuda", 0) == 0 && o.device == "cuda" && env.world_size > 1)
                      o.device = "cuda:" + std::to_string(env.local_rank);
-                   m.validate();
+                   o.model.validate();
                    install_stop_handlers();
                    Distributed dist(env, torch::Device(o.device.rfind("cuda", 0) == 0 ? torch::kCUDA : torch::kCPU));
                    TrainResult r = train(o, dist);

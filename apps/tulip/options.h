@@ -2,6 +2,7 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <string>
+#include <vector>
 
 #include "infer/fast_tulip.h"
 #include "infer/upsampler.h"
@@ -48,6 +49,12 @@ inline void add_model_options(CLI::App& app, UpsamplerOptions& o) {
       ->group(g);
   app.add_option("--device", o.device, "cpu | cuda | cuda:N")->capture_default_str()->group(g);
   add_precision(app, o.precision)->group(g);
+  app.add_option_function<std::vector<int>>(
+         "--high", [&o](const std::vector<int>& v) { o.rows = v[0], o.cols = v[1]; },
+         "Output H W other than the model's: ILN answers any size (e.g. 128 2048 from a 64-row model); "
+         "other models upsample to the size they were trained for")
+      ->expected(2)
+      ->group(g);
 }
 
 }  // namespace tulip::cli

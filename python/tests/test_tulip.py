@@ -139,3 +139,27 @@ def test_upsampler_precision_fp32_and_bf16_agree_closely():
     assert 0 < err.mean() < 0.01 * fp32[..., 0][both].mean()
     with pytest.raises(ValueError, match="precision must be auto, fp32 or bf16"):
         tulip.Upsampler(precision="fp16")
+
+
+def test_baseline_checkpoints_open_in_pytorch(tmp_path):
+    # LiDAR-SR and ILN runs of `tulip train` are torch.save files PyTorch reads,
+    # naming their kind and holding every parameter `tulip info` counts.
+    import torch
+
+    binary = os.environ["TULIP_BINARY"]
+    data = str(tmp_path / "data")
+    subprocess.run([binary, "simulate", "--out", data, "--train", "2", "--val", "1", "--quiet"], check=True)
+    for model in ["lidarsr", "iln"]:
+        run = str(tmp_path / model)
+        subprocess.run([binary, "train", "--model", model, "--data", data, "--out", run, "--crop-width", "128",
+                        "--batch", "1", "--max-steps", "1", "--eval-every", "0", "--quiet"], check=True,
+                       capture_output=True)
+        ck = torch.load(os.path.join(run, "last.pth"), map_location="cpu")
+        assert ck["tulip_network"]["kind"] == model
+        assert ck["tulip_network"]["config"]["img_size"] == [16, 128]
+        info = subprocess.run([binary, "info", "--checkpoint", os.path.join(run, "last.pth")], check=True,
+                              capture_output=True, text=True).stdout
+        count = int(info.split("parameters: ")[1].split()[0].replace(",", ""))
+        params = sum(v.numel() for k, v in ck["model"].items()
+                     if v.is_floating_point() and "running_" not in k)
+        assert params == count, model

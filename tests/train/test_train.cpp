@@ -475,7 +475,7 @@ TEST(Train, InitStartsFromTheCheckpointsWeightsWithAFreshSchedule) {
   // A checkpoint of another architecture: one error listing the mismatches.
   TrainOptions d = b;
   d.out = (dir / "d" / "run").string();
-  d.model.embed_dim = 16;
+  d.model.tulip.embed_dim = 16;
   try {
     train(d, single);
     FAIL() << "no error";
@@ -507,7 +507,7 @@ TEST(Train, CliInitTakesTheCheckpointsArchitecture) {
   uo.checkpoint = (dir / "b" / "last.pth").string();
   Upsampler up(uo);
   EXPECT_EQ(up.high_profile().cols, 1024);
-  EXPECT_EQ(up.net()->config().img_size[1], 1024);
+  EXPECT_EQ(up.net()->input_size()[1], 1024);
   EXPECT_TRUE(trained_on_crops(read_checkpoint(uo.checkpoint)));
   // A network saved at its own width is not widened.
   save_checkpoint((dir / "narrow.pth").string(), *make_tulip(load_config(tiny_config(dir)), 1));
@@ -519,4 +519,81 @@ TEST(Train, CliInitTakesTheCheckpointsArchitecture) {
   EXPECT_EQ(run_tulip(fine, (dir / "c.txt").string()), 1) << slurp((dir / "c.txt").string());
   EXPECT_NE(slurp((dir / "c.txt").string()).find("shape of"), std::string::npos);
   fs::remove_all(dir);
+}
+
+namespace {
+
+std::vector<std::string> baseline_args(const std::string& model, const fs::path& out) {
+  return {"train", "--model", model, "--data", small_dataset(), "--profile", "kitti", "--out", out.string(),
+          "--crop-width", "128", "--batch", "2", "--epochs", "2", "--eval-every", "0", "--workers", "1",
+          "--threads", "2", "--seed", "5", "--quiet"};
+}
+
+}  // namespace
+
+// LiDAR-SR and ILN go through the same commands as TULIP: train, an exact
+// resume, a checkpoint that names its kind, and eval / upsample on whole scans.
+TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
+  for (const std::string model : {"lidarsr", "iln"}) {
+    auto dir = scratch("baseline_" + model);
+    ASSERT_EQ(run_tulip(baseline_args(model, dir / "full"), (dir / "a.txt").string()), 0)
+        << slurp((dir / "a.txt").string());
+    auto part = baseline_args(model, dir / "part");
+    part.insert(part.end(), {"--max-steps", "3"});
+    ASSERT_EQ(run_tulip(part, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
+    // No --model: a resumed run is the kind it was.
+    auto resumed = baseline_args(model, dir / "part");
+    resumed.erase(resumed.begin() + 1, resumed.begin() + 3);
+    resumed.insert(resumed.end(), {"--resume", (dir / "part").string()});
+    ASSERT_EQ(run_tulip(resumed, (dir / "c.txt").string()), 0) << slurp((dir / "c.txt").string());
+    EXPECT_EQ(max_diff(weights(dir / "full" / "last.pth"), weights(dir / "part" / "last.pth")), 0.0) << model;
+
+    const Checkpoint ck = read_checkpoint((dir / "full" / "last.pth").string());
+    ASSERT_TRUE(ck.network.has_value());
+    EXPECT_EQ(ck.network->name(), model);
+    EXPECT_TRUE(trained_on_crops(ck));
+    const auto run = nlohmann::json::parse(slurp((dir / "full" / "run.json").string()));
+    EXPECT_EQ(run["model"], model);
+    EXPECT_DOUBLE_EQ(run["lr"].get<double>(), 1e-4);  // the authors' Adam settings
+    EXPECT_DOUBLE_EQ(run["weight_decay"].get<double>(), 0.0);
+
+    // Trained on 128-column crops, it evaluates whole scans, named by its kind.
+    EvalOptions e;
+    e.data = small_dataset();
+    e.frames = 2;
+    e.model.checkpoint = (dir / "full" / "last.pth").string();
+    const EvalResult r = evaluate_split(e);
+    ASSERT_EQ(r.methods.front(), model);
+    EXPECT_EQ(r.profile.cols, 1024);
+    EXPECT_GT(find_stat(r.summaries[0].all, "iou").mean, 0.0);
+    e.methods = {"tulip"};
+    EXPECT_THROW(evaluate_split(e), UsageError);
+
+    // MC dropout samples its dropout layers.
+    UpsamplerOptions uo;
+    uo.checkpoint = e.model.checkpoint;
+    uo.mc_passes = 3;
+    Upsampler up(uo);
+    Image in = up.network_input(up.low_image(read_range_image(small_dataset() + "/val/00000000.npy")));
+    const Prediction p = up.predict({in})[0];
+    EXPECT_GT(*std::max_element(p.sigma.data.begin(), p.sigma.data.end()), 0.f) << model;
+    uo.rows = 128;
+    if (model == "iln") {
+      // ILN answers other sizes; kitti has no 128-row profile, so the error is the profile's.
+      EXPECT_THROW(Upsampler{uo}, std::exception);
+    } else {
+      try {
+        Upsampler{uo};
+        ADD_FAILURE() << "lidarsr took another output size";
+      } catch (const UsageError& err) {
+        EXPECT_NE(std::string(err.what()).find("only ILN"), std::string::npos) << err.what();
+      }
+    }
+    // TULIP's architecture options do not apply to the baselines.
+    auto wrong = baseline_args(model, dir / "wrong");
+    wrong.insert(wrong.end(), {"--preset", "tulip_large"});
+    EXPECT_EQ(run_tulip(wrong, (dir / "d.txt").string()), 1);
+    EXPECT_NE(slurp((dir / "d.txt").string()).find("are TULIP's"), std::string::npos) << slurp((dir / "d.txt").string());
+    fs::remove_all(dir);
+  }
 }
