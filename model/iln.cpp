@@ -7,7 +7,7 @@
 namespace tulip {
 namespace {
 
-// Queries per chunk of the weight transformer: bounds its memory per call.
+// Query tokens (queries x batch) per chunk of the weight transformer: bounds its memory.
 constexpr int64_t kQueryChunk = 16384;
 
 }  // namespace
@@ -90,12 +90,9 @@ WeightLayerImpl::WeightLayerImpl(int64_t dim, int64_t heads, double dropout) : h
 
 torch::Tensor WeightLayerImpl::forward(torch::Tensor x) {
   const int64_t n = x.size(0), t = x.size(1), d = x.size(2), dh = d / heads_;
-  // Four tokens a query: broadcast products beat batched 4x4 matmuls by far.
-  auto qkv_ = qkv(norm1(x)).reshape({n, t, 3, heads_, dh});
-  auto q = qkv_.select(2, 0), k = qkv_.select(2, 1), v = qkv_.select(2, 2);  // n x t x heads x dh
-  auto dots = (q.unsqueeze(2) * k.unsqueeze(1)).sum(-1) * (1.0 / std::sqrt(double(dh)));  // n x t x t x heads
-  auto attn = torch::softmax(dots, 2);
-  auto o = (attn.unsqueeze(-1) * v.unsqueeze(1)).sum(2).reshape({n, t, d});
+  auto qkv_ = qkv(norm1(x)).reshape({n, t, 3, heads_, dh}).permute({2, 0, 3, 1, 4});  // 3 x n x heads x t x dh
+  auto attn = torch::softmax(torch::matmul(qkv_[0], qkv_[1].transpose(-2, -1)) * (1.0 / std::sqrt(double(dh))), -1);
+  auto o = torch::matmul(attn, qkv_[2]).transpose(1, 2).reshape({n, t, d});
   x = x + drop(proj(o));
   return x + drop(fc2(drop(torch::gelu(fc1(norm2(x))))));
 }
@@ -164,8 +161,9 @@ torch::Tensor IlnNetImpl::query(const torch::Tensor& x, const torch::Tensor& row
     throw UsageError("network input must be B x 1 x " + size_text(cfg_.img_size) + ", got " + dims_text(x));
   const auto feat = encode(x);
   std::vector<torch::Tensor> parts;
-  for (int64_t s = 0; s < rows.size(0); s += kQueryChunk) {
-    const int64_t n = std::min(kQueryChunk, rows.size(0) - s);
+  const int64_t chunk = std::max<int64_t>(1, kQueryChunk / x.size(0));
+  for (int64_t s = 0; s < rows.size(0); s += chunk) {
+    const int64_t n = std::min(chunk, rows.size(0) - s);
     parts.push_back(interpolate(feat, x, query_neighbours(rows.narrow(0, s, n), cols.narrow(0, s, n), cfg_.img_size)));
   }
   return torch::cat(parts, 1);

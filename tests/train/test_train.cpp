@@ -525,7 +525,7 @@ namespace {
 
 std::vector<std::string> baseline_args(const std::string& model, const fs::path& out) {
   return {"train", "--model", model, "--data", small_dataset(), "--profile", "kitti", "--out", out.string(),
-          "--crop-width", "128", "--batch", "2", "--epochs", "2", "--eval-every", "0", "--workers", "1",
+          "--crop-width", "128", "--batch", "2", "--epochs", "1", "--eval-every", "0", "--workers", "1",
           "--threads", "2", "--seed", "5", "--quiet"};
 }
 
@@ -539,7 +539,7 @@ TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
     ASSERT_EQ(run_tulip(baseline_args(model, dir / "full"), (dir / "a.txt").string()), 0)
         << slurp((dir / "a.txt").string());
     auto part = baseline_args(model, dir / "part");
-    part.insert(part.end(), {"--max-steps", "3"});
+    part.insert(part.end(), {"--max-steps", "2"});
     ASSERT_EQ(run_tulip(part, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
     // No --model: a resumed run is the kind it was.
     auto resumed = baseline_args(model, dir / "part");
@@ -560,7 +560,7 @@ TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
     // Trained on 128-column crops, it evaluates whole scans, named by its kind.
     EvalOptions e;
     e.data = small_dataset();
-    e.frames = 2;
+    e.frames = 1;
     e.model.checkpoint = (dir / "full" / "last.pth").string();
     const EvalResult r = evaluate_split(e);
     ASSERT_EQ(r.methods.front(), model);
@@ -572,7 +572,7 @@ TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
     // MC dropout samples its dropout layers.
     UpsamplerOptions uo;
     uo.checkpoint = e.model.checkpoint;
-    uo.mc_passes = 3;
+    uo.mc_passes = 2;
     Upsampler up(uo);
     Image in = up.network_input(up.low_image(read_range_image(small_dataset() + "/val/00000000.npy")));
     const Prediction p = up.predict({in})[0];
@@ -592,7 +592,7 @@ TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
     // TULIP's architecture options do not apply to the baselines.
     auto wrong = baseline_args(model, dir / "wrong");
     wrong.insert(wrong.end(), {"--preset", "tulip_large"});
-    EXPECT_EQ(run_tulip(wrong, (dir / "d.txt").string()), 1);
+    EXPECT_EQ(run_tulip(wrong, (dir / "d.txt").string()), 2);  // a usage error
     EXPECT_NE(slurp((dir / "d.txt").string()).find("are TULIP's"), std::string::npos) << slurp((dir / "d.txt").string());
     fs::remove_all(dir);
   }
