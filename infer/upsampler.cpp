@@ -40,7 +40,9 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
   if (resize) spec.iln.target_img_size = {opt_.rows > 0 ? opt_.rows : spec.high()[0], opt_.cols > 0 ? opt_.cols : spec.high()[1]};
   const int64_t H = spec.high()[0], W = spec.high()[1];
   const std::string sizes = "the model upsamples " + shape(spec.low()[0], spec.low()[1]) + " to " + shape(H, W);
-  int64_t cols = 0;  // the network's width when not the config's
+  // The network's width when not the config's: an output width asked for
+  // (ILN reads the scan at that width), or the sensor's for a crop-trained one.
+  int64_t cols = resize && W != spec.low()[1] ? W : 0;
   try {
     high_ = resolve_profile(opt_.profile, int(H), int(W));
   } catch (const UsageError& e) {

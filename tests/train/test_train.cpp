@@ -581,6 +581,12 @@ TEST(Train, BaselinesTrainResumeAndEvaluateLikeTulip) {
     if (model == "iln") {
       // ILN answers other sizes; kitti has no 128-row profile, so the error is the profile's.
       EXPECT_THROW(Upsampler{uo}, std::exception);
+      // An output width asked for: the crop-trained network reads the scan at that width.
+      uo.rows = 0;
+      uo.cols = 1024;
+      Upsampler wide(uo);
+      EXPECT_EQ(wide.net()->input_size(), (Size2{16, 1024}));
+      EXPECT_EQ(wide.net()->output_size(), (Size2{64, 1024}));
     } else {
       try {
         Upsampler{uo};
