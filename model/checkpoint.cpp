@@ -156,20 +156,9 @@ ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, c
 
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                torch::Device device, int64_t cols) {
-  ModelConfig cfg = checkpoint_config(ck, source, config_path);
-  if (cols > 0) {
-    cfg.img_size[1] = cfg.target_img_size[1] = cols;
-    try {
-      cfg.validate();
-    } catch (const UsageError& e) {
-      throw file_error(source, "the network cannot run at " + std::to_string(cols) + " columns: " + e.what());
-    }
-  }
-  TulipNet net(cfg);
-  load_state_dict(*net, ck.model, source);
-  net->to(device);
-  net->eval();
-  return net;
+  checkpoint_config(ck, source, config_path);  // a DataError saying what the file holds when it is not TULIP
+  Network net = network_from_checkpoint(ck, source, config_path, device, cols);
+  return TulipNet(std::dynamic_pointer_cast<TulipNetImpl>(net.ptr()));
 }
 
 TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device) {
@@ -185,7 +174,6 @@ NetworkSpec checkpoint_spec(const Checkpoint& ck, const std::string& source, con
 Network network_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                 torch::Device device, int64_t cols) {
   NetworkSpec spec = checkpoint_spec(ck, source, config_path);
-  if (spec.kind == ModelKind::tulip) return tulip_from_checkpoint(ck, source, config_path, device, cols);
   if (cols > 0) {
     spec.set_sizes({spec.low()[0], cols}, {spec.high()[0], cols});
     try {
