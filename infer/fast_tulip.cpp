@@ -65,12 +65,12 @@ struct FLevel {
   Tensor mask;            // nW x N x N (shifted blocks), float
 };
 
-// A linear layer's K x N weight (transposed from torch's N x K): fp32, and
-// its bf16 copy when the engine runs in bf16.
+// A linear layer's K x N weight (transposed from torch's N x K): fp32, or
+// only its bf16 copy when the engine runs in bf16.
 struct GemmWeight {
-  Tensor f32;
+  Tensor f32;  // empty when bf16 holds the weight
   std::shared_ptr<kernels::Bf16Matrix> bf16;
-  int64_t cols() const { return f32.size(1); }
+  int64_t cols() const { return bf16 ? bf16->cols() : f32.size(1); }
 };
 
 struct FBlock {
@@ -155,8 +155,10 @@ struct Weights {
 // KITTI scans with the shipped model); together they are ~8% of the GEMM work.
 GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
   GemmWeight g{w.t().contiguous(), nullptr};
-  if (precision == Precision::bf16 && !keep_fp32)
+  if (precision == Precision::bf16 && !keep_fp32) {
     g.bf16 = std::make_shared<kernels::Bf16Matrix>(g.f32.data_ptr<float>(), g.f32.size(0), g.f32.size(1));
+    g.f32 = Tensor();  // the bf16 matrix has its own copy
+  }
   return g;
 }
 
