@@ -84,8 +84,10 @@ py::object json_to_python(const nlohmann::json& j) { return py::module_::import(
 class PyUpsampler {
  public:
   PyUpsampler(const std::optional<std::string>& checkpoint, const std::string& profile, int mc, int mc_batch,
-              std::optional<float> threshold, uint64_t seed, const std::string& device, const std::string& precision) {
+              std::optional<float> threshold, uint64_t seed, const std::string& device, const std::string& precision,
+              const std::optional<std::pair<int, int>>& high) {
     UpsamplerOptions o;
+    if (high) o.rows = high->first, o.cols = high->second;
     o.checkpoint = checkpoint.value_or("");
     o.profile = profile;
     o.mc_passes = mc;
@@ -126,6 +128,7 @@ class PyUpsampler {
   }
 
   std::string checkpoint() const { return up_->options().checkpoint; }
+  std::string model() const { return up_->model_name(); }
   py::tuple input_shape() const { return py::make_tuple(up_->low_profile().rows, up_->low_profile().cols); }
   py::tuple output_shape() const { return py::make_tuple(up_->high_profile().rows, up_->high_profile().cols); }
 
@@ -227,18 +230,21 @@ PYBIND11_MODULE(tulip, m) {
                           "checkpoint: a .pth of `tulip train` or the reference (None: the profile's shipped model);\n"
                           "mc: Monte-Carlo dropout passes (0 = one forward); threshold: the MC rule's lambda\n"
                           "(None: the profile's); device: cpu, cuda or cuda:N; precision: the network's GEMMs,\n"
-                          "'fp32', 'bf16' (fp32 accumulation) or 'auto' (bf16 where the CPU has native bf16).")
+                          "'fp32', 'bf16' (fp32 accumulation) or 'auto' (bf16 where the CPU has native bf16);\n"
+                          "high: (rows, cols) of the output other than the model's (ILN answers any size).\n"
+                          "Checkpoints of TULIP, LiDAR-SR and ILN (`tulip train --model`) all work.")
       .def(py::init<const std::optional<std::string>&, const std::string&, int, int, std::optional<float>, uint64_t,
-                    const std::string&, const std::string&>(),
+                    const std::string&, const std::string&, const std::optional<std::pair<int, int>>&>(),
            py::arg("checkpoint") = py::none(), py::arg("profile") = "kitti", py::arg("mc") = 0, py::arg("mc_batch") = 8,
            py::arg("threshold") = py::none(), py::arg("seed") = 0, py::arg("device") = "cpu",
-           py::arg("precision") = "auto")
+           py::arg("precision") = "auto", py::arg("high") = py::none())
       .def("upsample", &PyUpsampler::upsample, py::arg("input"), py::arg("return_image") = false,
            py::arg("return_sigma") = false,
            "input: a scan (N x 3..6 points) or a range image in metres (low-res H x W[ x 2], or full-res, whose rows\n"
            "0, f, 2f, ... are used). Returns the dense cloud (N x 4); with return_image / return_sigma also the\n"
            "predicted H x W x 2 range image and the MC sigma map (H x W, metres). Releases the GIL while it runs.")
       .def_property_readonly("checkpoint", &PyUpsampler::checkpoint, "The checkpoint in use.")
+      .def_property_readonly("model", &PyUpsampler::model, "The model's kind: 'tulip', 'lidarsr' or 'iln'.")
       .def_property_readonly("input_shape", &PyUpsampler::input_shape, "The network's input rows, cols.")
       .def_property_readonly("output_shape", &PyUpsampler::output_shape, "The network's output rows, cols.");
 }

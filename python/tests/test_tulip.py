@@ -163,3 +163,12 @@ def test_baseline_checkpoints_open_in_pytorch(tmp_path):
         params = sum(v.numel() for k, v in ck["model"].items()
                      if v.is_floating_point() and "running_" not in k)
         assert params == count, model
+        # The Upsampler takes them too; only ILN answers another output size.
+        up = tulip.Upsampler(checkpoint=os.path.join(run, "last.pth"))
+        assert up.model == model
+        assert up.output_shape == (64, 1024)
+        if model == "iln":
+            assert tulip.Upsampler(checkpoint=os.path.join(run, "last.pth"), high=(64, 1024)).output_shape == (64, 1024)
+        else:
+            with pytest.raises(ValueError, match="only ILN"):
+                tulip.Upsampler(checkpoint=os.path.join(run, "last.pth"), high=(128, 1024))
