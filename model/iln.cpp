@@ -18,6 +18,10 @@ void IlnConfig::validate() const {
   if (resblocks < 0 || features < 1 || depth < 0 || heads < 1 || features % heads != 0)
     throw UsageError("ILN needs features divisible by heads and non-negative depths, got features " +
                      std::to_string(features) + ", heads " + std::to_string(heads));
+  // Bounded so that a checkpoint's config cannot make us allocate an absurd network (the authors': 16, 64, 2).
+  if (resblocks > 64 || features > 512 || depth > 16)
+    throw UsageError("ILN resblocks, features and depth must be at most 64, 512 and 16, got " +
+                     std::to_string(resblocks) + ", " + std::to_string(features) + " and " + std::to_string(depth));
   if (!(dropout >= 0 && dropout < 1)) throw UsageError("ILN dropout must be in [0, 1), got " + std::to_string(dropout));
   if (train_queries < 1) throw UsageError("ILN draws at least 1 query per image, got " + std::to_string(train_queries));
 }

@@ -33,7 +33,9 @@ void LidarSrConfig::validate() const {
   if (H % 16 != 0 || W % 16 != 0)
     throw UsageError("LiDAR-SR pools four times: the output " + size_text(target_img_size) +
                      " needs rows and columns divisible by 16");
-  if (filters < 1) throw UsageError("LiDAR-SR needs at least 1 filter, got " + std::to_string(filters));
+  // Bounded so that a checkpoint's config cannot make us allocate an absurd network (the authors': 64).
+  if (filters < 1 || filters > 128)
+    throw UsageError("LiDAR-SR filters must be in 1..128 (the authors': 64), got " + std::to_string(filters));
   if (!(dropout >= 0 && dropout < 1)) throw UsageError("LiDAR-SR dropout must be in [0, 1), got " + std::to_string(dropout));
 }
 

@@ -186,6 +186,10 @@ TEST(NetworkSpec, JsonRoundTripAndErrors) {
   EXPECT_THROW(spec_from_json({{"kind", "unet"}, {"config", nlohmann::json::object()}}, "x"), DataError);
   EXPECT_THROW(spec_from_json({{"kind", "iln"}, {"config", {{"heds", 8}}}}, "x"), DataError);
   EXPECT_THROW(spec_from_json({{"kind", "lidarsr"}, {"config", {{"filters", "many"}}}}, "x"), DataError);
+  // A config claiming an absurd network is refused before anything is allocated.
+  EXPECT_THROW(spec_from_json({{"kind", "lidarsr"}, {"config", {{"filters", 1 << 20}}}}, "x"), DataError);
+  EXPECT_THROW(spec_from_json({{"kind", "iln"}, {"config", {{"features", 1 << 20}, {"heads", 1}}}}, "x"), DataError);
+  EXPECT_THROW(spec_from_json({{"kind", "iln"}, {"config", {{"resblocks", 1000000}}}}, "x"), DataError);
   EXPECT_THROW(parse_kind("srgan"), UsageError);
 }
 
