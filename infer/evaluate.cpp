@@ -59,13 +59,6 @@ std::string pm(const Stat& s, int prec) {
 
 }  // namespace
 
-namespace {
-bool is_model_method(const std::string& m) {
-  const auto kinds = kind_names();
-  return std::find(kinds.begin(), kinds.end(), m) != kinds.end();
-}
-}  // namespace
-
 std::vector<std::string> eval_methods(const std::vector<std::string>& requested, const std::string& model) {
   std::vector<std::string> out;
   if (requested.empty()) {
@@ -74,7 +67,7 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
     return out;
   }
   for (const std::string& m : requested) {
-    if (is_model_method(m)) {
+    if (is_kind_name(m)) {
       if (model.empty()) throw UsageError("method " + m + " needs a model checkpoint");
       if (m != model) throw UsageError("method " + m + " needs a " + m + " checkpoint; the one given is " + model);
     } else {
@@ -87,7 +80,7 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
 
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress) {
   if (opt.frames < 0) throw UsageError("the number of frames must be >= 0, got " + std::to_string(opt.frames));
-  const bool wants_model = opt.methods.empty() || std::any_of(opt.methods.begin(), opt.methods.end(), is_model_method);
+  const bool wants_model = opt.methods.empty() || std::any_of(opt.methods.begin(), opt.methods.end(), is_kind_name);
   EvalResult r;
   r.protocol = opt.protocol;
   std::unique_ptr<Upsampler> up;
@@ -258,10 +251,10 @@ std::string comparison_table(const EvalResult& r) {
     os << "\n";
   }
   bool first = true;
-  const auto model = std::find_if(r.methods.begin(), r.methods.end(), is_model_method);
+  const auto model = std::find_if(r.methods.begin(), r.methods.end(), is_kind_name);
   if (model != r.methods.end())
     for (const std::string& m : r.methods) {
-      if (is_model_method(m) || m == "untrained") continue;  // baselines only
+      if (is_kind_name(m) || m == "untrained") continue;  // baselines only
       const HeadToHead h = head_to_head(r, *model, m);
       std::snprintf(line, sizeof line,
                     "%s frame by frame: %s better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",

@@ -59,8 +59,7 @@ Upsampler::Upsampler(const UpsamplerOptions& opt) : opt_(opt) {
   if (high_.rows != H || (cols == 0 && high_.cols != W) || high_.row_stride != 1)
     throw file_error(opt_.checkpoint, sizes + ", but profile '" + opt_.profile + "' is " +
                                           shape(high_.full_rows, high_.cols) + " at full resolution");
-  net_ = network_from_checkpoint(ck, opt_.checkpoint, opt_.config, device_, cols);
-  if (resize) std::dynamic_pointer_cast<IlnNetImpl>(net_.ptr())->set_output_size({H, cols > 0 ? cols : W});
+  net_ = network_from_checkpoint(ck, spec, opt_.checkpoint, device_, cols);
   init();
 }
 
@@ -164,7 +163,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
   out.reserve(inputs.size());
   if (opt_.mc_passes == 0) {
     if (fast_) fast_->set_mc(false);
-    net_->set_mc_dropout(false);
+    else net_->set_mc_dropout(false);
     for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
       const size_t n = std::min(inputs.size() - first, size_t(batch));
       auto x = tensor_of(first, n);

@@ -156,8 +156,8 @@ ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, c
 
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                torch::Device device, int64_t cols) {
-  checkpoint_config(ck, source, config_path);  // a DataError saying what the file holds when it is not TULIP
-  Network net = network_from_checkpoint(ck, source, config_path, device, cols);
+  // checkpoint_config says what the file holds when it is not TULIP.
+  Network net = network_from_checkpoint(ck, checkpoint_config(ck, source, config_path), source, device, cols);
   return TulipNet(std::dynamic_pointer_cast<TulipNetImpl>(net.ptr()));
 }
 
@@ -173,7 +173,11 @@ NetworkSpec checkpoint_spec(const Checkpoint& ck, const std::string& source, con
 
 Network network_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                 torch::Device device, int64_t cols) {
-  NetworkSpec spec = checkpoint_spec(ck, source, config_path);
+  return network_from_checkpoint(ck, checkpoint_spec(ck, source, config_path), source, device, cols);
+}
+
+Network network_from_checkpoint(const Checkpoint& ck, NetworkSpec spec, const std::string& source,
+                                torch::Device device, int64_t cols) {
   if (cols > 0) {
     spec.set_sizes({spec.low()[0], cols}, {spec.high()[0], cols});
     try {

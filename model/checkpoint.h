@@ -23,7 +23,7 @@ struct Checkpoint {
   pickle::Value root;                 // everything else, as inert data
   std::optional<ModelConfig> config;  // from 'tulip_config', else from 'args'
   std::string config_source;          // "tulip_config", "args", "tulip_network" or ""
-  std::optional<NetworkSpec> network; // any kind: 'tulip_network', else the TULIP config
+  std::optional<NetworkSpec> network; // from 'tulip_network' (LiDAR-SR, ILN; TULIP files hold `config`)
   pickle::Value get(const std::string& key) const { return root ? root->get(key) : nullptr; }
 };
 
@@ -58,6 +58,10 @@ TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, 
 NetworkSpec checkpoint_spec(const Checkpoint& ck, const std::string& source, const std::string& config_path);
 // As tulip_from_checkpoint, for any kind.
 Network network_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
+                                torch::Device device, int64_t cols = 0);
+// The network `spec` describes (e.g. checkpoint_spec's, adjusted) with the
+// checkpoint's weights.
+Network network_from_checkpoint(const Checkpoint& ck, NetworkSpec spec, const std::string& source,
                                 torch::Device device, int64_t cols = 0);
 Network load_network(const std::string& checkpoint_path, const std::string& config_path, torch::Device device);
 

@@ -39,29 +39,18 @@ nlohmann::json iln_config_to_json(const IlnConfig& c) {
 }
 
 IlnConfig iln_config_from_json(const nlohmann::json& j, const std::string& source) {
-  if (!j.is_object()) throw file_error(source, "ILN config must be an object");
-  IlnConfig c;
-  try {
-    for (auto& [k, v] : j.items()) {
-      if (k == "img_size") c.img_size = v.get<Size2>();
-      else if (k == "target_img_size") c.target_img_size = v.get<Size2>();
-      else if (k == "resblocks") c.resblocks = v.get<int64_t>();
-      else if (k == "features") c.features = v.get<int64_t>();
-      else if (k == "depth") c.depth = v.get<int64_t>();
-      else if (k == "heads") c.heads = v.get<int64_t>();
-      else if (k == "dropout") c.dropout = v.get<double>();
-      else if (k == "train_queries") c.train_queries = v.get<int64_t>();
-      else throw file_error(source, "unknown ILN config key '" + k + "'");
-    }
-  } catch (const nlohmann::json::exception& e) {
-    throw file_error(source, std::string("ILN config: ") + e.what());
-  }
-  try {
-    c.validate();
-  } catch (const UsageError& e) {
-    throw file_error(source, e.what());
-  }
-  return c;
+  return read_config_object<IlnConfig>(j, source, "ILN", [](IlnConfig& c, const std::string& k, const nlohmann::json& v) {
+    if (k == "img_size") c.img_size = v.get<Size2>();
+    else if (k == "target_img_size") c.target_img_size = v.get<Size2>();
+    else if (k == "resblocks") c.resblocks = v.get<int64_t>();
+    else if (k == "features") c.features = v.get<int64_t>();
+    else if (k == "depth") c.depth = v.get<int64_t>();
+    else if (k == "heads") c.heads = v.get<int64_t>();
+    else if (k == "dropout") c.dropout = v.get<double>();
+    else if (k == "train_queries") c.train_queries = v.get<int64_t>();
+    else return false;
+    return true;
+  });
 }
 
 RangeConvImpl::RangeConvImpl(int64_t in, int64_t out) {
@@ -186,7 +175,7 @@ torch::Tensor IlnNetImpl::training_loss(const torch::Tensor& x, const torch::Ten
     auto pick = torch::randperm(H * W, torch::kLong).narrow(0, 0, Q);
     auto pred = query(x.narrow(0, b, 1), rows.index_select(0, pick), cols.index_select(0, pick));
     auto target = y[b].flatten().index_select(0, pick.to(y.device()));
-    sum = sum + (pred.squeeze(0) - target).abs().mean();
+    sum = sum + mean_abs_error(pred.squeeze(0), target);
   }
   return sum / double(x.size(0));
 }

@@ -48,25 +48,15 @@ nlohmann::json lidarsr_config_to_json(const LidarSrConfig& c) {
 }
 
 LidarSrConfig lidarsr_config_from_json(const nlohmann::json& j, const std::string& source) {
-  if (!j.is_object()) throw file_error(source, "LiDAR-SR config must be an object");
-  LidarSrConfig c;
-  try {
-    for (auto& [k, v] : j.items()) {
-      if (k == "img_size") c.img_size = v.get<Size2>();
-      else if (k == "target_img_size") c.target_img_size = v.get<Size2>();
-      else if (k == "filters") c.filters = v.get<int64_t>();
-      else if (k == "dropout") c.dropout = v.get<double>();
-      else throw file_error(source, "unknown LiDAR-SR config key '" + k + "'");
-    }
-  } catch (const nlohmann::json::exception& e) {
-    throw file_error(source, std::string("LiDAR-SR config: ") + e.what());
-  }
-  try {
-    c.validate();
-  } catch (const UsageError& e) {
-    throw file_error(source, e.what());
-  }
-  return c;
+  return read_config_object<LidarSrConfig>(j, source, "LiDAR-SR", [](LidarSrConfig& c, const std::string& k,
+                                                                     const nlohmann::json& v) {
+    if (k == "img_size") c.img_size = v.get<Size2>();
+    else if (k == "target_img_size") c.target_img_size = v.get<Size2>();
+    else if (k == "filters") c.filters = v.get<int64_t>();
+    else if (k == "dropout") c.dropout = v.get<double>();
+    else return false;
+    return true;
+  });
 }
 
 ConvBlockImpl::ConvBlockImpl(int64_t in, int64_t out) {

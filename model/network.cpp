@@ -1,5 +1,7 @@
 #include "model/network.h"
 
+#include <algorithm>
+
 #include "model/blocks.h"
 #include "util/error.h"
 
@@ -22,8 +24,15 @@ ModelKind parse_kind(const std::string& name) {
   throw UsageError("unknown model '" + name + "' (tulip, lidarsr or iln)");
 }
 
+bool is_kind_name(const std::string& name) {
+  const auto kinds = kind_names();
+  return std::find(kinds.begin(), kinds.end(), name) != kinds.end();
+}
+
+torch::Tensor mean_abs_error(const torch::Tensor& pred, const torch::Tensor& target) { return (pred - target).abs().mean(); }
+
 torch::Tensor NetworkImpl::training_loss(const torch::Tensor& x, const torch::Tensor& y) {
-  return (forward(x).to(torch::kFloat32) - y).abs().mean();
+  return mean_abs_error(forward(x).to(torch::kFloat32), y);
 }
 
 std::string dims_text(const torch::Tensor& t) {

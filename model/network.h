@@ -8,7 +8,10 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "model/config.h"
+#include "util/error.h"
 
 namespace tulip {
 
@@ -54,6 +57,33 @@ class Network : public torch::nn::ModuleHolder<NetworkImpl> {
   template <class M, class = std::enable_if_t<std::is_base_of_v<NetworkImpl, M>>>
   Network(const torch::nn::ModuleHolder<M>& m) : ModuleHolder(std::shared_ptr<NetworkImpl>(m.ptr())) {}
 };
+
+// mean |pred - target|.
+torch::Tensor mean_abs_error(const torch::Tensor& pred, const torch::Tensor& target);
+
+// True for "tulip", "lidarsr" and "iln".
+bool is_kind_name(const std::string& name);
+
+// A `what` config (e.g. "ILN") from a JSON object: `read(config, key, value)`
+// sets one key and returns false for an unknown one; then validate(). Every
+// failure is a DataError naming `source`.
+template <class Config, class Read>
+Config read_config_object(const nlohmann::json& j, const std::string& source, const std::string& what, Read read) {
+  if (!j.is_object()) throw file_error(source, what + " config must be an object");
+  Config c;
+  try {
+    for (auto& [k, v] : j.items())
+      if (!read(c, k, v)) throw file_error(source, "unknown " + what + " config key '" + k + "'");
+  } catch (const nlohmann::json::exception& e) {
+    throw file_error(source, what + " config: " + e.what());
+  }
+  try {
+    c.validate();
+  } catch (const UsageError& e) {
+    throw file_error(source, e.what());
+  }
+  return c;
+}
 
 // "2 x 1 x 16 x 1024": a tensor's shape for messages.
 std::string dims_text(const torch::Tensor& t);

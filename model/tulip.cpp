@@ -128,7 +128,6 @@ void init_weights(torch::nn::Module& net) {
   }
 }
 
-torch::Tensor mean_abs_error(const torch::Tensor& pred, const torch::Tensor& target) { return (pred - target).abs().mean(); }
 
 torch::Tensor pixel_loss(const torch::Tensor& pred, const torch::Tensor& target, bool log_transform) {
   if (!log_transform) return mean_abs_error(pred, target);

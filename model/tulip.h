@@ -68,8 +68,6 @@ TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed);
 void init_weights(torch::nn::Module& net);
 void trunc_normal_(torch::Tensor t, double std, double lo = -2.0, double hi = 2.0);
 
-// mean |pred - target|.
-torch::Tensor mean_abs_error(const torch::Tensor& pred, const torch::Tensor& target);
 // mean |expm1(pred) - expm1(target)| with log_transform, else mean_abs_error.
 torch::Tensor pixel_loss(const torch::Tensor& pred, const torch::Tensor& target, bool log_transform);
 

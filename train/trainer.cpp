@@ -186,8 +186,7 @@ TrainResult train(const TrainOptions& opt, Distributed& dist) {
   const int64_t in_h = train_set.input_rows(), out_h = train_set.target_rows(), w = train_set.cols();
   const Size2 low = opt.model.low(), high = opt.model.high();
   if (low[0] != in_h || low[1] != w || high[0] != out_h || high[1] != w)
-    throw UsageError("model sizes " + std::to_string(low[0]) + "x" + std::to_string(low[1]) + " -> " +
-                     std::to_string(high[0]) + "x" + std::to_string(high[1]) + " do not fit the data (" +
+    throw UsageError("model sizes " + size_text(low) + " -> " + size_text(high) + " do not fit the data (" +
                      std::to_string(in_h) + "x" + std::to_string(w) + " -> " + std::to_string(out_h) + "x" +
                      std::to_string(w) + "); set the low / high image sizes or the crop width to match");
   if (train_set.size() < size_t(opt.batch) * dist.world_size())

@@ -3,11 +3,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "apps/tulip/command.h"
@@ -45,6 +45,7 @@ struct Args {
   TrainOptions o;
   std::string profile = "kitti", preset, config, run_config, model = "tulip";
   nlohmann::json run_model_config;  // a run config's model_config, read once the model kind is known
+  std::optional<NetworkSpec> resumed;  // the --resume checkpoint's network (LiDAR-SR, ILN), read once
   std::vector<int> low, high, window, patch;
   int embed_dim = 0;
   std::vector<int> depths, heads;
@@ -72,9 +73,7 @@ void apply_run_config(CLI::App& app, Args& a) {
       continue;
     }
     // Older run.json files hold the preset's name under "model".
-    const auto kinds = kind_names();
-    if (key == "model" && (!v.is_string() || std::find(kinds.begin(), kinds.end(), v.get<std::string>()) == kinds.end()))
-      continue;
+    if (key == "model" && (!v.is_string() || !is_kind_name(v.get<std::string>()))) continue;
     CLI::Option* opt = nullptr;
     try {
       opt = app.get_option("--" + name);
@@ -150,9 +149,9 @@ void baseline_architecture(CLI::App& app, Args& a, ModelKind kind, Size2 low, Si
     o.model = spec_from_json({{"kind", kind_name(kind)}, {"config", a.run_model_config}}, a.run_config + " (model_config)");
   } else if (!o.init.empty() || !o.resume.empty()) {
     const std::string from = o.resume.empty() ? o.init : resume_path(o.resume);
-    const Checkpoint ck = read_checkpoint(from);
-    if (!ck.network || ck.network->kind != kind) throw file_error(from, "is not a " + kind_name(kind) + " checkpoint");
-    o.model = *ck.network;
+    const std::optional<NetworkSpec> saved = o.resume.empty() ? read_checkpoint(from).network : a.resumed;
+    if (!saved || saved->kind != kind) throw file_error(from, "is not a " + kind_name(kind) + " checkpoint");
+    o.model = *saved;
   } else {
     o.model = default_spec(kind, low, high);
   }
@@ -253,10 +252,10 @@ Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N loc
                    int w = o.crop_width > 0 ? o.crop_width : a->high[1];
                    Size2 low{a->low[0], w}, high{a->high[0], w};
                    if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
-                   if (!o.resume.empty() && app.get_option("--model")->count() == 0) {
+                   if (!o.resume.empty() && (app.get_option("--model")->count() == 0 || a->model != "tulip")) {
                      // A resumed run is the kind it was.
-                     const Checkpoint ck = read_checkpoint(resume_path(o.resume));
-                     if (ck.network) a->model = ck.network->name();
+                     a->resumed = read_checkpoint(resume_path(o.resume)).network;
+                     if (a->resumed && app.get_option("--model")->count() == 0) a->model = a->resumed->name();
                    }
                    const ModelKind kind = parse_kind(a->model);
                    if (kind == ModelKind::tulip) tulip_architecture(*a, low, high);
