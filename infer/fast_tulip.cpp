@@ -99,6 +99,17 @@ struct FStage {
   Index up_gather;                        // expanded rows -> P0 of level-1
 };
 
+struct Weights {
+  std::map<std::string, Tensor> t;
+  const Tensor& at(const std::string& k) const {
+    auto it = t.find(k);
+    if (it == t.end()) throw DataError("fast inference: the network has no weight '" + k + "'");
+    return it->second;
+  }
+  bool has(const std::string& k) const { return t.count(k) > 0; }
+};
+
+
 }  // namespace
 
 struct FastTulip::Impl {
@@ -129,24 +140,31 @@ struct FastTulip::Impl {
 
   void build(TulipNetImpl& net);
   GemmWeight weight(const Tensor& w, bool keep_fp32 = false) const;
+  // The plan, piece by piece (build's steps, in order).
+  bool snapshot(TulipNetImpl& net, Weights& sd) const;
+  void build_levels();
+  std::vector<std::vector<double>> drop_path_rates() const;
+  void add_gemm(int64_t m, int64_t k, int64_t n) { flops += 2.0 * double(m) * double(k) * double(n); }
+  FBlock build_block(const Weights& sd, const std::string& prefix, int64_t level, int64_t k, double drop_path);
+  FStage build_stage(const Weights& sd, const std::string& prefix, int64_t level, const std::vector<double>& rates);
+  void build_merge(const Weights& sd, FStage& st, int64_t level);
+  void build_up(const Weights& sd, FStage& st, const std::string& prefix, int64_t level);
+  void build_embedding(const Weights& sd);
+  void build_encoder(const Weights& sd, const std::vector<std::vector<double>>& rates);
+  void build_decoder(const Weights& sd, const std::vector<std::vector<double>>& rates);
+  void build_head(const Weights& sd);
   void mark(const std::string& phase, std::chrono::steady_clock::time_point& t0);
   Tensor forward(const Tensor& x, bool mc);
+  // forward's steps.
+  Tensor embed(const Tensor& input, bool mc) const;
+  void run_stage(Tensor& x, const FStage& st, int64_t batch, bool mc);
+  Tensor merge(const Tensor& x, const FStage& st) const;
+  Tensor up(const Tensor& x, const FStage& st) const;
+  Tensor skip(const Tensor& x, const Tensor& from_encoder, const FStage& st) const;
+  Tensor head(const Tensor& x, int64_t batch) const;
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
 };
 
-namespace {
-
-struct Weights {
-  std::map<std::string, Tensor> t;
-  const Tensor& at(const std::string& k) const {
-    auto it = t.find(k);
-    if (it == t.end()) throw DataError("fast inference: the network has no weight '" + k + "'");
-    return it->second;
-  }
-  bool has(const std::string& k) const { return t.count(k) > 0; }
-};
-
-}  // namespace
 
 // torch's N x K weight as the engine's K x N, with a bf16 copy in bf16 mode.
 // The patch embedding and the head stay fp32: the embedding's input is the
@@ -162,26 +180,24 @@ GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
   return g;
 }
 
-void FastTulip::Impl::build(TulipNetImpl& net) {
-  cfg = net.config();
-  Weights sd;
-  ok = true;
+// A CPU fp32 snapshot of the weights (not views); false when the network
+// is elsewhere or in another type, which the fast path does not run.
+bool FastTulip::Impl::snapshot(TulipNetImpl& net, Weights& sd) const {
+  bool fits = true;
   for (auto& [name, v] : net.state_dict()) {
-    if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && name.find("relative_position_index") == std::string::npos))
-      ok = false;
-    sd.t[name] = v.detach().to(torch::kCPU).contiguous().clone();  // a snapshot, not a view
+    const bool index = name.find("relative_position_index") != std::string::npos;
+    if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && !index)) fits = false;
+    sd.t[name] = v.detach().to(torch::kCPU).contiguous().clone();
   }
-  if (!ok) return;
-  torch::NoGradGuard no_grad;
-  const int64_t stages = cfg.num_stages();
-  flops = 0;
-  auto gemm_flops = [&](int64_t m, int64_t k, int64_t n) { flops += 2.0 * double(m) * double(k) * double(n); };
+  return fits;
+}
 
-  // Levels: token grids, window orders, masks.
-  levels.resize(stages);
-  for (int64_t i = 0; i < stages; ++i) {
+// Token grids, window orders (without and with the cyclic shift) and masks.
+void FastTulip::Impl::build_levels() {
+  levels.assign(size_t(cfg.num_stages()), FLevel{});
+  for (int64_t i = 0; i < cfg.num_stages(); ++i) {
     FLevel& lv = levels[i];
-    Size2 r = cfg.stage_resolution(i);
+    const Size2 r = cfg.stage_resolution(i);
     lv.h = r[0];
     lv.w = r[1];
     lv.l = lv.h * lv.w;
@@ -190,218 +206,245 @@ void FastTulip::Impl::build(TulipNetImpl& net) {
     lv.n = lv.window[0] * lv.window[1];
     lv.nw = lv.l / lv.n;
     const int64_t mh = lv.window[0], mw = lv.window[1], wpr = lv.w / mw;
+    auto y_of = [&](int64_t win, int64_t t) { return (win / wpr) * mh + t / mw; };
+    auto x_of = [&](int64_t win, int64_t t) { return (win % wpr) * mw + t % mw; };
     for (int s = 0; s < 2; ++s) {
       const int64_t sh = s ? lv.shift[0] : 0, sw = s ? lv.shift[1] : 0;
       Index& p = lv.perm[s];
       p.resize(lv.l);
       for (int64_t win = 0; win < lv.nw; ++win)
-        for (int64_t t = 0; t < lv.n; ++t) {
-          const int64_t y = (win / wpr) * mh + t / mw, x = (win % wpr) * mw + t % mw;
-          p[win * lv.n + t] = ((y + sh) % lv.h) * lv.w + (x + sw) % lv.w;
-        }
+        for (int64_t t = 0; t < lv.n; ++t)
+          p[win * lv.n + t] = ((y_of(win, t) + sh) % lv.h) * lv.w + (x_of(win, t) + sw) % lv.w;
       lv.pos[s] = inverse(p);
     }
-    if (lv.shift[0] > 0 || lv.shift[1] > 0) {
-      lv.mask = torch::zeros({lv.nw, lv.n, lv.n});
-      float* m = lv.mask.data_ptr<float>();
-      std::vector<int64_t> reg(lv.n);
-      for (int64_t win = 0; win < lv.nw; ++win) {
-        for (int64_t t = 0; t < lv.n; ++t) {
-          const int64_t y = (win / wpr) * mh + t / mw, x = (win % wpr) * mw + t % mw;
-          reg[t] = swin_region(y, lv.h, mh, lv.shift[0]) * 3 + swin_region(x, lv.w, mw, lv.shift[1]);
-        }
-        for (int64_t a = 0; a < lv.n; ++a)
-          for (int64_t b = 0; b < lv.n; ++b) m[(win * lv.n + a) * lv.n + b] = reg[a] == reg[b] ? 0.f : -100.f;
-      }
+    if (lv.shift[0] == 0 && lv.shift[1] == 0) continue;
+    lv.mask = torch::zeros({lv.nw, lv.n, lv.n});
+    float* m = lv.mask.data_ptr<float>();
+    std::vector<int64_t> reg(lv.n);
+    for (int64_t win = 0; win < lv.nw; ++win) {
+      for (int64_t t = 0; t < lv.n; ++t)
+        reg[t] = swin_region(y_of(win, t), lv.h, mh, lv.shift[0]) * 3 + swin_region(x_of(win, t), lv.w, mw, lv.shift[1]);
+      for (int64_t a = 0; a < lv.n; ++a)
+        for (int64_t b = 0; b < lv.n; ++b) m[(win * lv.n + a) * lv.n + b] = reg[a] == reg[b] ? 0.f : -100.f;
     }
   }
+}
 
-  // Drop path rates: linspace(0, rate, sum depths), sliced per stage.
+// Drop path rates: linspace(0, rate, sum of depths), sliced per stage.
+std::vector<std::vector<double>> FastTulip::Impl::drop_path_rates() const {
   int64_t total = 0;
   for (auto d : cfg.depths) total += d;
-  std::vector<double> rates(total);
-  for (int64_t i = 0; i < total; ++i)
-    rates[i] = total == 1 ? 0.0 : cfg.drop_path_rate * double(i) / double(total - 1);
-  auto rate_of = [&](int64_t stage, int64_t k) {
-    int64_t start = 0;
-    for (int64_t i = 0; i < stage; ++i) start += cfg.depths[i];
-    return rates[start + k];
-  };
-
-  auto make_stage = [&](const std::string& prefix, int64_t level, int& order) {
-    FStage st;
-    st.level = static_cast<int>(level);
-    const FLevel& lv = levels[level];
-    const int64_t dim = cfg.stage_dim(level), heads = cfg.num_heads[level], hd = dim / heads;
-    const float scale = static_cast<float>(std::pow(double(hd), -0.5));
-    for (int64_t k = 0; k < cfg.depths[level]; ++k) {
-      const std::string p = prefix + "blocks." + std::to_string(k) + ".";
-      FBlock b;
-      b.dim = dim;
-      b.heads = heads;
-      b.hidden = cfg.mlp_hidden(dim);
-      b.shifted = k % 2 == 1 && (lv.shift[0] > 0 || lv.shift[1] > 0);
-      b.drop_path = rate_of(level, k);
-      b.ln1_w = sd.at(p + "norm1.weight");
-      b.ln1_b = sd.at(p + "norm1.bias");
-      Tensor wq = sd.at(p + "attn.qkv.weight").clone();  // 3C x C
-      wq.slice(0, 0, dim).mul_(scale);
-      b.qkv_wt = weight(wq);
-      if (sd.has(p + "attn.qkv.bias")) {
-        b.qkv_b = sd.at(p + "attn.qkv.bias").clone();
-        b.qkv_b.slice(0, 0, dim).mul_(scale);
-      }
-      auto table = sd.at(p + "attn.relative_position_bias_table");  // E x heads
-      auto index = sd.at(p + "attn.relative_position_index").to(torch::kLong).view(-1);
-      b.bias = table.index_select(0, index).view({lv.n, lv.n, heads}).permute({2, 0, 1}).contiguous();
-      b.proj_wt = weight(sd.at(p + "attn.proj.weight"));
-      b.proj_b = sd.at(p + "attn.proj.bias");
-      b.ln2_w = sd.at(p + "norm2.weight");
-      b.ln2_b = sd.at(p + "norm2.bias");
-      b.fc1_wt = weight(sd.at(p + "mlp.fc1.weight"));
-      b.fc1_b = sd.at(p + "mlp.fc1.bias");
-      b.fc2_wt = weight(sd.at(p + "mlp.fc2.weight"));
-      b.fc2_b = sd.at(p + "mlp.fc2.bias");
-      if (index.size(0) != lv.n * lv.n)
-        throw DataError("fast inference: " + p + "attn.relative_position_index does not match the window");
-      gemm_flops(lv.l, dim, 3 * dim);
-      gemm_flops(lv.l, dim, dim);
-      gemm_flops(lv.l, dim, b.hidden);
-      gemm_flops(lv.l, b.hidden, dim);
-      flops += 4.0 * double(lv.l) * double(lv.n) * double(dim);  // q k^T and a v
-      order = b.shifted ? 1 : 0;
-      st.blocks.push_back(std::move(b));
-    }
-    st.end_order = order;
-    return st;
-  };
-
-  // Up-sampling (patch unmerging or expanding) of `prefix` at `level` into level-1.
-  auto make_up = [&](FStage& st, const std::string& prefix, int64_t level) {
-    const FLevel& lv = levels[level];
-    const FLevel& lo = levels[level - 1];
-    const int64_t d = cfg.stage_dim(level), half = d / 2;
-    st.has_up = true;
-    if (cfg.patch_unmerging) {
-      // conv out channel c*4 + i*2 + j -> column (i*2 + j)*half + c
-      auto w = sd.at(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
-      st.up_wt = weight(w);
-      st.up_b = sd.at(prefix + "expand.bias").view({half, 4}).t().reshape({2 * d}).contiguous();
-    } else {
-      st.up_wt = weight(sd.at(prefix + "expand.weight"));  // columns already (i j c)
-      st.up_ln_w = sd.at(prefix + "norm.weight");
-      st.up_ln_b = sd.at(prefix + "norm.bias");
-    }
-    gemm_flops(lv.l, d, 2 * d);
-    const Index& cur = lv.pos[st.end_order];
-    const Index& want = lo.perm[0];
-    st.up_gather.resize(lo.l);
-    for (int64_t r = 0; r < lo.l; ++r) {
-      const int64_t id = want[r], y = id / lo.w, x = id % lo.w;
-      const int64_t parent = (y / 2) * lv.w + x / 2, sub = (y % 2) * 2 + x % 2;
-      st.up_gather[r] = cur[parent] * 4 + sub;
-    }
-  };
-
-  // Patch embedding as im2col + GEMM, rows in P0 of level 0.
-  {
-    const auto [ph, pw] = cfg.patch_size;
-    const int64_t pad = cfg.circular_padding ? pw / 2 : 0, kw = cfg.circular_padding ? 2 * pw : pw;
-    const int64_t H = cfg.img_size[0], W = cfg.img_size[1], cin = cfg.in_chans;
-    embed_k = cin * ph * kw;
-    const FLevel& l0 = levels[0];
-    embed_index.resize(l0.l * embed_k);
-    for (int64_t r = 0; r < l0.l; ++r) {
-      const int64_t id = l0.perm[0][r], ty = id / l0.w, tx = id % l0.w;
-      int64_t k = 0;
-      for (int64_t ci = 0; ci < cin; ++ci)
-        for (int64_t a = 0; a < ph; ++a)
-          for (int64_t b = 0; b < kw; ++b, ++k) {
-            const int64_t y = ty * ph + a, x = ((tx * pw + b - pad) % W + W) % W;
-            embed_index[r * embed_k + k] = (ci * H + y) * W + x;
-          }
-    }
-    embed_wt = weight(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}), /*keep_fp32=*/true);
-    embed_b = sd.at("patch_embed.proj.bias");
-    embed_ln_w = sd.at("patch_embed.norm.weight");
-    embed_ln_b = sd.at("patch_embed.norm.bias");
-    gemm_flops(l0.l, embed_k, cfg.embed_dim);
+  std::vector<std::vector<double>> rates;
+  int64_t i = 0;
+  for (auto d : cfg.depths) {
+    rates.emplace_back();
+    for (int64_t k = 0; k < d; ++k, ++i)
+      rates.back().push_back(total == 1 ? 0.0 : cfg.drop_path_rate * double(i) / double(total - 1));
   }
+  return rates;
+}
 
-  // Encoder.
-  enc.clear();
-  for (int64_t i = 0; i < stages; ++i) {
-    int order = 0;
-    FStage st = make_stage("layers." + std::to_string(i) + ".", i, order);
-    if (i + 1 < stages) {
-      const FLevel& lv = levels[i];
-      const FLevel& nx = levels[i + 1];
-      const int64_t d = cfg.stage_dim(i);
-      const std::string p = "layers." + std::to_string(i) + ".downsample.";
-      st.merge_ln_w = sd.at(p + "norm.weight");
-      st.merge_ln_b = sd.at(p + "norm.bias");
-      st.merge_wt = weight(sd.at(p + "reduction.weight"));
-      gemm_flops(nx.l, 4 * d, 2 * d);
-      st.merge_gather.resize(nx.l * 4);
-      const Index& cur = lv.pos[st.end_order];
-      for (int64_t r = 0; r < nx.l; ++r) {
-        const int64_t id = nx.perm[0][r], y = id / nx.w, x = id % nx.w;
-        for (int64_t q = 0; q < 4; ++q) {
-          const int64_t rp = q % 2, cp = q / 2;
-          st.merge_gather[r * 4 + q] = cur[(2 * y + rp) * lv.w + 2 * x + cp];
-        }
-      }
-    } else {
-      make_up(st, "first_patch_expanding.", i);
+// Block k of a stage at `level`; q's rows of the qkv weight carry the
+// attention scale, the relative position bias is gathered once.
+FBlock FastTulip::Impl::build_block(const Weights& sd, const std::string& prefix, int64_t level, int64_t k,
+                                    double drop_path) {
+  const FLevel& lv = levels[level];
+  const int64_t dim = cfg.stage_dim(level), heads = cfg.num_heads[level];
+  const float scale = static_cast<float>(std::pow(double(dim / heads), -0.5));
+  const std::string p = prefix + "blocks." + std::to_string(k) + ".";
+  FBlock b;
+  b.dim = dim;
+  b.heads = heads;
+  b.hidden = cfg.mlp_hidden(dim);
+  b.shifted = k % 2 == 1 && (lv.shift[0] > 0 || lv.shift[1] > 0);
+  b.drop_path = drop_path;
+  b.ln1_w = sd.at(p + "norm1.weight");
+  b.ln1_b = sd.at(p + "norm1.bias");
+  Tensor wq = sd.at(p + "attn.qkv.weight").clone();  // 3C x C
+  wq.slice(0, 0, dim).mul_(scale);
+  b.qkv_wt = weight(wq);
+  if (sd.has(p + "attn.qkv.bias")) {
+    b.qkv_b = sd.at(p + "attn.qkv.bias").clone();
+    b.qkv_b.slice(0, 0, dim).mul_(scale);
+  }
+  const auto table = sd.at(p + "attn.relative_position_bias_table");  // E x heads
+  const auto index = sd.at(p + "attn.relative_position_index").to(torch::kLong).view(-1);
+  if (index.size(0) != lv.n * lv.n)
+    throw DataError("fast inference: " + p + "attn.relative_position_index does not match the window");
+  b.bias = table.index_select(0, index).view({lv.n, lv.n, heads}).permute({2, 0, 1}).contiguous();
+  b.proj_wt = weight(sd.at(p + "attn.proj.weight"));
+  b.proj_b = sd.at(p + "attn.proj.bias");
+  b.ln2_w = sd.at(p + "norm2.weight");
+  b.ln2_b = sd.at(p + "norm2.bias");
+  b.fc1_wt = weight(sd.at(p + "mlp.fc1.weight"));
+  b.fc1_b = sd.at(p + "mlp.fc1.bias");
+  b.fc2_wt = weight(sd.at(p + "mlp.fc2.weight"));
+  b.fc2_b = sd.at(p + "mlp.fc2.bias");
+  add_gemm(lv.l, dim, 3 * dim);
+  add_gemm(lv.l, dim, dim);
+  add_gemm(lv.l, dim, b.hidden);
+  add_gemm(lv.l, b.hidden, dim);
+  flops += 4.0 * double(lv.l) * double(lv.n) * double(dim);  // q k^T and a v
+  return b;
+}
+
+FStage FastTulip::Impl::build_stage(const Weights& sd, const std::string& prefix, int64_t level,
+                                    const std::vector<double>& rates) {
+  FStage st;
+  st.level = static_cast<int>(level);
+  for (int64_t k = 0; k < cfg.depths[level]; ++k) st.blocks.push_back(build_block(sd, prefix, level, k, rates[k]));
+  st.end_order = !st.blocks.empty() && st.blocks.back().shifted ? 1 : 0;
+  return st;
+}
+
+// Patch merging of an encoder stage into level+1: gather into merge order, LN, reduction.
+void FastTulip::Impl::build_merge(const Weights& sd, FStage& st, int64_t level) {
+  const FLevel& lv = levels[level];
+  const FLevel& nx = levels[level + 1];
+  const int64_t d = cfg.stage_dim(level);
+  const std::string p = "layers." + std::to_string(level) + ".downsample.";
+  st.merge_ln_w = sd.at(p + "norm.weight");
+  st.merge_ln_b = sd.at(p + "norm.bias");
+  st.merge_wt = weight(sd.at(p + "reduction.weight"));
+  add_gemm(nx.l, 4 * d, 2 * d);
+  st.merge_gather.resize(nx.l * 4);
+  const Index& cur = lv.pos[st.end_order];
+  for (int64_t r = 0; r < nx.l; ++r) {
+    const int64_t id = nx.perm[0][r], y = id / nx.w, x = id % nx.w;
+    for (int64_t q = 0; q < 4; ++q) {
+      const int64_t rp = q % 2, cp = q / 2;
+      st.merge_gather[r * 4 + q] = cur[(2 * y + rp) * lv.w + 2 * x + cp];
     }
+  }
+}
+
+// Up-sampling (patch unmerging or expanding) of `prefix` at `level` into level-1.
+void FastTulip::Impl::build_up(const Weights& sd, FStage& st, const std::string& prefix, int64_t level) {
+  const FLevel& lv = levels[level];
+  const FLevel& lo = levels[level - 1];
+  const int64_t d = cfg.stage_dim(level), half = d / 2;
+  st.has_up = true;
+  if (cfg.patch_unmerging) {
+    // conv out channel c*4 + i*2 + j -> column (i*2 + j)*half + c
+    auto w = sd.at(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
+    st.up_wt = weight(w);
+    st.up_b = sd.at(prefix + "expand.bias").view({half, 4}).t().reshape({2 * d}).contiguous();
+  } else {
+    st.up_wt = weight(sd.at(prefix + "expand.weight"));  // columns already (i j c)
+    st.up_ln_w = sd.at(prefix + "norm.weight");
+    st.up_ln_b = sd.at(prefix + "norm.bias");
+  }
+  add_gemm(lv.l, d, 2 * d);
+  const Index& cur = lv.pos[st.end_order];
+  const Index& want = lo.perm[0];
+  st.up_gather.resize(lo.l);
+  for (int64_t r = 0; r < lo.l; ++r) {
+    const int64_t id = want[r], y = id / lo.w, x = id % lo.w;
+    const int64_t parent = (y / 2) * lv.w + x / 2, sub = (y % 2) * 2 + x % 2;
+    st.up_gather[r] = cur[parent] * 4 + sub;
+  }
+}
+
+// Patch embedding as im2col + GEMM, rows in P0 of level 0.
+void FastTulip::Impl::build_embedding(const Weights& sd) {
+  const auto [ph, pw] = cfg.patch_size;
+  const int64_t pad = cfg.circular_padding ? pw / 2 : 0, kw = cfg.circular_padding ? 2 * pw : pw;
+  const int64_t H = cfg.img_size[0], W = cfg.img_size[1], cin = cfg.in_chans;
+  embed_k = cin * ph * kw;
+  const FLevel& l0 = levels[0];
+  embed_index.resize(l0.l * embed_k);
+  for (int64_t r = 0; r < l0.l; ++r) {
+    const int64_t id = l0.perm[0][r], ty = id / l0.w, tx = id % l0.w;
+    int64_t k = 0;
+    for (int64_t ci = 0; ci < cin; ++ci)
+      for (int64_t a = 0; a < ph; ++a)
+        for (int64_t b = 0; b < kw; ++b, ++k) {
+          const int64_t y = ty * ph + a, x = ((tx * pw + b - pad) % W + W) % W;
+          embed_index[r * embed_k + k] = (ci * H + y) * W + x;
+        }
+  }
+  embed_wt = weight(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}), /*keep_fp32=*/true);
+  embed_b = sd.at("patch_embed.proj.bias");
+  embed_ln_w = sd.at("patch_embed.norm.weight");
+  embed_ln_b = sd.at("patch_embed.norm.bias");
+  add_gemm(l0.l, embed_k, cfg.embed_dim);
+}
+
+// Encoder stages, each ending in patch merging but the bottleneck, which expands.
+void FastTulip::Impl::build_encoder(const Weights& sd, const std::vector<std::vector<double>>& rates) {
+  enc.clear();
+  const int64_t stages = cfg.num_stages();
+  for (int64_t i = 0; i < stages; ++i) {
+    FStage st = build_stage(sd, "layers." + std::to_string(i) + ".", i, rates[i]);
+    if (i + 1 < stages) build_merge(sd, st, i);
+    else build_up(sd, st, "first_patch_expanding.", i);
     enc.push_back(std::move(st));
   }
+}
 
-  // Decoder.
+// Decoder stages from the deepest skip up: the skip linear split in its x and
+// skip halves, then up-sampling but at level 0.
+void FastTulip::Impl::build_decoder(const Weights& sd, const std::vector<std::vector<double>>& rates) {
   dec.clear();
+  const int64_t stages = cfg.num_stages();
   for (int64_t j = 0; j + 1 < stages; ++j) {
     const int64_t k = stages - 2 - j, d = cfg.stage_dim(k);
-    int order = 0;
-    FStage st = make_stage("layers_up." + std::to_string(j) + ".", k, order);
-    const auto& w = sd.at("skip_connection_layers." + std::to_string(j) + ".weight");  // d x 2d
+    const std::string up = "layers_up." + std::to_string(j) + ".", skip = "skip_connection_layers." + std::to_string(j) + ".";
+    FStage st = build_stage(sd, up, k, rates[k]);
+    const auto& w = sd.at(skip + "weight");  // d x 2d
     st.skip_wt_x = weight(w.slice(1, 0, d));
     st.skip_wt_s = weight(w.slice(1, d, 2 * d));
-    st.skip_b = sd.at("skip_connection_layers." + std::to_string(j) + ".bias");
-    gemm_flops(levels[k].l, 2 * d, d);
-    if (k > 0) make_up(st, "layers_up." + std::to_string(j) + ".upsample.", k);
+    st.skip_b = sd.at(skip + "bias");
+    add_gemm(levels[k].l, 2 * d, d);
+    if (k > 0) build_up(sd, st, up + "upsample.", k);
     dec.push_back(std::move(st));
   }
+}
 
-  // Head.
-  {
-    const Size2 r = cfg.head_factors();
-    const int64_t c = cfg.embed_dim, rr = r[0] * r[1];
-    head_r = rr;
-    norm_up_w = sd.at("norm_up.weight");
-    norm_up_b = sd.at("norm_up.bias");
-    pred_w = sd.at("decoder_pred.weight").reshape({c}).contiguous();
-    if (cfg.pixel_shuffle) {
-      // conv channel c*rr + s -> column s*C + c
-      auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
-      head_wt = weight(w, /*keep_fp32=*/true);
-      head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
-    } else {
-      head_wt = weight(sd.at("final_patch_expanding.expand.weight"), /*keep_fp32=*/true);
-      head_ln_w = sd.at("final_patch_expanding.norm.weight");
-      head_ln_b = sd.at("final_patch_expanding.norm.bias");
-    }
-    const FLevel& l0 = levels[0];
-    gemm_flops(l0.l, c, rr * c);
-    gemm_flops(l0.l * rr, c, 1);
-    const Index& cur = l0.perm[dec.back().end_order];
-    out_pixel.resize(l0.l * rr);
-    const int64_t wt = cfg.target_img_size[1];
-    for (int64_t row = 0; row < l0.l; ++row) {
-      const int64_t id = cur[row], y = id / l0.w, x = id % l0.w;
-      for (int64_t s = 0; s < rr; ++s)
-        out_pixel[row * rr + s] = (y * r[0] + s / r[1]) * wt + x * r[1] + s % r[1];
-    }
+// The head: final norm, pixel shuffle (or patch expanding) and the 1x1
+// prediction, with the output pixel of every expanded row.
+void FastTulip::Impl::build_head(const Weights& sd) {
+  const Size2 r = cfg.head_factors();
+  const int64_t c = cfg.embed_dim, rr = r[0] * r[1];
+  head_r = rr;
+  norm_up_w = sd.at("norm_up.weight");
+  norm_up_b = sd.at("norm_up.bias");
+  pred_w = sd.at("decoder_pred.weight").reshape({c}).contiguous();
+  if (cfg.pixel_shuffle) {
+    // conv channel c*rr + s -> column s*C + c
+    auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
+    head_wt = weight(w, /*keep_fp32=*/true);
+    head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
+  } else {
+    head_wt = weight(sd.at("final_patch_expanding.expand.weight"), /*keep_fp32=*/true);
+    head_ln_w = sd.at("final_patch_expanding.norm.weight");
+    head_ln_b = sd.at("final_patch_expanding.norm.bias");
   }
+  const FLevel& l0 = levels[0];
+  add_gemm(l0.l, c, rr * c);
+  add_gemm(l0.l * rr, c, 1);
+  const Index& cur = l0.perm[dec.back().end_order];
+  out_pixel.resize(l0.l * rr);
+  const int64_t wt = cfg.target_img_size[1];
+  for (int64_t row = 0; row < l0.l; ++row) {
+    const int64_t id = cur[row], y = id / l0.w, x = id % l0.w;
+    for (int64_t s = 0; s < rr; ++s) out_pixel[row * rr + s] = (y * r[0] + s / r[1]) * wt + x * r[1] + s % r[1];
+  }
+}
+
+void FastTulip::Impl::build(TulipNetImpl& net) {
+  cfg = net.config();
+  Weights sd;
+  ok = snapshot(net, sd);
+  if (!ok) return;
+  torch::NoGradGuard no_grad;
+  flops = 0;
+  build_levels();
+  const auto rates = drop_path_rates();
+  build_embedding(sd);
+  build_encoder(sd, rates);
+  build_decoder(sd, rates);
+  build_head(sd);
 }
 
 namespace {
@@ -529,87 +572,72 @@ void FastTulip::Impl::mark(const std::string& phase, std::chrono::steady_clock::
   phases.emplace_back(phase, s);
 }
 
-Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
-  auto t0 = std::chrono::steady_clock::now();
-  const int64_t batch = input.size(0), stages = cfg.num_stages();
-  const double eps = cfg.layer_norm_eps;
-  auto xin = input.contiguous();
+// Patch embedding: im2col gather, GEMM, LayerNorm, dropout.
+Tensor FastTulip::Impl::embed(const Tensor& input, bool mc) const {
+  const int64_t batch = input.size(0);
   const FLevel& l0 = levels[0];
-  const int64_t c0 = cfg.embed_dim;
-
-  // Patch embedding: im2col gather, GEMM, LayerNorm, dropout.
+  const auto xin = input.contiguous();
   const int64_t per = xin.numel() / batch;
   auto patches = torch::empty({batch * l0.l, embed_k});
-  {
-    const float* src = xin.data_ptr<float>();
-    float* dst = patches.data_ptr<float>();
-    const int64_t m = l0.l * embed_k;
-    const int64_t* idx = embed_index.data();
-    at::parallel_for(0, batch * m, 4096, [&](int64_t lo, int64_t hi) {
-      for (int64_t e = lo; e < hi; ++e) dst[e] = src[(e / m) * per + idx[e % m]];
-    });
-  }
-  auto x = torch::layer_norm(linear(patches, embed_wt, embed_b), {c0}, embed_ln_w, embed_ln_b, eps);
-  x = mc_drop(x, cfg.drop_rate, mc);
-  mark("embed", t0);
+  const float* src = xin.data_ptr<float>();
+  float* dst = patches.data_ptr<float>();
+  const int64_t m = l0.l * embed_k;
+  const int64_t* idx = embed_index.data();
+  at::parallel_for(0, batch * m, 4096, [&](int64_t lo, int64_t hi) {
+    for (int64_t e = lo; e < hi; ++e) dst[e] = src[(e / m) * per + idx[e % m]];
+  });
+  const auto x = torch::layer_norm(linear(patches, embed_wt, embed_b), {cfg.embed_dim}, embed_ln_w, embed_ln_b,
+                                   cfg.layer_norm_eps);
+  return mc_drop(x, cfg.drop_rate, mc);
+}
 
-  auto run_stage = [&](Tensor& t, const FStage& st) {
-    const FLevel& lv = levels[st.level];
-    int order = 0;
-    for (const FBlock& b : st.blocks) {
-      const int want = b.shifted ? 1 : 0;
-      if (want != order) t = gather_rows(t, compose(lv.perm[want], lv.pos[order]), lv.l);
-      order = want;
-      run_block(t, b, lv, batch, mc);
-    }
-  };
-
-  std::vector<Tensor> skips(stages);
-  for (int64_t i = 0; i < stages; ++i) {
-    const FStage& st = enc[i];
-    skips[i] = x.clone();
-    run_stage(x, st);
-    mark("enc" + std::to_string(i) + " blocks", t0);
-    if (i + 1 < stages) {
-      const int64_t d = cfg.stage_dim(i);
-      x = gather_rows(x, st.merge_gather, levels[i].l).view({-1, 4 * d});
-      x = linear(torch::layer_norm(x, {4 * d}, st.merge_ln_w, st.merge_ln_b, eps), st.merge_wt, Tensor());
-      mark("enc" + std::to_string(i) + " merge", t0);
-    }
+// The stage's blocks, each in its window order (plain or shifted).
+void FastTulip::Impl::run_stage(Tensor& x, const FStage& st, int64_t batch, bool mc) {
+  const FLevel& lv = levels[st.level];
+  int order = 0;
+  for (const FBlock& b : st.blocks) {
+    const int want = b.shifted ? 1 : 0;
+    if (want != order) x = gather_rows(x, compose(lv.perm[want], lv.pos[order]), lv.l);
+    order = want;
+    run_block(x, b, lv, batch, mc);
   }
-  auto up = [&](const FStage& st) {
-    const int64_t d = cfg.stage_dim(st.level);
-    Tensor y = linear(x, st.up_wt, cfg.patch_unmerging ? st.up_b : Tensor());
-    y = y.view({-1, d / 2});
-    if (!cfg.patch_unmerging) y = torch::layer_norm(y, {d / 2}, st.up_ln_w, st.up_ln_b, eps);
-    x = gather_rows(y, st.up_gather, levels[st.level].l * 4);
-  };
-  up(enc.back());
-  mark("bottleneck up", t0);
-  for (const FStage& st : dec) {
-    const std::string name = "dec" + std::to_string(st.level);
-    auto y = linear(x, st.skip_wt_x, st.skip_b);
-    gemm_into(skips[st.level], st.skip_wt_s, y, 1.0f);
-    x = y;
-    mark(name + " skip", t0);
-    run_stage(x, st);
-    mark(name + " blocks", t0);
-    if (st.has_up) up(st);
-    mark(name + " up", t0);
-  }
+}
 
-  // Head in chunks of tokens: GEMM, LeakyReLU (or LayerNorm), decoder_pred dot, scatter.
-  x = torch::layer_norm(x, {c0}, norm_up_w, norm_up_b, eps);
-  const int64_t ht = cfg.target_img_size[0], wt = cfg.target_img_size[1], npix = ht * wt;
+Tensor FastTulip::Impl::merge(const Tensor& x, const FStage& st) const {
+  const int64_t d = cfg.stage_dim(st.level);
+  const Tensor y = gather_rows(x, st.merge_gather, levels[st.level].l).view({-1, 4 * d});
+  return linear(torch::layer_norm(y, {4 * d}, st.merge_ln_w, st.merge_ln_b, cfg.layer_norm_eps), st.merge_wt,
+                Tensor());
+}
+
+Tensor FastTulip::Impl::up(const Tensor& x, const FStage& st) const {
+  const int64_t d = cfg.stage_dim(st.level);
+  Tensor y = linear(x, st.up_wt, cfg.patch_unmerging ? st.up_b : Tensor()).view({-1, d / 2});
+  if (!cfg.patch_unmerging) y = torch::layer_norm(y, {d / 2}, st.up_ln_w, st.up_ln_b, cfg.layer_norm_eps);
+  return gather_rows(y, st.up_gather, levels[st.level].l * 4);
+}
+
+// The decoder's skip linear on [x, skip] as two GEMMs into one output.
+Tensor FastTulip::Impl::skip(const Tensor& x, const Tensor& from_encoder, const FStage& st) const {
+  Tensor y = linear(x, st.skip_wt_x, st.skip_b);
+  gemm_into(from_encoder, st.skip_wt_s, y, 1.0f);
+  return y;
+}
+
+// Head in chunks of tokens: GEMM, LeakyReLU (or LayerNorm), decoder_pred dot, scatter.
+Tensor FastTulip::Impl::head(const Tensor& input, int64_t batch) const {
+  const int64_t c0 = cfg.embed_dim;
+  const double eps = cfg.layer_norm_eps;
+  const Tensor x = torch::layer_norm(input, {c0}, norm_up_w, norm_up_b, eps);
+  const int64_t ht = cfg.target_img_size[0], wt = cfg.target_img_size[1], npix = ht * wt, l0 = levels[0].l;
   auto out = torch::empty({batch, 1, ht, wt});
   float* op = out.data_ptr<float>();
-  const int64_t rows = x.size(0), chunk = 128, nchunks = (rows + chunk - 1) / chunk;
-  const int64_t rr = head_r;
+  const int64_t rows = x.size(0), chunk = 128, nchunks = (rows + chunk - 1) / chunk, rr = head_r;
   at::parallel_for(0, nchunks, 1, [&](int64_t lo, int64_t hi) {
     c10::InferenceMode guard;
     for (int64_t ch = lo; ch < hi; ++ch) {
       const int64_t r0 = ch * chunk, r1 = std::min(rows, r0 + chunk);
-      auto xc = x.slice(0, r0, r1);
+      const auto xc = x.slice(0, r0, r1);
       Tensor y;
       if (cfg.pixel_shuffle) {
         y = linear(xc, head_wt, head_b);
@@ -618,19 +646,47 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
       } else {
         y = torch::layer_norm(linear(xc, head_wt, Tensor()).view({-1, c0}), {c0}, head_ln_w, head_ln_b, eps);
       }
-      auto v = torch::mv(y, pred_w);
+      const auto v = torch::mv(y, pred_w);
       const float* vp = v.data_ptr<float>();
       for (int64_t row = r0; row < r1; ++row) {
-        const int64_t bb = row / l0.l, rl = row % l0.l;
-        float* ob = op + bb * npix;
-        const int64_t* px = out_pixel.data() + rl * rr;
+        float* ob = op + (row / l0) * npix;
+        const int64_t* px = out_pixel.data() + (row % l0) * rr;
         const float* vr = vp + (row - r0) * rr;
         for (int64_t s = 0; s < rr; ++s) ob[px[s]] = vr[s];
       }
     }
   });
-  mark("head", t0);
   return out;
+}
+
+Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
+  auto t0 = std::chrono::steady_clock::now();
+  const int64_t batch = input.size(0), stages = cfg.num_stages();
+  Tensor x = embed(input, mc);
+  mark("embed", t0);
+  std::vector<Tensor> skips(stages);
+  for (int64_t i = 0; i < stages; ++i) {
+    skips[i] = x.clone();
+    run_stage(x, enc[i], batch, mc);
+    mark("enc" + std::to_string(i) + " blocks", t0);
+    if (i + 1 == stages) break;
+    x = merge(x, enc[i]);
+    mark("enc" + std::to_string(i) + " merge", t0);
+  }
+  x = up(x, enc.back());
+  mark("bottleneck up", t0);
+  for (const FStage& st : dec) {
+    const std::string name = "dec" + std::to_string(st.level);
+    x = skip(x, skips[st.level], st);
+    mark(name + " skip", t0);
+    run_stage(x, st, batch, mc);
+    mark(name + " blocks", t0);
+    if (st.has_up) x = up(x, st);
+    mark(name + " up", t0);
+  }
+  x = head(x, batch);
+  mark("head", t0);
+  return x;
 }
 
 // ---------------------------------------------------------------- FastTulip
