@@ -93,4 +93,16 @@ torch::Tensor mc_threshold(const torch::Tensor& mean, const torch::Tensor& sigma
   return torch::where(sigma < mean * lambda, mean, torch::zeros_like(mean));
 }
 
+SeededGenerator::SeededGenerator(const torch::Device& device, uint64_t seed)
+    : generator_(at::globalContext().defaultGenerator(device)) {
+  std::lock_guard<std::mutex> lock(generator_.mutex());
+  saved_ = generator_.get_state();
+  generator_.set_current_seed(seed);
+}
+
+SeededGenerator::~SeededGenerator() {
+  std::lock_guard<std::mutex> lock(generator_.mutex());
+  generator_.set_state(saved_);
+}
+
 }  // namespace tulip

@@ -56,6 +56,22 @@ struct McResult {
 McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch);
 McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch);
 
+// MC dropout's masks come from the default generator of the device (the
+// network's dropout layers take no other). For its lifetime the generator is
+// seeded with `seed`; after it, the caller's generator state is back, so a
+// library call leaves the program's random stream where it was.
+class SeededGenerator {
+ public:
+  SeededGenerator(const torch::Device& device, uint64_t seed);
+  ~SeededGenerator();
+  SeededGenerator(const SeededGenerator&) = delete;
+  SeededGenerator& operator=(const SeededGenerator&) = delete;
+
+ private:
+  at::Generator generator_;
+  torch::Tensor saved_;
+};
+
 // The decision rule: mean where σ < λ·mean, else 0.
 torch::Tensor mc_threshold(const torch::Tensor& mean, const torch::Tensor& sigma, double lambda);
 

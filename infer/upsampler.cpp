@@ -173,7 +173,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
     return out;
   }
   for (size_t i = 0; i < inputs.size(); ++i) {
-    torch::manual_seed(opt_.seed);
+    const SeededGenerator seeded(device_, opt_.seed);
     McResult mc = fast_ ? mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch)
                         : mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);

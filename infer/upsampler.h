@@ -41,8 +41,9 @@ struct UpsamplerOptions {
   float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
   Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto)
   int rows = 0, cols = 0;        // output size other than the model's (models that answer any size: ILN)
-  uint64_t seed = 0;             // MC sampling: torch's generator is seeded with it before each frame, so a
-                                 // frame's result (for a given mc_batch) does not depend on the frames before it
+  uint64_t seed = 0;             // MC sampling: each frame's masks are drawn from this seed, so a frame's result
+                                 // (for a given mc_batch) does not depend on the frames before it; the program's
+                                 // own torch generator is left as it was
 };
 
 struct UpsampleResult {

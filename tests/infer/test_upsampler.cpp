@@ -218,6 +218,20 @@ TEST(Upsampler, McIsReproducibleFrameByFrame) {
   EXPECT_NE(reseeded.upsample(low).sigma, alone.sigma);
 }
 
+// The caller's torch random stream goes on where it was, and a frame's MC
+// samples do not depend on it.
+TEST(Upsampler, McLeavesTheProgramsGeneratorAsItWas) {
+  Upsampler up = tiny_upsampler(/*mc=*/3);
+  const RangeImage low = up.low_image(full_image());
+  torch::manual_seed(5);
+  const torch::Tensor expected = torch::rand({8});
+  torch::manual_seed(5);
+  const UpsampleResult first = up.upsample(low);
+  EXPECT_TRUE(torch::equal(torch::rand({8}), expected));
+  torch::manual_seed(123);
+  EXPECT_EQ(up.upsample(low).sigma, first.sigma);
+}
+
 TEST(Upsampler, BadInputsNameTheSource) {
   Upsampler up = tiny_upsampler();
   RangeImage wrong(32, 1024);
