@@ -5,6 +5,7 @@
 
 #include "eval/nearest.h"
 #include "eval/voxel.h"
+#include "lidar/prediction.h"
 #include "lidar/projection.h"
 #include "util/error.h"
 
@@ -44,36 +45,6 @@ std::vector<std::pair<std::string, double>> score_values(const Scores& s) {
           {"pixels", double(s.pixels)},
           {"gt_points", double(s.gt_points)},
           {"pred_points", double(s.pred_points)}};
-}
-
-std::vector<float> clip_prediction(const float* pred_norm, const SensorProfile& high, bool mc) {
-  const float lo = (mc && high.model == BeamModel::Kitti) ? 0.f : high.valid_min, hi = high.valid_max;
-  std::vector<float> out(pred_norm, pred_norm + high.rows * size_t(high.cols));
-  for (float& v : out)
-    if (v < lo || v > hi) v = 0.f;
-  return out;
-}
-
-void restore_input_rows(std::vector<float>& pred, const float* input_high, const SensorProfile& high, int factor) {
-  if (factor < 1 || high.rows % factor != 0)
-    throw UsageError("downsample factor " + std::to_string(factor) + " does not divide " +
-                     std::to_string(high.rows) + " rows");
-  const size_t w = size_t(high.cols);
-  for (int r = 0; r < high.rows; r += factor)
-    std::copy(input_high + r * w, input_high + (r + 1) * w, pred.begin() + r * w);
-}
-
-size_t point_index(const SensorProfile& p, int row, int col) {
-  if (p.model != BeamModel::Ouster) return size_t(row) * p.cols + col;
-  const int shift = p.shift_of_row(row);
-  return size_t(row) * p.cols + size_t(((col + p.cols - shift) % p.cols + p.cols) % p.cols);
-}
-
-std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_norm, const SensorProfile& high,
-                                      int factor, bool mc) {
-  std::vector<float> pred = clip_prediction(pred_norm, high, mc);
-  restore_input_rows(pred, gt_norm, high, factor);
-  return pred;
 }
 
 namespace {

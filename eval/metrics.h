@@ -57,19 +57,6 @@ struct FrameMetrics {
   std::vector<Scores> bins;  // parallel to range_bins()
 };
 
-// Predictions outside the valid interval -> 0: the profile's [valid_min,
-// valid_max], except kitti after MC dropout, which keeps [0, 1] (docs/reference.md, Evaluation protocol).
-std::vector<float> clip_prediction(const float* pred_norm, const SensorProfile& high, bool mc);
-// Rows 0, f, 2f, ... of `pred` replaced by the same rows of `input_high`.
-void restore_input_rows(std::vector<float>& pred, const float* input_high, const SensorProfile& high, int factor);
-// Both steps: the prediction as the metrics see it (and as reports show it).
-std::vector<float> prepare_prediction(const float* gt_norm, const float* pred_norm, const SensorProfile& high,
-                                      int factor, bool mc);
-
-// Index in unproject_normalized()'s output of pixel (row, col): the pixel
-// index, except for the Ouster model, whose points come out destaggered (docs/reference.md, Projections).
-size_t point_index(const SensorProfile& profile, int row, int col);
-
 // gt_norm, pred_norm: normalized high.rows x high.cols images (row-major);
 // the low-res input is rows 0, f, 2f, ... of gt_norm. Non-finite values ->
 // DataError. `voxel_m` is the occupancy voxel size.

@@ -10,6 +10,7 @@
 
 #include "eval/report_assets.h"
 #include "eval/summary.h"
+#include "lidar/prediction.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "util/atomic_file.h"

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <string>
 
-#include "eval/metrics.h"
 #include "infer/mc_dropout.h"
 #include "infer/shipped_models.h"
+#include "lidar/prediction.h"
 #include "lidar/projection.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
@@ -194,25 +194,13 @@ UpsampleResult Upsampler::finish(const RangeImage& low, const Prediction& p) con
   // Metres, then the measured rows (range and intensity) put back exactly.
   r.image = RangeImage(high_.rows, high_.cols);
   for (size_t i = 0; i < px; ++i) r.image.range[i] = clipped[i] * high_.max_range;
-  RangeImage measured(high_.rows, high_.cols);
-  for (int row = 0; row < low.rows; ++row)
-    for (int c = 0; c < low.cols; ++c) {
-      const size_t src = size_t(row) * low.cols + c, dst = size_t(row) * factor_ * high_.cols + c;
-      measured.range[dst] = low.range[src];
-      measured.intensity[dst] = low.intensity.empty() ? 0.f : low.intensity[src];
-    }
-  restore_input_rows(r.image.range, measured.range.data(), high_, factor_);
-  restore_input_rows(r.image.intensity, measured.intensity.data(), high_, factor_);
+  restore_low_rows(r.image.range, low.range.data(), high_, factor_);
+  if (!low.intensity.empty()) restore_low_rows(r.image.intensity, low.intensity.data(), high_, factor_);
   if (mc) {
     r.sigma = p.sigma.data;
     for (float& s : r.sigma) s *= high_.max_range;
   }
-  // The dense cloud: the returned pixels' points (unproject gives every pixel).
-  const PointCloud all = unproject(r.image, high_);
-  r.cloud.has_intensity = true;
-  for (int row = 0; row < high_.rows; ++row)
-    for (int c = 0; c < high_.cols; ++c)
-      if (r.image.at(row, c) > 0.f) r.cloud.points.push_back(all.points[point_index(high_, row, c)]);
+  r.cloud = returned_points(r.image, high_);
   return r;
 }
 

@@ -11,8 +11,8 @@
 // project_low_res), normalize as the training data (data/transforms.h), run the
 // network (log1p / expm1 per the model's config), optionally Monte-Carlo
 // dropout (infer/mc_dropout.h), drop predictions outside the profile's valid
-// interval (eval's clip_prediction), put the measured rows back exactly, and
-// unproject with the high-res profile.
+// interval, put the measured rows back exactly, and unproject the returned
+// pixels (lidar/prediction.h: the post-processing the metrics score).
 #pragma once
 #include <cstdint>
 #include <memory>

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "eval/metrics.h"
+#include "lidar/prediction.h"
 
 namespace tulip {
 namespace {

@@ -144,25 +144,6 @@ TEST(Metrics, NonFiniteAndBadFactorRejected) {
   EXPECT_THROW(protocol_from_name("strict"), UsageError);
 }
 
-TEST(Metrics, PointIndexMatchesUnprojectionOrder) {
-  for (const char* name : {"kitti", "durlar", "carla"}) {
-    const SensorProfile p = builtin_profile(name);
-    const size_t n = size_t(p.rows) * p.cols;
-    std::vector<float> img(n, 0.f);
-    const auto base = unproject_normalized(img.data(), p);
-    for (auto [r, c] : {std::pair{0, 0}, {3, 5}, {p.rows - 1, p.cols - 1}, {p.rows / 2, 17}}) {
-      img.assign(n, 0.f);
-      img[size_t(r) * p.cols + c] = 0.5f;
-      const auto xyz = unproject_normalized(img.data(), p);
-      size_t moved = n;
-      for (size_t i = 0; i < n; ++i)
-        if (xyz[3 * i] != base[3 * i] || xyz[3 * i + 1] != base[3 * i + 1] || xyz[3 * i + 2] != base[3 * i + 2])
-          moved = i;
-      EXPECT_EQ(point_index(p, r, c), moved) << name << " " << r << "," << c;
-    }
-  }
-}
-
 TEST(Summary, MeanStdSkipsUndefinedAndWritesJson) {
   FrameMetrics a, b;
   a.all.iou = 0.2;

@@ -8,6 +8,7 @@
 #include <set>
 
 #include "eval/metrics.h"
+#include "lidar/prediction.h"
 #include "infer/upsampler.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
