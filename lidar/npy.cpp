@@ -90,9 +90,8 @@ std::string dict_value(const std::string& h, const std::string& key, const std::
   return h.substr(p, e - p);
 }
 
-}  // namespace
-
-NpyArray parse_npy(const std::string& b, const std::string& name) {
+// The header dict's text; `data_start` is set to the first data byte.
+std::string header_text(const std::string& b, const std::string& name, size_t& data_start) {
   if (b.size() < 10 || std::memcmp(b.data(), "\x93NUMPY", 6) != 0)
     throw file_error(name, "not a .npy file (bad magic)");
   const unsigned major = static_cast<unsigned char>(b[6]);
@@ -109,17 +108,20 @@ NpyArray parse_npy(const std::string& b, const std::string& name) {
     throw file_error(name, "unsupported .npy format version " + std::to_string(major));
   }
   if (hstart + hlen > b.size()) throw file_error(name, "truncated .npy header");
-  const std::string h = b.substr(hstart, hlen);
+  data_start = hstart + hlen;
+  return b.substr(hstart, hlen);
+}
 
-  NpyArray a;
-  a.dtype = dict_value(h, "descr", name);
+bool fortran_order(const std::string& h, const std::string& name) {
   const std::string fo = dict_value(h, "fortran_order", name);
-  bool fortran;
-  if (fo.find("True") != std::string::npos) fortran = true;
-  else if (fo.find("False") != std::string::npos) fortran = false;
-  else throw file_error(name, "npy header has a bad fortran_order value '" + fo + "'");
+  if (fo.find("True") != std::string::npos) return true;
+  if (fo.find("False") != std::string::npos) return false;
+  throw file_error(name, "npy header has a bad fortran_order value '" + fo + "'");
+}
 
-  std::stringstream ss(dict_value(h, "shape", name));
+std::vector<size_t> parse_shape(const std::string& text, const std::string& name) {
+  std::vector<size_t> shape;
+  std::stringstream ss(text);
   std::string tok;
   while (std::getline(ss, tok, ',')) {
     size_t s = tok.find_first_not_of(' ');
@@ -127,81 +129,119 @@ NpyArray parse_npy(const std::string& b, const std::string& name) {
     try {
       long long v = std::stoll(tok.substr(s));
       if (v < 0) throw std::invalid_argument("neg");
-      a.shape.push_back(static_cast<size_t>(v));
+      shape.push_back(static_cast<size_t>(v));
     } catch (const std::exception&) {
       throw file_error(name, "npy header has a bad shape entry '" + tok + "'");
     }
   }
+  return shape;
+}
 
-  const std::string& d = a.dtype;
+struct NpyType {
+  char kind = 'f';  // f float, i signed, u unsigned, b bool
+  int width = 4;    // bytes
+};
+
+NpyType parse_dtype(const std::string& d, const std::string& name) {
   if (d.size() < 3) throw file_error(name, "unsupported npy dtype '" + d + "'");
-  const char order = d[0], kind = d[1];
-  int width;
+  NpyType t;
+  const char order = d[0];
+  t.kind = d[1];
   try {
-    width = std::stoi(d.substr(2));
+    t.width = std::stoi(d.substr(2));
   } catch (const std::exception&) {
     throw file_error(name, "unsupported npy dtype '" + d + "'");
   }
-  if (order == '>' && width > 1) throw file_error(name, "big-endian npy dtype '" + d + "' is not supported");
-  const bool ok = (kind == 'f' && (width == 2 || width == 4 || width == 8)) ||
-                  ((kind == 'i' || kind == 'u') && (width == 1 || width == 2 || width == 4 || width == 8)) ||
-                  (kind == 'b' && width == 1);
+  const int w = t.width;
+  if (order == '>' && w > 1) throw file_error(name, "big-endian npy dtype '" + d + "' is not supported");
+  const bool ok = (t.kind == 'f' && (w == 2 || w == 4 || w == 8)) ||
+                  ((t.kind == 'i' || t.kind == 'u') && (w == 1 || w == 2 || w == 4 || w == 8)) ||
+                  (t.kind == 'b' && w == 1);
   if (!ok) throw file_error(name, "unsupported npy dtype '" + d + "' (need float16/32/64 or integer)");
+  return t;
+}
 
+// Elements of the shape, checked against overflow of the byte count.
+size_t element_count(const std::vector<size_t>& shape, int width, const std::string& name) {
   size_t n = 1;
-  for (size_t s : a.shape) {
+  for (size_t s : shape) {
     if (s != 0 && n > std::numeric_limits<size_t>::max() / s) throw file_error(name, "npy shape overflows");
     n *= s;
   }
   if (n > std::numeric_limits<size_t>::max() / size_t(width)) throw file_error(name, "npy shape overflows");
-  const size_t data_start = hstart + hlen;
-  const size_t need = n * size_t(width);
+  return n;
+}
+
+template <class T>
+float load_as_float(const char* p) {
+  T x;
+  std::memcpy(&x, p, sizeof x);
+  return static_cast<float>(x);
+}
+
+float read_value(const char* p, NpyType t) {
+  if (t.kind == 'f') {
+    if (t.width == 2) {
+      uint16_t x;
+      std::memcpy(&x, p, 2);
+      return half_to_float(x);
+    }
+    return t.width == 4 ? load_as_float<float>(p) : load_as_float<double>(p);
+  }
+  if (t.kind == 'i') {
+    switch (t.width) {
+      case 1: return load_as_float<int8_t>(p);
+      case 2: return load_as_float<int16_t>(p);
+      case 4: return load_as_float<int32_t>(p);
+      default: return load_as_float<int64_t>(p);
+    }
+  }
+  switch (t.width) {  // unsigned and bool
+    case 1: return load_as_float<uint8_t>(p);
+    case 2: return load_as_float<uint16_t>(p);
+    case 4: return load_as_float<uint32_t>(p);
+    default: return load_as_float<uint64_t>(p);
+  }
+}
+
+// Fortran order (first index fastest) re-indexed into C order.
+std::vector<float> to_c_order(const std::vector<float>& flat, const std::vector<size_t>& shape) {
+  const size_t nd = shape.size();
+  std::vector<size_t> idx(nd, 0);
+  std::vector<float> out(flat.size());
+  for (size_t f = 0; f < flat.size(); ++f) {
+    size_t c = 0;
+    for (size_t k = 0; k < nd; ++k) c = c * shape[k] + idx[k];
+    out[c] = flat[f];
+    for (size_t k = 0; k < nd; ++k) {
+      if (++idx[k] < shape[k]) break;
+      idx[k] = 0;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+NpyArray parse_npy(const std::string& b, const std::string& name) {
+  size_t data_start = 0;
+  const std::string h = header_text(b, name, data_start);
+  NpyArray a;
+  a.dtype = dict_value(h, "descr", name);
+  const bool fortran = fortran_order(h, name);
+  a.shape = parse_shape(dict_value(h, "shape", name), name);
+  const NpyType t = parse_dtype(a.dtype, name);
+  const size_t n = element_count(a.shape, t.width, name), need = n * size_t(t.width);
   if (b.size() - data_start < need)
     throw file_error(name, "truncated .npy data: expected " + std::to_string(need) + " bytes, found " +
                                std::to_string(b.size() - data_start));
   if (b.size() - data_start > need)
     throw file_error(name, "oversized .npy file: " + std::to_string(b.size() - data_start - need) +
                                " bytes after the data");
-
   std::vector<float> flat(n);
   const char* p = b.data() + data_start;
-  for (size_t i = 0; i < n; ++i, p += width) {
-    float v = 0;
-    if (kind == 'f') {
-      if (width == 2) { uint16_t x; std::memcpy(&x, p, 2); v = half_to_float(x); }
-      else if (width == 4) std::memcpy(&v, p, 4);
-      else { double x; std::memcpy(&x, p, 8); v = static_cast<float>(x); }
-    } else if (kind == 'i') {
-      if (width == 1) v = static_cast<int8_t>(*p);
-      else if (width == 2) { int16_t x; std::memcpy(&x, p, 2); v = x; }
-      else if (width == 4) { int32_t x; std::memcpy(&x, p, 4); v = static_cast<float>(x); }
-      else { int64_t x; std::memcpy(&x, p, 8); v = static_cast<float>(x); }
-    } else {
-      if (width == 1) v = static_cast<uint8_t>(*p);
-      else if (width == 2) { uint16_t x; std::memcpy(&x, p, 2); v = x; }
-      else if (width == 4) { uint32_t x; std::memcpy(&x, p, 4); v = static_cast<float>(x); }
-      else { uint64_t x; std::memcpy(&x, p, 8); v = static_cast<float>(x); }
-    }
-    flat[i] = v;
-  }
-
-  if (fortran && a.shape.size() > 1) {
-    // Fortran order: first index fastest. Re-index into C order.
-    const size_t nd = a.shape.size();
-    std::vector<size_t> idx(nd, 0);
-    a.data.resize(n);
-    for (size_t f = 0; f < n; ++f) {
-      size_t c = 0;
-      for (size_t k = 0; k < nd; ++k) c = c * a.shape[k] + idx[k];
-      a.data[c] = flat[f];
-      for (size_t k = 0; k < nd; ++k) {
-        if (++idx[k] < a.shape[k]) break;
-        idx[k] = 0;
-      }
-    }
-  } else {
-    a.data = std::move(flat);
-  }
+  for (size_t i = 0; i < n; ++i, p += t.width) flat[i] = read_value(p, t);
+  a.data = fortran && a.shape.size() > 1 ? to_c_order(flat, a.shape) : std::move(flat);
   return a;
 }
 

@@ -67,19 +67,51 @@ void skip_element(const PlyElement& e, bool binary, const std::string& b, size_t
   }
 }
 
-}  // namespace
+struct PlyHeader {
+  bool binary = false;
+  std::vector<PlyElement> elements;
+};
 
-PointCloud parse_ply(const std::string& b, const std::string& path) {
-  size_t pos = 0;
+long long element_count(const std::string& name, const std::string& count, const std::string& path) {
+  try {
+    size_t used = 0;
+    const long long n = std::stoll(count, &used);
+    if (used != count.size() || n < 0) throw std::invalid_argument(count);
+    return n;
+  } catch (const std::exception&) {
+    throw file_error(path, "PLY element '" + name + "' has a bad count '" + count + "'");
+  }
+}
+
+void add_property(std::istringstream& ss, std::vector<PlyElement>& elems, const std::string& path) {
+  if (elems.empty()) throw file_error(path, "PLY property before any element");
+  PlyElement& e = elems.back();
+  std::string type, name;
+  ss >> type;
+  if (type == "list") {
+    if (e.name == "vertex") throw file_error(path, "PLY vertex list properties are not supported");
+    e.has_list = true;
+    return;
+  }
+  ss >> name;
+  PlyProperty p;
+  p.name = name;
+  if (!ply_type(type, p.kind, p.size)) throw file_error(path, "unsupported PLY property type '" + type + "'");
+  p.offset = e.record;
+  e.record += size_t(p.size);
+  e.props.push_back(p);
+}
+
+// The header up to end_header; `pos` then points at the data.
+PlyHeader parse_header(const std::string& b, size_t& pos, const std::string& path) {
   auto header_line = [&]() -> std::string {
     std::string line;
     if (!next_line(b, pos, line)) throw file_error(path, "truncated PLY header (no end_header)");
     return line;
   };
   if (b.compare(0, 3, "ply") != 0 || header_line() != "ply") throw file_error(path, "not a PLY file (bad magic)");
-
-  bool binary = false, have_format = false;
-  std::vector<PlyElement> elems;
+  PlyHeader h;
+  bool have_format = false;
   for (;;) {
     const std::string line = header_line();
     std::istringstream ss(line);
@@ -93,67 +125,48 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
       if (fmt == "binary_big_endian") throw file_error(path, "PLY format binary_big_endian is not supported");
       if (fmt != "ascii" && fmt != "binary_little_endian") throw file_error(path, "unknown PLY format '" + fmt + "'");
       if (ver != "1.0") throw file_error(path, "unsupported PLY version '" + ver + "' (need 1.0)");
-      binary = fmt == "binary_little_endian";
+      h.binary = fmt == "binary_little_endian";
       have_format = true;
     } else if (key == "element") {
       PlyElement e;
       std::string count;
       ss >> e.name >> count;
-      try {
-        size_t used = 0;
-        e.count = std::stoll(count, &used);
-        if (used != count.size() || e.count < 0) throw std::invalid_argument(count);
-      } catch (const std::exception&) {
-        throw file_error(path, "PLY element '" + e.name + "' has a bad count '" + count + "'");
-      }
-      elems.push_back(e);
+      e.count = element_count(e.name, count, path);
+      h.elements.push_back(e);
     } else if (key == "property") {
-      if (elems.empty()) throw file_error(path, "PLY property before any element");
-      PlyElement& e = elems.back();
-      std::string type, name;
-      ss >> type;
-      if (type == "list") {
-        if (e.name == "vertex") throw file_error(path, "PLY vertex list properties are not supported");
-        e.has_list = true;
-        continue;
-      }
-      ss >> name;
-      PlyProperty p;
-      p.name = name;
-      if (!ply_type(type, p.kind, p.size)) throw file_error(path, "unsupported PLY property type '" + type + "'");
-      p.offset = e.record;
-      e.record += size_t(p.size);
-      e.props.push_back(p);
+      add_property(ss, h.elements, path);
     } else {
       throw file_error(path, "unknown PLY header line '" + line + "'");
     }
   }
   if (!have_format) throw file_error(path, "PLY header has no format line");
+  return h;
+}
 
-  size_t vi = elems.size();
-  for (size_t i = 0; i < elems.size(); ++i)
-    if (elems[i].name == "vertex") vi = i;
-  if (vi == elems.size()) throw file_error(path, "PLY file has no vertex element");
-  const PlyElement& v = elems[vi];
-  if (v.count == 0) throw file_error(path, "empty point cloud (element vertex 0)");
+// Which vertex properties are x, y, z and the intensity (-1: none).
+struct VertexFields {
+  int x = -1, y = -1, z = -1, intensity = -1;
+};
 
-  int ix = -1, iy = -1, iz = -1, ii = -1;
+VertexFields vertex_fields(const PlyElement& v, const std::string& path) {
+  VertexFields f;
   for (size_t i = 0; i < v.props.size(); ++i) {
     const std::string n = lower(v.props[i].name);
-    int* slot = n == "x" ? &ix : n == "y" ? &iy : n == "z" ? &iz
-              : (n == "intensity" || n == "scalar_intensity") ? &ii : nullptr;
+    int* slot = n == "x" ? &f.x : n == "y" ? &f.y : n == "z" ? &f.z
+              : (n == "intensity" || n == "scalar_intensity") ? &f.intensity : nullptr;
     if (!slot) continue;
     if (*slot >= 0) throw file_error(path, "PLY vertex property '" + v.props[i].name + "' appears twice");
-    if (slot != &ii && v.props[i].kind != 'F')
+    if (slot != &f.intensity && v.props[i].kind != 'F')
       throw file_error(path, "PLY vertex property '" + v.props[i].name + "' must be float or double");
     *slot = int(i);
   }
-  if (ix < 0 || iy < 0 || iz < 0) throw file_error(path, "PLY vertex element lacks x, y and z");
+  if (f.x < 0 || f.y < 0 || f.z < 0) throw file_error(path, "PLY vertex element lacks x, y and z");
+  return f;
+}
 
-  for (size_t i = 0; i < vi; ++i) skip_element(elems[i], binary, b, pos, path);
-  bool later_data = false;
-  for (size_t i = vi + 1; i < elems.size(); ++i) later_data |= elems[i].count > 0;
-
+// The vertices at `pos`; `later_data`: elements with records follow them.
+PointCloud read_vertices(const std::string& b, size_t pos, const PlyElement& v, const VertexFields& f, bool binary,
+                         bool later_data, const std::string& path) {
   // The count against the bytes present before allocating: a binary vertex
   // takes `record` bytes, an ascii one at least one byte per property.
   const size_t n = size_t(v.count), have = b.size() - std::min(pos, b.size());
@@ -162,7 +175,7 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
     throw file_error(path, "truncated PLY data: the header claims " + std::to_string(n) + " vertices, the " +
                                std::to_string(have) + " bytes after it hold at most " + std::to_string(have / per));
   PointCloud cloud;
-  cloud.has_intensity = ii >= 0;
+  cloud.has_intensity = f.intensity >= 0;
   cloud.points.resize(n);
   if (binary) {
     const size_t need = v.record * n;  // <= have: checked above
@@ -172,17 +185,36 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
     auto get = [&](size_t k, int p) {
       return read_scalar(base + k * v.record + v.props[p].offset, v.props[p].kind, v.props[p].size);
     };
-    for (size_t k = 0; k < n; ++k) cloud.points[k] = make_point([&](int p) { return get(k, p); }, ix, iy, iz, ii);
-  } else {
-    std::vector<double> rec(v.props.size());
-    for (size_t k = 0; k < n; ++k) {
-      for (size_t t = 0; t < rec.size(); ++t) rec[t] = parse_number(b, pos, path, "PLY vertex " + std::to_string(k));
-      cloud.points[k] = make_point([&](int p) { return rec[size_t(p)]; }, ix, iy, iz, ii);
-    }
-    if (!later_data && b.find_first_not_of(" \t\r\n", std::min(pos, b.size())) != std::string::npos)
-      throw file_error(path, "oversized PLY file: data after the " + std::to_string(n) + " vertices");
+    for (size_t k = 0; k < n; ++k)
+      cloud.points[k] = make_point([&](int p) { return get(k, p); }, f.x, f.y, f.z, f.intensity);
+    return cloud;
   }
+  std::vector<double> rec(v.props.size());
+  for (size_t k = 0; k < n; ++k) {
+    for (size_t t = 0; t < rec.size(); ++t) rec[t] = parse_number(b, pos, path, "PLY vertex " + std::to_string(k));
+    cloud.points[k] = make_point([&](int p) { return rec[size_t(p)]; }, f.x, f.y, f.z, f.intensity);
+  }
+  if (!later_data && b.find_first_not_of(" \t\r\n", std::min(pos, b.size())) != std::string::npos)
+    throw file_error(path, "oversized PLY file: data after the " + std::to_string(n) + " vertices");
   return cloud;
+}
+
+}  // namespace
+
+PointCloud parse_ply(const std::string& b, const std::string& path) {
+  size_t pos = 0;
+  const PlyHeader h = parse_header(b, pos, path);
+  const auto& elems = h.elements;
+  size_t vi = elems.size();
+  for (size_t i = 0; i < elems.size(); ++i)
+    if (elems[i].name == "vertex") vi = i;
+  if (vi == elems.size()) throw file_error(path, "PLY file has no vertex element");
+  if (elems[vi].count == 0) throw file_error(path, "empty point cloud (element vertex 0)");
+  const VertexFields fields = vertex_fields(elems[vi], path);
+  for (size_t i = 0; i < vi; ++i) skip_element(elems[i], h.binary, b, pos, path);
+  bool later_data = false;
+  for (size_t i = vi + 1; i < elems.size(); ++i) later_data |= elems[i].count > 0;
+  return read_vertices(b, pos, elems[vi], fields, h.binary, later_data, path);
 }
 
 std::string encode_ply(const PointCloud& c, bool binary) {

@@ -148,160 +148,198 @@ class Reader {
   Value run() {
     while (true) {
       op_pos_ = pos_;
-      uint8_t op = u8();
-      switch (op) {
-        case 0x80: u8(); break;                      // PROTO
-        case 0x95: take(8); break;                   // FRAME (length is advisory)
-        case '.': {                                  // STOP
-          if (stack_.size() != 1 || !marks_.empty()) fail("STOP with " + std::to_string(stack_.size()) + " values on the stack");
-          return stack_.back();
-        }
-        case '(': marks_.push_back(stack_.size()); break;  // MARK
-        case '0': pop(); break;                                 // POP
-        case '1': pop_mark(); break;                            // POP_MARK
-        case '2': push(top()); break;                           // DUP
-        case 'N': push(none()); break;
-        case 0x88: push(boolean(true)); break;
-        case 0x89: push(boolean(false)); break;
-        case 'K': push(integer(u8())); break;                   // BININT1
-        case 'M': push(integer(le(2))); break;                  // BININT2
-        case 'J': push(integer(static_cast<int32_t>(le(4)))); break;  // BININT
-        case 0x8a: push(integer(long_bytes(u8()))); break;      // LONG1
-        case 0x8b: {                                            // LONG4
-          int64_t n = static_cast<int32_t>(le(4));
-          if (n < 0) fail("negative LONG4 length");
-          push(integer(long_bytes(static_cast<size_t>(n))));
-          break;
-        }
-        case 'I': push(text_int(line())); break;                // INT
-        case 'L': {                                             // LONG
-          std::string s = line();
-          if (!s.empty() && s.back() == 'L') s.pop_back();
-          push(text_int(s));
-          break;
-        }
-        case 'G': {                                             // BINFLOAT (big-endian)
-          auto p = take(8);
-          uint64_t bits = 0;
-          for (int k = 0; k < 8; ++k) bits = bits << 8 | static_cast<uint8_t>(p[k]);
-          double d;
-          std::memcpy(&d, &bits, 8);
-          push(floating(d));
-          break;
-        }
-        case 'F': {                                             // FLOAT (text)
-          std::string s = line();
-          char* end = nullptr;
-          double d = std::strtod(s.c_str(), &end);
-          if (s.empty() || end != s.c_str() + s.size()) fail("bad FLOAT");
-          push(floating(d));
-          break;
-        }
-        case 'X': push(string(chars(le(4)))); break;      // BINUNICODE
-        case 0x8c: push(string(chars(u8()))); break;      // SHORT_BINUNICODE
-        case 0x8d: push(string(chars(len8()))); break;    // BINUNICODE8
-        case 'T': push(bytes_value(chars(le(4)))); break; // BINSTRING
-        case 'U': push(bytes_value(chars(u8()))); break;  // SHORT_BINSTRING
-        case 'B': push(bytes_value(chars(le(4)))); break; // BINBYTES
-        case 'C': push(bytes_value(chars(u8()))); break;  // SHORT_BINBYTES
-        case 0x8e: push(bytes_value(chars(len8()))); break;  // BINBYTES8
-        case ']': push(list()); break;
-        case ')': push(tuple()); break;
-        case '}': push(dict()); break;
-        case 0x8f: push(list()); break;  // EMPTY_SET, read as a list of items
-        case 'l': push(holding(list(pop_mark()))); break;
-        case 't': push(holding(tuple(pop_mark()))); break;
-        case 0x91: push(holding(list(pop_mark()))); break;  // FROZENSET
-        case 0x85: push(holding(tuple(popn(1)))); break;
-        case 0x86: push(holding(tuple(popn(2)))); break;
-        case 0x87: push(holding(tuple(popn(3)))); break;
-        case 'd': {
-          auto items = pop_mark();
-          push(set_items(dict(), items));
-          break;
-        }
-        case 'a': {  // APPEND
-          Value v = pop();
-          append(top(), {v});
-          break;
-        }
-        case 'e': {  // APPENDS
-          auto items = pop_mark();
-          append(top(), items);
-          break;
-        }
-        case 0x90: {  // ADDITEMS
-          auto items = pop_mark();
-          append(top(), items);
-          break;
-        }
-        case 's': {  // SETITEM
-          Value v = pop(), k = pop();
-          set_items(top(), {k, v});
-          break;
-        }
-        case 'u': {  // SETITEMS
-          auto items = pop_mark();
-          set_items(top(), items);
-          break;
-        }
-        case 'q': memo_put(u8()); break;                 // BINPUT
-        case 'r': memo_put(le(4)); break;                // LONG_BINPUT
-        case 'p': memo_put(text_index(line())); break;   // PUT
-        case 0x94: memo_put(memo_.size()); break;        // MEMOIZE
-        case 'h': push(memo_get(u8())); break;           // BINGET
-        case 'j': push(memo_get(le(4))); break;          // LONG_BINGET
-        case 'g': push(memo_get(text_index(line()))); break;  // GET
-        case 'c': {                                            // GLOBAL
-          std::string module = line();
-          std::string name = line();
-          push(global(module, name));
-          break;
-        }
-        case 0x93: {  // STACK_GLOBAL
-          Value name = pop(), module = pop();
-          if (!module->is(Kind::string) || !name->is(Kind::string)) fail("STACK_GLOBAL needs two strings");
-          push(global(module->s, name->s));
-          break;
-        }
-        case 'R': {  // REDUCE
-          Value args = pop(), callable = pop();
-          push(reduce(callable, args));
-          break;
-        }
-        case 0x81: {  // NEWOBJ
-          Value args = pop(), cls = pop();
-          push(new_object(cls, args));
-          break;
-        }
-        case 0x92: {  // NEWOBJ_EX
-          pop();  // kwargs
-          Value args = pop(), cls = pop();
-          push(new_object(cls, args));
-          break;
-        }
-        case 'b': {  // BUILD
-          Value state = pop();
-          Value obj = top();
-          if (obj->is(Kind::object) || obj->is(Kind::dict)) {
-            check_unplaced(obj, "BUILD");
-            adopt(*obj, state);
-            obj->state = state;
-          }
-          break;
-        }
-        case 'Q': {  // BINPERSID
-          Value pid = pop();
-          push(persistent(pid));
-          break;
-        }
-        default: {
-          char hex[8];
-          std::snprintf(hex, sizeof hex, "0x%02x", op);
-          fail(std::string("unsupported opcode ") + hex);
-        }
+      const uint8_t op = u8();
+      if (op == '.') {  // STOP
+        if (stack_.size() != 1 || !marks_.empty()) fail("STOP with " + std::to_string(stack_.size()) + " values on the stack");
+        return stack_.back();
+      }
+      if (!(framing_op(op) || scalar_op(op) || container_op(op) || memo_op(op) || object_op(op))) {
+        char hex[8];
+        std::snprintf(hex, sizeof hex, "0x%02x", op);
+        fail(std::string("unsupported opcode ") + hex);
       }
     }
+  }
+
+  // Protocol, frames, marks and stack moves; false when `op` is not one of them.
+  bool framing_op(uint8_t op) {
+    switch (op) {
+      case 0x80: u8(); break;                      // PROTO
+      case 0x95: take(8); break;                   // FRAME (length is advisory)
+      case '(': marks_.push_back(stack_.size()); break;  // MARK
+      case '0': pop(); break;                                 // POP
+      case '1': pop_mark(); break;                            // POP_MARK
+      case '2': push(top()); break;                           // DUP
+      default: return false;
+    }
+    return true;
+  }
+
+  // None, booleans, numbers, strings and bytes; false when `op` is not one of them.
+  bool scalar_op(uint8_t op) {
+    switch (op) {
+      case 'N': push(none()); break;
+      case 0x88: push(boolean(true)); break;
+      case 0x89: push(boolean(false)); break;
+      case 'K': push(integer(u8())); break;                   // BININT1
+      case 'M': push(integer(le(2))); break;                  // BININT2
+      case 'J': push(integer(static_cast<int32_t>(le(4)))); break;  // BININT
+      case 0x8a: push(integer(long_bytes(u8()))); break;      // LONG1
+      case 0x8b: {                                            // LONG4
+        int64_t n = static_cast<int32_t>(le(4));
+        if (n < 0) fail("negative LONG4 length");
+        push(integer(long_bytes(static_cast<size_t>(n))));
+        break;
+      }
+      case 'I': push(text_int(line())); break;                // INT
+      case 'L': {                                             // LONG
+        std::string s = line();
+        if (!s.empty() && s.back() == 'L') s.pop_back();
+        push(text_int(s));
+        break;
+      }
+      case 'G': {                                             // BINFLOAT (big-endian)
+        auto p = take(8);
+        uint64_t bits = 0;
+        for (int k = 0; k < 8; ++k) bits = bits << 8 | static_cast<uint8_t>(p[k]);
+        double d;
+        std::memcpy(&d, &bits, 8);
+        push(floating(d));
+        break;
+      }
+      case 'F': {                                             // FLOAT (text)
+        std::string s = line();
+        char* end = nullptr;
+        double d = std::strtod(s.c_str(), &end);
+        if (s.empty() || end != s.c_str() + s.size()) fail("bad FLOAT");
+        push(floating(d));
+        break;
+      }
+      case 'X': push(string(chars(le(4)))); break;      // BINUNICODE
+      case 0x8c: push(string(chars(u8()))); break;      // SHORT_BINUNICODE
+      case 0x8d: push(string(chars(len8()))); break;    // BINUNICODE8
+      case 'T': push(bytes_value(chars(le(4)))); break; // BINSTRING
+      case 'U': push(bytes_value(chars(u8()))); break;  // SHORT_BINSTRING
+      case 'B': push(bytes_value(chars(le(4)))); break; // BINBYTES
+      case 'C': push(bytes_value(chars(u8()))); break;  // SHORT_BINBYTES
+      case 0x8e: push(bytes_value(chars(len8()))); break;  // BINBYTES8
+      default: return false;
+    }
+    return true;
+  }
+
+  // Lists, tuples, dicts, sets and their items; false when `op` is not one of them.
+  bool container_op(uint8_t op) {
+    switch (op) {
+      case ']': push(list()); break;
+      case ')': push(tuple()); break;
+      case '}': push(dict()); break;
+      case 0x8f: push(list()); break;  // EMPTY_SET, read as a list of items
+      case 'l': push(holding(list(pop_mark()))); break;
+      case 't': push(holding(tuple(pop_mark()))); break;
+      case 0x91: push(holding(list(pop_mark()))); break;  // FROZENSET
+      case 0x85: push(holding(tuple(popn(1)))); break;
+      case 0x86: push(holding(tuple(popn(2)))); break;
+      case 0x87: push(holding(tuple(popn(3)))); break;
+      case 'd': {
+        auto items = pop_mark();
+        push(set_items(dict(), items));
+        break;
+      }
+      case 'a': {  // APPEND
+        Value v = pop();
+        append(top(), {v});
+        break;
+      }
+      case 'e': {  // APPENDS
+        auto items = pop_mark();
+        append(top(), items);
+        break;
+      }
+      case 0x90: {  // ADDITEMS
+        auto items = pop_mark();
+        append(top(), items);
+        break;
+      }
+      case 's': {  // SETITEM
+        Value v = pop(), k = pop();
+        set_items(top(), {k, v});
+        break;
+      }
+      case 'u': {  // SETITEMS
+        auto items = pop_mark();
+        set_items(top(), items);
+        break;
+      }
+      default: return false;
+    }
+    return true;
+  }
+
+  // The memo: PUT and GET; false when `op` is not one of them.
+  bool memo_op(uint8_t op) {
+    switch (op) {
+      case 'q': memo_put(u8()); break;                 // BINPUT
+      case 'r': memo_put(le(4)); break;                // LONG_BINPUT
+      case 'p': memo_put(text_index(line())); break;   // PUT
+      case 0x94: memo_put(memo_.size()); break;        // MEMOIZE
+      case 'h': push(memo_get(u8())); break;           // BINGET
+      case 'j': push(memo_get(le(4))); break;          // LONG_BINGET
+      case 'g': push(memo_get(text_index(line()))); break;  // GET
+      default: return false;
+    }
+    return true;
+  }
+
+  // Globals, reduce, new objects, BUILD and persistent ids; false when `op` is not one of them.
+  bool object_op(uint8_t op) {
+    switch (op) {
+      case 'c': {                                            // GLOBAL
+        std::string module = line();
+        std::string name = line();
+        push(global(module, name));
+        break;
+      }
+      case 0x93: {  // STACK_GLOBAL
+        Value name = pop(), module = pop();
+        if (!module->is(Kind::string) || !name->is(Kind::string)) fail("STACK_GLOBAL needs two strings");
+        push(global(module->s, name->s));
+        break;
+      }
+      case 'R': {  // REDUCE
+        Value args = pop(), callable = pop();
+        push(reduce(callable, args));
+        break;
+      }
+      case 0x81: {  // NEWOBJ
+        Value args = pop(), cls = pop();
+        push(new_object(cls, args));
+        break;
+      }
+      case 0x92: {  // NEWOBJ_EX
+        pop();  // kwargs
+        Value args = pop(), cls = pop();
+        push(new_object(cls, args));
+        break;
+      }
+      case 'b': {  // BUILD
+        Value state = pop();
+        Value obj = top();
+        if (obj->is(Kind::object) || obj->is(Kind::dict)) {
+          check_unplaced(obj, "BUILD");
+          adopt(*obj, state);
+          obj->state = state;
+        }
+        break;
+      }
+      case 'Q': {  // BINPERSID
+        Value pid = pop();
+        push(persistent(pid));
+        break;
+      }
+      default: return false;
+    }
+    return true;
   }
 
  private:
