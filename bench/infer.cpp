@@ -328,9 +328,9 @@ cli::BenchRegistrar reg(
        auto o = std::make_shared<Options>();
        app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: plain LibTorch, forward and MC)")
            ->capture_default_str();
-       app.add_option("--preset", o->preset, "Preset of the first case")->capture_default_str();
-       app.add_option("--low", o->low, "Low-res input H W")->expected(2)->capture_default_str();
-       app.add_option("--high", o->high, "High-res output H W")->expected(2)->capture_default_str();
+       cli::add_shape(app, o->preset, o->low, o->high, "Preset of the first case", "Low-res input H W (default 16 1024)",
+                 "High-res output H W (default 64 1024)")
+           ->capture_default_str();
        app.add_option("--batch", o->batch, "Forward batch size")->capture_default_str();
        app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();
        app.add_option("--mc", o->mc, "MC dropout passes (0: no MC case)")->capture_default_str();

@@ -120,7 +120,7 @@ BenchRegistrar reg(
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
        app.add_option("--checkpoint", o->checkpoint, "Model (default: the model shipped for --profile)");
-       app.add_option("--profile", o->profile, "Sensor profile of the simulated scans")->capture_default_str();
+       cli::add_profile(app, o->profile, "of the simulated scans")->capture_default_str();
        app.add_option("--frames", o->frames, "Simulated scans to upsample")->capture_default_str();
        app.add_option("--batch", o->batch, "Frames per network call")->capture_default_str();
        app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();

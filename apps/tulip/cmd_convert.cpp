@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "apps/tulip/convert_capture.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
@@ -114,9 +115,8 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                  auto a = std::make_shared<ConvertArgs>();
                  app.add_option("IN", a->in, "input scan or range image")->required();
                  app.add_option("OUT", a->out, "output file; the extension picks the format")->required();
-                 app.add_option("--profile,-p", a->profile,
-                                "kitti, durlar, carla or a profile .json: projects scans to range images "
-                                "(.npy/.rimg output) and unprojects images to points");
+                 cli::add_profile(app, a->profile,
+                             "projects scans to range images (.npy/.rimg output) and unprojects images to points");
                  app.add_option("--rows", a->rows, "image rows when projecting (e.g. carla 32, kitti 16 = low-res)");
                  app.add_option("--cols", a->cols, "image columns when projecting (carla 1024/2048/4096)");
                  app.add_flag("--ascii", a->ascii, "write PCD/PLY as text instead of binary");

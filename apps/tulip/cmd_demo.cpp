@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "apps/tulip/demo_model.h"
 #include "infer/evaluate.h"
 #include "infer/shipped_models.h"
@@ -91,124 +92,146 @@ nlohmann::json real_scan(const DemoArgs& a, const fs::path& out, const std::stri
   return summary_json(r, e);
 }
 
+// 1. The simulated dataset (reused when it is there).
+void simulate_step(const DemoArgs& a, const fs::path& data, const SensorProfile& profile) {
+  if (fs::exists(data / "dataset.json")) {
+    std::printf("[1/5] reusing the simulated dataset in %s\n", data.c_str());
+    return;
+  }
+  std::printf("[1/5] simulating %d training + %d held-out KITTI-profile scans (other scene seeds) into %s\n",
+              a.train, a.val, data.c_str());
+  DatasetSpec spec;
+  spec.out_dir = data.string();
+  spec.profile = profile;
+  spec.scene = default_scene_config(profile);
+  spec.train = a.train;
+  spec.val = a.val;
+  spec.seed = a.seed;
+  spec.previews = 2;
+  Progress line;
+  simulate_dataset(spec, [&](const DatasetProgress& p) {
+    if (!a.quiet) line.update(strprintf("  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));
+  });
+  line.finish();
+}
+
+// A finished training run of `cfg` is in `run_dir` (and its whole-scan network beside it).
+bool trained_already(const fs::path& last, const fs::path& trained, const ModelConfig& cfg) {
+  if (!fs::exists(last) || !fs::exists(trained)) return false;
+  Checkpoint ck = read_checkpoint(last.string());
+  auto tr = ck.get("tulip_train");
+  auto fin = tr ? tr->get("finished") : nullptr;
+  return fin && fin->is(pickle::Kind::boolean) && fin->b && ck.config && *ck.config == cfg;
+}
+
+TrainOptions demo_train_options(const DemoArgs& a, const fs::path& data, const fs::path& run_dir,
+                                const SensorProfile& profile, const ModelConfig& cfg) {
+  TrainOptions o;
+  o.data = data.string();
+  o.out = run_dir.string();
+  o.profile = profile;
+  o.model = cfg;
+  o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
+  o.batch = a.batch;
+  o.crop_width = a.crop;
+  o.lr = a.lr;
+  o.seed = a.seed;
+  o.val_frames = 4;
+  o.save_every = 0;
+  o.workers = 1;
+  o.threads = a.train_threads;
+  o.quiet = a.quiet;
+  // The schedule runs over the time budget, not a step count: whatever the
+  // machine's speed, the cosine ends when the budget does.
+  o.budget_minutes = a.minutes;
+  o.warmup_minutes = a.warmup_minutes >= 0 ? a.warmup_minutes : a.minutes / 40;
+  o.epochs = 1000000;  // an upper bound only
+  o.eval_every = 10;
+  if (fs::exists(run_dir / "last.pth")) o.resume = run_dir.string();  // an interrupted run spends the time it has left
+  return o;
+}
+
+// 2. Training on crops for the time budget, then the weights in the
+// whole-scan network. False when interrupted.
+bool train_step(const DemoArgs& a, const fs::path& data, const fs::path& run_dir, const fs::path& trained,
+                const SensorProfile& profile) {
+  const ModelConfig cfg = demo_model(a.embed_dim, a.crop, a.drop_path),
+                    full = demo_model(a.embed_dim, profile.cols, a.drop_path);
+  const fs::path last = run_dir / "last.pth";
+  if (trained_already(last, trained, cfg)) {
+    std::printf("[2/5] reusing the trained network %s\n", trained.c_str());
+    return true;
+  }
+  const TrainOptions o = demo_train_options(a, data, run_dir, profile, cfg);
+  std::printf("[2/5] training TULIP (C=%lld, %lld parameters) on %d-column crops, batch %d, for %.1f min "
+              "(warmup + cosine over the time)\n",
+              (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, a.batch, a.minutes);
+  Distributed single(DistEnv{}, torch::kCPU);
+  install_stop_handlers();
+  const TrainResult r = train(o, single);
+  std::printf("  loss %.4f -> %.4f over %lld steps (%.4f s a step, median), %.1f min of training\n", r.first_loss,
+              r.last_loss, (long long)r.steps, r.step_seconds, r.train_seconds / 60);
+  if (r.interrupted) {
+    std::printf("interrupted; run `tulip demo` again to continue\n");
+    return false;
+  }
+  TulipNet net = make_tulip(full, a.seed);
+  load_state_dict(*net, read_checkpoint(last.string()).model, last.string());
+  save_checkpoint(trained.string(), *net);
+  std::printf("  whole-scan network (%lldx%lld -> %lldx%lld): %s\n", (long long)full.img_size[0],
+              (long long)full.img_size[1], (long long)full.target_img_size[0], (long long)full.target_img_size[1],
+              trained.c_str());
+  return true;
+}
+
+// 3. One protocol on the held-out scans: the trained network, bilinear,
+// nearest, MC dropout and the untrained network.
+EvalResult evaluate_protocol(const DemoArgs& a, const fs::path& data, const fs::path& trained,
+                             const fs::path& untrained, Protocol p, nlohmann::json& summary) {
+  EvalOptions e;
+  e.data = data.string();
+  e.model.profile = "kitti";
+  e.protocol = p;
+  e.methods = {"tulip", "bilinear", "nearest"};
+  e.keep_samples = p == Protocol::Official ? a.report_frames : 0;
+  e.model.checkpoint = trained.string();
+  Progress line;
+  EvalResult r = evaluate_split(e, [&](size_t d, size_t n) {
+    if (!a.quiet) line.update(strprintf("  %s: %zu/%zu frames", protocol_name(p), d, n));
+  });
+  line.finish();
+  e.methods = {"tulip"};
+  if (a.mc > 0) {
+    EvalOptions m = e;
+    m.model.mc_passes = a.mc;
+    append_method(r, evaluate_split(m), "tulip", "tulip MC" + std::to_string(a.mc));
+  }
+  e.model.checkpoint = untrained.string();
+  append_method(r, evaluate_split(e), "tulip", "untrained");
+  if (!a.quiet) std::fprintf(stderr, "\n");
+  std::printf("\nprotocol: %s\n%s", protocol_name(p), comparison_table(r).c_str());
+  summary[protocol_name(p)] = summary_json(r, e);
+  return r;
+}
+
 int run(const DemoArgs& a) {
   const auto t0 = Clock::now();
   std::setvbuf(stdout, nullptr, _IOLBF, 0);  // progress in order with stderr's, also into a log file
   configure_threads(a.threads);
   const fs::path out = a.out, data = out / "data", run_dir = out / "run", report = out / "report";
+  const fs::path untrained = out / "untrained.pth", trained = out / "tulip.pth";
   fs::create_directories(out);
   const SensorProfile profile = builtin_profile("kitti");
 
-  // 1. Data.
-  if (fs::exists(data / "dataset.json")) {
-    std::printf("[1/5] reusing the simulated dataset in %s\n", data.c_str());
-  } else {
-    std::printf("[1/5] simulating %d training + %d held-out KITTI-profile scans (other scene seeds) into %s\n",
-                a.train, a.val, data.c_str());
-    DatasetSpec spec;
-    spec.out_dir = data.string();
-    spec.profile = profile;
-    spec.scene = default_scene_config(profile);
-    spec.train = a.train;
-    spec.val = a.val;
-    spec.seed = a.seed;
-    spec.previews = 2;
-    Progress line;
-    simulate_dataset(spec, [&](const DatasetProgress& p) {
-      if (!a.quiet) line.update(strprintf("  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));
-    });
-    line.finish();
-  }
+  simulate_step(a, data, profile);
+  if (!fs::exists(untrained))
+    save_checkpoint(untrained.string(), *make_tulip(demo_model(a.embed_dim, profile.cols, a.drop_path), a.seed));
+  if (!train_step(a, data, run_dir, trained, profile)) return 0;
 
-  // 2. Training on crops, sized to the time budget from a measured step.
-  const ModelConfig cfg = demo_model(a.embed_dim, a.crop, a.drop_path),
-                    full = demo_model(a.embed_dim, profile.cols, a.drop_path);
-  const fs::path untrained = out / "untrained.pth", last = run_dir / "last.pth", trained = out / "tulip.pth";
-  if (!fs::exists(untrained)) save_checkpoint(untrained.string(), *make_tulip(full, a.seed));
-  bool have = false;
-  if (fs::exists(last) && fs::exists(trained)) {
-    Checkpoint ck = read_checkpoint(last.string());
-    auto tr = ck.get("tulip_train");
-    auto fin = tr ? tr->get("finished") : nullptr;
-    have = fin && fin->is(pickle::Kind::boolean) && fin->b && ck.config && *ck.config == cfg;
-  }
-  if (have) {
-    std::printf("[2/5] reusing the trained network %s\n", trained.c_str());
-  } else {
-    TrainOptions o;
-    o.data = data.string();
-    o.out = run_dir.string();
-    o.profile = profile;
-    o.model = cfg;
-    o.model_name = "demo (tulip_base structure, C=" + std::to_string(cfg.embed_dim) + ")";
-    o.batch = a.batch;
-    o.crop_width = a.crop;
-    o.lr = a.lr;
-    o.seed = a.seed;
-    o.val_frames = 4;
-    o.save_every = 0;
-    o.workers = 1;
-    o.threads = a.train_threads;
-    o.quiet = a.quiet;
-    // The schedule runs over the time budget, not a step count: whatever the
-    // machine's speed, the cosine ends when the budget does.
-    o.budget_minutes = a.minutes;
-    o.warmup_minutes = a.warmup_minutes >= 0 ? a.warmup_minutes : a.minutes / 40;
-    o.epochs = 1000000;  // an upper bound only
-    o.eval_every = 10;
-    if (fs::exists(last)) o.resume = run_dir.string();  // an interrupted run spends the time it has left
-    std::printf("[2/5] training TULIP (C=%lld, %lld parameters) on %d-column crops, batch %d, for %.1f min "
-                "(warmup + cosine over the time)\n",
-                (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, a.batch, a.minutes);
-    Distributed single(DistEnv{}, torch::kCPU);
-    install_stop_handlers();
-    TrainResult r = train(o, single);
-    std::printf("  loss %.4f -> %.4f over %lld steps (%.4f s a step, median), %.1f min of training\n", r.first_loss,
-                r.last_loss, (long long)r.steps, r.step_seconds, r.train_seconds / 60);
-    if (r.interrupted) {
-      std::printf("interrupted; run `tulip demo` again to continue\n");
-      return 0;
-    }
-    // The same weights in the whole-scan network.
-    TulipNet net = make_tulip(full, a.seed);
-    load_state_dict(*net, read_checkpoint(last.string()).model, last.string());
-    save_checkpoint(trained.string(), *net);
-    std::printf("  whole-scan network (%lldx%lld -> %lldx%lld): %s\n", (long long)full.img_size[0],
-                (long long)full.img_size[1], (long long)full.target_img_size[0], (long long)full.target_img_size[1],
-                trained.c_str());
-  }
-
-  // 3. Evaluation on the held-out scans, both protocols.
   std::printf("[3/5] evaluating on %d held-out scans\n", a.val);
   nlohmann::json summary = nlohmann::json::object();
-  EvalResult official;
-  for (Protocol p : {Protocol::Official, Protocol::Valid}) {
-    EvalOptions e;
-    e.data = data.string();
-    e.model.profile = "kitti";
-    e.protocol = p;
-    e.methods = {"tulip", "bilinear", "nearest"};
-    e.keep_samples = p == Protocol::Official ? a.report_frames : 0;
-    e.model.checkpoint = trained.string();
-    Progress line;
-    EvalResult r = evaluate_split(e, [&](size_t d, size_t n) {
-      if (!a.quiet) line.update(strprintf("  %s: %zu/%zu frames", protocol_name(p), d, n));
-    });
-    line.finish();
-    e.methods = {"tulip"};
-    if (a.mc > 0) {
-      EvalOptions m = e;
-      m.model.mc_passes = a.mc;
-      append_method(r, evaluate_split(m), "tulip", "tulip MC" + std::to_string(a.mc));
-    }
-    e.model.checkpoint = untrained.string();
-    EvalResult u = evaluate_split(e);
-    append_method(r, u, "tulip", "untrained");
-    if (!a.quiet) std::fprintf(stderr, "\n");
-    std::printf("\nprotocol: %s\n%s", protocol_name(p), comparison_table(r).c_str());
-    summary[protocol_name(p)] = summary_json(r, e);
-    if (p == Protocol::Official) official = std::move(r);
-  }
+  const EvalResult official = evaluate_protocol(a, data, trained, untrained, Protocol::Official, summary);
+  evaluate_protocol(a, data, trained, untrained, Protocol::Valid, summary);
 
   // 4. Report.
   ReportInput in = report_input(official);
@@ -226,7 +249,7 @@ int run(const DemoArgs& a) {
 Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compare with bilinear, write a report",
                [](CLI::App& app) {
                  auto a = std::make_shared<DemoArgs>();
-                 app.add_option("--out", a->out, "Output folder (reused by a second run)")->capture_default_str();
+                 cli::add_output(app, a->out, "Output folder (reused by a second run)")->capture_default_str();
                  app.add_option("--minutes", a->minutes, "Training time budget")->capture_default_str();
                  app.add_option("--train", a->train, "Simulated training scans")->capture_default_str();
                  app.add_option("--val", a->val, "Held-out scans")->capture_default_str();
@@ -239,7 +262,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                      ->capture_default_str();
                  app.add_option("--crop-width,--crop", a->crop, "Training crop width (columns)")->capture_default_str();
                  app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
-                 app.add_option("--threads", a->threads, "Compute threads of simulation and evaluation (0 = all)");
+                 cli::add_threads(app, a->threads, "Compute threads of simulation and evaluation");
                  app.add_option("--train-threads", a->train_threads,
                                 "Compute threads of training (0 = all; the small network trains fastest on one)")
                      ->capture_default_str();
@@ -247,7 +270,7 @@ Registrar reg({"demo", "The main job: simulate scans, train a small TULIP, compa
                  app.add_option("--real", a->real,
                                 "A real 64-beam KITTI scan (.bin) for the last step (default: the one that ships, "
                                 "examples/real/kitti_000000.bin)");
-                 app.add_flag("--quiet", a->quiet, "No progress lines");
+                 cli::add_quiet(app, a->quiet);
                  return std::function<int()>([a] {
                    if (a->minutes <= 0 || a->lr <= 0 || a->train < a->batch || a->val < 1 || a->batch < 1)
                      throw UsageError("--minutes > 0, --lr > 0, --train >= --batch, --val >= 1 and --batch >= 1 are needed");

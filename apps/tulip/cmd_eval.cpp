@@ -77,7 +77,7 @@ cli::Registrar reg(
                          "none, and with --method naming only baselines, no model runs)");
        app.add_option("--data", e.data, "Dataset root (ROOT/val/*.npy, or a CARLA tree)")->required();
        app.add_option("--low-data", e.low_data, "Separate low-res root (default: rows 0, f, 2f, ... of --data)");
-       app.add_option("--profile", e.model.profile, "Sensor profile: kitti, durlar, carla or a .json file")
+       cli::add_profile(app, e.model.profile)
            ->capture_default_str();
        app.add_option("--method", e.methods,
                       "tulip | lidarsr | iln (the checkpoint's kind) | bilinear | nearest | bicubic, repeatable "
@@ -92,10 +92,10 @@ cli::Registrar reg(
            ->capture_default_str();
        app.add_option("--frames", e.frames, "Only the first N validation frames (0 = all)")->capture_default_str();
        app.add_option("--batch", e.batch, "Frames per network call")->capture_default_str();
-       app.add_option("--out", a->out, "Write frames.jsonl and summary.json (and the report) here");
+       cli::add_output(app, a->out, "Write frames.jsonl and summary.json (and the report) here");
        app.add_flag("--report", a->report, "Write an HTML report with images and .ply clouds of a few frames");
        app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
-       app.add_flag("--quiet", a->quiet, "No progress line");
+       cli::add_quiet(app, a->quiet);
        return [a] { return run(*a); };
      }});
 

@@ -65,8 +65,8 @@ tulip::cli::Registrar reg(
        app.add_option("--config", o->config,
                       "model config JSON (keys of fixtures/parity/*/config.json); overrides the checkpoint's");
        app.add_option("--input", o->input, "B x in_chans x H x W array, H x W = the model's img_size")->required();
-       app.add_option("--out,--output", o->output, "B x 1 x Ht x Wt float32 output (written atomically)")->required();
-       app.add_option("--device", o->device, "cpu, cuda or cuda:N")->capture_default_str();
+       tulip::cli::add_output(app, o->output, "B x 1 x Ht x Wt float32 output (written atomically)")->required();
+       tulip::cli::add_device(app, o->device);
        app.add_option("--batch", o->batch, "images per forward pass")->capture_default_str();
        tulip::cli::add_precision(app, o->precision);
        return [o] { return run(*o); };

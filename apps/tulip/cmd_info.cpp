@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "model/checkpoint.h"
 #include "model/networks.h"
 #include "model/summary.h"
@@ -99,9 +100,7 @@ tulip::cli::Registrar reg(
        auto o = std::make_shared<Options>();
        auto* ck = app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip; TULIP, LiDAR-SR or ILN)");
        app.add_option("--config", o->config, "model config JSON overriding the checkpoint's architecture");
-       auto* pr = app.add_option("--preset", o->preset, "preset name (see below)");
-       app.add_option("--low", o->low, "input height and width")->expected(2);
-       app.add_option("--high", o->high, "output height and width")->expected(2);
+       auto* pr = tulip::cli::add_shape(app, o->preset, o->low, o->high, "Preset name (see below)");
        ck->excludes(pr);
        app.footer(presets_help());
        return [o] { return run(*o); };

@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "eval/frame_io.h"
 #include "eval/metrics.h"
 #include "eval/summary.h"
@@ -78,7 +79,7 @@ cli::Registrar reg({"metrics", "Upsampling metrics (MAE, chamfer, voxel IoU/F1, 
                       auto a = std::make_shared<Args>();
                       app.add_option("--gt", a->gt, "Ground truth: normalized H x W range image (.npy)")->required();
                       app.add_option("--pred", a->pred, "Prediction: normalized H x W range image (.npy)")->required();
-                      app.add_option("--profile", a->profile, "Sensor profile: kitti, durlar, carla or a .json file")
+                      cli::add_profile(app, a->profile)
                           ->required();
                       app.add_option("--downsample", a->downsample,
                                      "Vertical factor: rows 0, f, 2f, ... are the measured input rows")

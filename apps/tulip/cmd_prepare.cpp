@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "apps/tulip/convert_capture.h"
 #include "lidar/prepare.h"
 #include "util/error.h"
@@ -71,10 +72,10 @@ int run_scans(const PrepareArgs& a) {
 
 void common_options(CLI::App* sub, PrepareArgs& a, bool raw = true) {
   if (raw) sub->add_option("--raw", a.raw, "raw data folder")->required();
-  sub->add_option("--out", a.out, "dataset folder to create (train/, val/)")->required();
+  cli::add_output(*sub, a.out, "dataset folder to create (train/, val/)")->required();
   sub->add_option("--threads,-j", a.threads, "worker threads (default: all cores)")->check(CLI::PositiveNumber);
   sub->add_flag("--force", a.force, "replace existing train/ and val/ folders");
-  sub->add_flag("--quiet,-q", a.quiet, "no progress line");
+  cli::add_quiet(*sub, a.quiet);
 }
 
 Registrar reg({"prepare", "Build a train/val dataset of range images from raw KITTI or DurLAR drives, or your own scans",
@@ -96,10 +97,7 @@ Registrar reg({"prepare", "Build a train/val dataset of range images from raw KI
                               "(.pcap with --meta or --sensor) -> the same layout, projected with --profile");
                  common_options(scans, *a, /*raw=*/false);
                  scans->add_option("--input", a->input, "folder of scans, or a .pcap capture")->required();
-                 scans->add_option("--profile", a->profile,
-                                   "the sensor: " + builtin_profile_names() +
-                                       ", a profile .json or an Ouster metadata .json (captures: default the "
-                                       "--meta file or the --sensor model)");
+                 cli::add_profile(*scans, a->profile, "captures: default the --meta file or the --sensor model");
                  scans->add_option("--val-every", a->val_every,
                                    "every N-th scan (in sorted order) goes to val, the rest to train; 0 = no val")
                      ->capture_default_str()

@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "eval/realism.h"
 #include "lidar/scan_io.h"
 #include "sim/lasers.h"
@@ -94,9 +95,9 @@ cli::Registrar reg(
                       "DIR/train and DIR/val are read when present")
            ->required();
        app.add_option("--sim", a->sim, "Folder of simulated scans or range images, as --real");
-       app.add_option("--profile", a->profile, "Sensor profile both sets are projected with")
+       cli::add_profile(app, a->profile, "both sets are projected with it")
            ->capture_default_str();
-       app.add_option("--out", a->out, "Also write report.json, report.txt and realism.png here");
+       cli::add_output(app, a->out, "Also write report.json, report.txt and realism.png here");
        app.add_option("--limit", a->limit, "At most this many files per set (0: all)");
        app.add_flag("--lasers", a->lasers,
                     "Print the per-ring elevation and origin height fitted to the real scans (stored "

@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "sim/dataset.h"
 #include "util/error.h"
 #include "util/progress.h"
@@ -54,10 +55,10 @@ int run_simulate(const SimulateArgs& a) {
 Registrar reg({"simulate", "Simulate a LiDAR dataset of procedural street scenes (train/ val/ dataset.json)",
                [](CLI::App& app) {
                  auto a = std::make_shared<SimulateArgs>();
-                 app.add_option("--profile", a->profile, "kitti, durlar, carla or a profile .json (default kitti)");
+                 cli::add_profile(app, a->profile, "default kitti");
                  app.add_option("--rows", a->rows, "image rows (carla: 16..256; default the profile's)");
                  app.add_option("--cols", a->cols, "image columns (carla: 1024/2048/4096)");
-                 app.add_option("--out", a->out, "dataset folder to create")->required();
+                 cli::add_output(app, a->out, "dataset folder to create")->required();
                  app.add_option("--train", a->train, "number of training scans");
                  app.add_option("--val", a->val, "number of validation scans (scenes disjoint from train)");
                  app.add_option("--seed", a->seed, "base seed (default 0)");
@@ -67,9 +68,9 @@ Registrar reg({"simulate", "Simulate a LiDAR dataset of procedural street scenes
                  app.add_option("--style", a->style, "scene style: any, dense, suburban, open (default any)");
                  app.add_option("--preview", a->preview, "write PNG previews of the first K range images");
                  app.add_option("--format", a->format, "npy (range images, default) or bin, pcd, ply (points)");
-                 app.add_option("--threads", a->threads, "worker threads (default: all cores)");
+                 cli::add_threads(app, a->threads, "Worker threads");
                  app.add_flag("--force", a->force, "replace an existing dataset in --out");
-                 app.add_flag("--quiet", a->quiet, "no progress line");
+                 cli::add_quiet(app, a->quiet);
                  return [a] { return run_simulate(*a); };
                }});
 

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/shared_options.h"
 #include "infer/shipped_models.h"
 #include "lidar/profile.h"
 #include "model/checkpoint.h"
@@ -162,120 +163,152 @@ void baseline_architecture(CLI::App& app, Args& a, ModelKind kind, Size2 low, Si
   if (app.get_option("--weight-decay")->count() == 0) o.weight_decay = 0;
 }
 
+void add_data_options(CLI::App& app, Args& a) {
+  auto& o = a.o;
+  app.add_option("--data", o.data, "Dataset root (train/ val/ of H x W x 2 .npy, or a CARLA tree)")
+      ->required();
+  app.add_option("--low-data", o.low_data, "Separate low-res root (default: rows 0,f,2f of --data)");
+  cli::add_profile(app, a.profile)
+      ->capture_default_str();
+  cli::add_output(app, o.out, "Run folder: checkpoints, log.jsonl, run.json")->required();
+}
+
+void add_model_options(CLI::App& app, Args& a) {
+  auto& o = a.o;
+  app.add_option("--model", a.model, "tulip | lidarsr | iln (the paper's baselines)")
+      ->capture_default_str();
+  cli::add_shape(app, a.preset, a.low, a.high,
+            "tulip_base (default) | tulip_large | swin_unet | model1 | model2 | model3 | model4",
+            "Input H W (default: profile rows / factor, profile cols)", "Target H W (default: the profile's)");
+  app.add_option("--config", a.config, "Model config JSON (keys of fixtures/parity/*/config.json)");
+  app.add_option("--run-config", a.run_config, "JSON or YAML (.yaml/.yml) of these options, e.g. a run's run.json");
+  app.add_option("--factor", o.factor, "Vertical upsampling factor")->capture_default_str();
+  app.add_option("--window", a.window, "Window Mh Mw")->expected(2);
+  app.add_option("--patch", a.patch, "Patch ph pw")->expected(2);
+  app.add_option("--embed-dim", a.embed_dim, "Channels of stage 0");
+  app.add_option("--depths", a.depths, "Swin blocks per stage");
+  app.add_option("--heads", a.heads, "Attention heads per stage");
+  app.add_option("--drop-path", a.drop_path, "Drop path rate");
+  app.add_option("--drop", a.drop, "Dropout rate");
+  app.add_option("--attn-drop", a.attn_drop, "Attention dropout rate");
+  app.add_flag("--no-circular-padding", a.no_cp, "Plain patch embedding");
+  app.add_flag("--no-patch-unmerging", a.no_pu, "Patch expanding instead of unmerging");
+  app.add_flag("--no-pixel-shuffle", a.no_ps, "Patch-expanding head instead of pixel shuffle");
+  app.add_flag("--no-log", a.no_log, "Train on normalized range, not log1p");
+}
+
+void add_schedule_options(CLI::App& app, Args& a) {
+  auto& o = a.o;
+  app.add_option("--epochs", o.epochs)->capture_default_str();
+  app.add_option("--batch", o.batch, "Batch per process")->capture_default_str();
+  app.add_option("--accum-iter", o.accum_iter, "Gradient accumulation steps")->capture_default_str();
+  app.add_option("--lr", o.lr)->capture_default_str();
+  app.add_option("--min-lr", o.min_lr)->capture_default_str();
+  app.add_option("--warmup-epochs", o.warmup_epochs)->capture_default_str();
+  app.add_option("--weight-decay", o.weight_decay)->capture_default_str();
+  app.add_option("--crop-width", o.crop_width, "Train on random crops of this width")->capture_default_str();
+  app.add_flag("--roll", o.roll, "Random horizontal roll (same for input and target)");
+}
+
+void add_run_options(CLI::App& app, Args& a) {
+  auto& o = a.o;
+  app.add_option("--seed", o.seed)->capture_default_str();
+  cli::add_device(app, o.device);
+  app.add_flag("--no-amp", a.no_amp, "No fp16 autocast on CUDA");
+  app.add_option("--workers", o.workers, "Data loading threads")->capture_default_str();
+  cli::add_threads(app, o.threads, "Compute threads per process")->capture_default_str();
+  app.add_option("--eval-every", o.eval_every, "Validate every K epochs (0 = never)")->capture_default_str();
+  app.add_option("--save-every", o.save_every, "checkpoint-<epoch>.pth every K epochs")->capture_default_str();
+  app.add_option("--keep", o.keep_checkpoints, "Keep only the newest K checkpoint-<epoch>.pth (0 = all)");
+  app.add_option("--val-frames", o.val_frames, "Validate on the first N frames (0 = all)");
+  app.add_option("--init", o.init,
+                 "Start from this checkpoint's weights (fine-tuning; a shipped model's name such as "
+                 "kitti-sim works): its architecture unless --preset/--config, new optimizer and "
+                 "schedule");
+  app.add_option("--resume", o.resume, "Run folder (its last.pth) or .pth to continue from");
+  app.add_option("--budget-minutes", o.budget_minutes,
+                 "Schedule by training time: cosine over this many minutes, then stop (epochs = upper bound)");
+  app.add_option("--warmup-minutes", o.warmup_minutes, "Linear warmup of a --budget-minutes schedule");
+  app.add_option("--max-minutes", o.max_minutes, "Stop and save after this wall time");
+  app.add_option("--max-steps", o.max_steps, "Stop and save after this many optimizer steps");
+  app.add_option("--nproc", a.nproc, "Start N local ranks (Gloo on CPU, NCCL on CUDA)")->capture_default_str();
+  cli::add_quiet(app, o.quiet);
+}
+
+// This command line again in N workers, without --nproc.
+int launch_ranks(int nproc) {
+  std::vector<std::string> argv;
+  const auto& all = original_args();
+  for (size_t i = 0; i < all.size(); ++i) {
+    if (all[i] == "--nproc") {
+      ++i;
+      continue;
+    }
+    if (all[i].rfind("--nproc=", 0) == 0) continue;
+    argv.push_back(all[i]);
+  }
+  std::cerr << "starting " << nproc << " local ranks\n";
+  return launch_local_workers(nproc, argv, free_port());
+}
+
+// The profile at the target size and the network's low / high sizes (the crop's width when cropping).
+std::pair<Size2, Size2> image_sizes(Args& a) {
+  auto& o = a.o;
+  o.profile = resolve_profile(a.profile);
+  if (a.high.empty()) a.high = {o.profile.rows, o.profile.cols};
+  if (a.high[0] != o.profile.rows) o.profile = resolve_profile(a.profile, a.high[0], a.high[1]);
+  if (a.low.empty()) a.low = {a.high[0] / o.factor, a.high[1]};
+  if (a.low[0] * o.factor != a.high[0]) throw UsageError("--low rows x --factor must equal --high rows");
+  const int w = o.crop_width > 0 ? o.crop_width : a.high[1];
+  return {Size2{a.low[0], w}, Size2{a.high[0], w}};
+}
+
+// The network to train: a resumed run is the kind it was, else --model.
+void choose_network(CLI::App& app, Args& a, Size2 low, Size2 high) {
+  auto& o = a.o;
+  if (!o.resume.empty() && (app.get_option("--model")->count() == 0 || a.model != "tulip")) {
+    a.resumed = read_checkpoint(resume_path(o.resume)).network;
+    if (a.resumed && app.get_option("--model")->count() == 0) a.model = a.resumed->name();
+  }
+  const ModelKind kind = parse_kind(a.model);
+  if (kind == ModelKind::tulip) tulip_architecture(a, low, high);
+  else baseline_architecture(app, a, kind, low, high);
+  o.model.validate();
+}
+
+void print_result(const TrainResult& r) {
+  std::cout << "trained " << r.epochs_done << " epochs, " << r.steps << " steps; loss " << r.first_loss << " -> "
+            << r.last_loss;
+  if (r.step_seconds > 0) std::cout << "; " << r.step_seconds << " s a step (median)";
+  if (r.best_val_mae_m >= 0) std::cout << "; best val MAE " << r.best_val_mae_m << " m";
+  std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
+}
+
+int run(CLI::App& app, Args& a) {
+  auto& o = a.o;
+  apply_run_config(app, a);  // first: it may set any option below
+  if (a.nproc > 1 && !std::getenv("WORLD_SIZE")) return launch_ranks(a.nproc);
+  const DistEnv env = DistEnv::from_environment();
+  const auto [low, high] = image_sizes(a);
+  if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
+  choose_network(app, a, low, high);
+  o.amp = !a.no_amp;
+  if (o.device == "cuda" && env.world_size > 1) o.device = "cuda:" + std::to_string(env.local_rank);
+  install_stop_handlers();
+  Distributed dist(env, torch::Device(o.device.rfind("cuda", 0) == 0 ? torch::kCUDA : torch::kCPU));
+  const TrainResult r = train(o, dist);
+  if (dist.is_main()) print_result(r);
+  return 0;
+}
+
 Registrar reg({"train", "Train TULIP on a dataset (single process, --nproc N local ranks, or torchrun variables)",
                [](CLI::App& app) {
                  auto a = std::make_shared<Args>();
-                 auto& o = a->o;
-                 app.add_option("--data", o.data, "Dataset root (train/ val/ of H x W x 2 .npy, or a CARLA tree)")
-                     ->required();
-                 app.add_option("--low-data", o.low_data, "Separate low-res root (default: rows 0,f,2f of --data)");
-                 app.add_option("--profile", a->profile, "kitti | durlar | carla | custom profile .json")
-                     ->capture_default_str();
-                 app.add_option("--out", o.out, "Run folder: checkpoints, log.jsonl, run.json")->required();
-                 app.add_option("--model", a->model, "tulip | lidarsr | iln (the paper's baselines)")
-                     ->capture_default_str();
-                 app.add_option("--preset", a->preset,
-                                "tulip_base (default) | tulip_large | swin_unet | model1 | model2 | model3 | model4");
-                 app.add_option("--config", a->config, "Model config JSON (keys of fixtures/parity/*/config.json)");
-                 app.add_option("--run-config", a->run_config, "JSON or YAML (.yaml/.yml) of these options, e.g. a run's run.json");
-                 app.add_option("--low", a->low, "Input H W (default: profile rows / factor, profile cols)")->expected(2);
-                 app.add_option("--high", a->high, "Target H W (default: the profile's)")->expected(2);
-                 app.add_option("--factor", o.factor, "Vertical upsampling factor")->capture_default_str();
-                 app.add_option("--window", a->window, "Window Mh Mw")->expected(2);
-                 app.add_option("--patch", a->patch, "Patch ph pw")->expected(2);
-                 app.add_option("--embed-dim", a->embed_dim, "Channels of stage 0");
-                 app.add_option("--depths", a->depths, "Swin blocks per stage");
-                 app.add_option("--heads", a->heads, "Attention heads per stage");
-                 app.add_option("--drop-path", a->drop_path, "Drop path rate");
-                 app.add_option("--drop", a->drop, "Dropout rate");
-                 app.add_option("--attn-drop", a->attn_drop, "Attention dropout rate");
-                 app.add_flag("--no-circular-padding", a->no_cp, "Plain patch embedding");
-                 app.add_flag("--no-patch-unmerging", a->no_pu, "Patch expanding instead of unmerging");
-                 app.add_flag("--no-pixel-shuffle", a->no_ps, "Patch-expanding head instead of pixel shuffle");
-                 app.add_flag("--no-log", a->no_log, "Train on normalized range, not log1p");
-                 app.add_option("--epochs", o.epochs)->capture_default_str();
-                 app.add_option("--batch", o.batch, "Batch per process")->capture_default_str();
-                 app.add_option("--accum-iter", o.accum_iter, "Gradient accumulation steps")->capture_default_str();
-                 app.add_option("--lr", o.lr)->capture_default_str();
-                 app.add_option("--min-lr", o.min_lr)->capture_default_str();
-                 app.add_option("--warmup-epochs", o.warmup_epochs)->capture_default_str();
-                 app.add_option("--weight-decay", o.weight_decay)->capture_default_str();
-                 app.add_option("--crop-width", o.crop_width, "Train on random crops of this width")->capture_default_str();
-                 app.add_flag("--roll", o.roll, "Random horizontal roll (same for input and target)");
-                 app.add_option("--seed", o.seed)->capture_default_str();
-                 app.add_option("--device", o.device, "cpu | cuda | cuda:N")->capture_default_str();
-                 app.add_flag("--no-amp", a->no_amp, "No fp16 autocast on CUDA");
-                 app.add_option("--workers", o.workers, "Data loading threads")->capture_default_str();
-                 app.add_option("--threads", o.threads, "Compute threads per process (0 = all)")->capture_default_str();
-                 app.add_option("--eval-every", o.eval_every, "Validate every K epochs (0 = never)")->capture_default_str();
-                 app.add_option("--save-every", o.save_every, "checkpoint-<epoch>.pth every K epochs")->capture_default_str();
-                 app.add_option("--keep", o.keep_checkpoints, "Keep only the newest K checkpoint-<epoch>.pth (0 = all)");
-                 app.add_option("--val-frames", o.val_frames, "Validate on the first N frames (0 = all)");
-                 app.add_option("--init", o.init,
-                                "Start from this checkpoint's weights (fine-tuning; a shipped model's name such as "
-                                "kitti-sim works): its architecture unless --preset/--config, new optimizer and "
-                                "schedule");
-                 app.add_option("--resume", o.resume, "Run folder (its last.pth) or .pth to continue from");
-                 app.add_option("--budget-minutes", o.budget_minutes,
-                                "Schedule by training time: cosine over this many minutes, then stop (epochs = upper bound)");
-                 app.add_option("--warmup-minutes", o.warmup_minutes, "Linear warmup of a --budget-minutes schedule");
-                 app.add_option("--max-minutes", o.max_minutes, "Stop and save after this wall time");
-                 app.add_option("--max-steps", o.max_steps, "Stop and save after this many optimizer steps");
-                 app.add_option("--nproc", a->nproc, "Start N local ranks (Gloo on CPU, NCCL on CUDA)")->capture_default_str();
-                 app.add_flag("--quiet", o.quiet, "No progress line");
-                 return std::function<int()>([a, &app]() {
-                   auto& o = a->o;
-                   apply_run_config(app, *a);  // first: it may set any option below
-                   if (a->nproc > 1 && !std::getenv("WORLD_SIZE")) {
-                     // Re-run this command line in N workers, without --nproc.
-                     std::vector<std::string> argv;
-                     const auto& all = original_args();
-                     for (size_t i = 0; i < all.size(); ++i) {
-                       if (all[i] == "--nproc") {
-                         ++i;
-                         continue;
-                       }
-                       if (all[i].rfind("--nproc=", 0) == 0) continue;
-                       argv.push_back(all[i]);
-                     }
-                     std::cerr << "starting " << a->nproc << " local ranks\n";
-                     return launch_local_workers(a->nproc, argv, free_port());
-                   }
-                   DistEnv env = DistEnv::from_environment();
-                   o.profile = resolve_profile(a->profile);
-                   if (a->high.empty()) a->high = {o.profile.rows, o.profile.cols};
-                   if (a->high[0] != o.profile.rows)
-                     o.profile = resolve_profile(a->profile, a->high[0], a->high[1]);
-                   if (a->low.empty()) a->low = {a->high[0] / o.factor, a->high[1]};
-                   if (a->low[0] * o.factor != a->high[0])
-                     throw UsageError("--low rows x --factor must equal --high rows");
-                   int w = o.crop_width > 0 ? o.crop_width : a->high[1];
-                   Size2 low{a->low[0], w}, high{a->high[0], w};
-                   if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
-                   if (!o.resume.empty() && (app.get_option("--model")->count() == 0 || a->model != "tulip")) {
-                     // A resumed run is the kind it was.
-                     a->resumed = read_checkpoint(resume_path(o.resume)).network;
-                     if (a->resumed && app.get_option("--model")->count() == 0) a->model = a->resumed->name();
-                   }
-                   const ModelKind kind = parse_kind(a->model);
-                   if (kind == ModelKind::tulip) tulip_architecture(*a, low, high);
-                   else baseline_architecture(app, *a, kind, low, high);
-                   o.amp = !a->no_amp;
-                   if (o.device.rfind("cuda", 0) == 0 && o.device == "cuda" && env.world_size > 1)
-                     o.device = "cuda:" + std::to_string(env.local_rank);
-                   o.model.validate();
-                   install_stop_handlers();
-                   Distributed dist(env, torch::Device(o.device.rfind("cuda", 0) == 0 ? torch::kCUDA : torch::kCPU));
-                   TrainResult r = train(o, dist);
-                   if (dist.is_main()) {
-                     std::cout << "trained " << r.epochs_done << " epochs, " << r.steps << " steps; loss "
-                               << r.first_loss << " -> " << r.last_loss;
-                     if (r.step_seconds > 0) std::cout << "; " << r.step_seconds << " s a step (median)";
-                     if (r.best_val_mae_m >= 0) std::cout << "; best val MAE " << r.best_val_mae_m << " m";
-                     std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
-                   }
-                   return 0;
-                 });
+                 add_data_options(app, *a);
+                 add_model_options(app, *a);
+                 add_schedule_options(app, *a);
+                 add_run_options(app, *a);
+                 return std::function<int()>([a, &app]() { return run(app, *a); });
                }});
 
 }  // namespace cmd_train

@@ -178,12 +178,11 @@ cli::Registrar reg(
                       "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
                       "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
            ->required();
-       app.add_option("--out,--output", a->output, "Output cloud file, or folder when --input is a folder")->required();
+       cli::add_output(app, a->output, "Output cloud file, or folder when --input is a folder")->required();
        app.add_option("--fields", a->read.bin_fields,
                       "Raw .bin record layout, e.g. xyzi, xyzir, xyzirt (default: by name: KITTI xyzi, nuScenes "
                       "*.pcd.bin xyzir)");
-       app.add_option("--profile", a->up.profile,
-                      "Sensor profile: " + builtin_profile_names() + ", a profile .json or an Ouster metadata .json")
+       cli::add_profile(app, a->up.profile)
            ->capture_default_str();
        app.add_option("--format", a->format, "Cloud format: ply, pcd, bin, npy (default: the --out extension; "
                                              "ply for folders)");
@@ -191,7 +190,7 @@ cli::Registrar reg(
                     "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");
        app.add_flag("--sigma", a->sigma, "Also write the MC sigma map, <output>_sigma.npy (H x W, m; needs --mc)");
        app.add_option("--batch", a->batch, "Frames per network call for folders (without MC)")->capture_default_str();
-       app.add_flag("--quiet", a->quiet, "No progress line");
+       cli::add_quiet(app, a->quiet);
        return [a] { return run(*a); };
      }});
 

@@ -1,4 +1,4 @@
-// Options that several commands share, declared once.
+// Options of the commands that run a model, declared once (the others are in shared_options.h).
 #pragma once
 #include <CLI/CLI.hpp>
 #include <string>
@@ -6,6 +6,7 @@
 
 #include "infer/fast_tulip.h"
 #include "infer/upsampler.h"
+#include "apps/tulip/shared_options.h"
 
 namespace tulip::cli {
 
@@ -47,7 +48,7 @@ inline void add_model_options(CLI::App& app, UpsamplerOptions& o) {
                  "MC rule lambda: a pixel is dropped where sigma >= lambda * mean (default: the profile's, 0.03 "
                  "kitti/carla, 0.0005 durlar)")
       ->group(g);
-  app.add_option("--device", o.device, "cpu | cuda | cuda:N")->capture_default_str()->group(g);
+  add_device(app, o.device)->group(g);
   add_precision(app, o.precision)->group(g);
   app.add_option_function<std::vector<int>>(
          "--high", [&o](const std::vector<int>& v) { o.rows = v[0], o.cols = v[1]; },
