@@ -155,14 +155,8 @@ py::object metrics(const FloatArray& gt, const FloatArray& pred, const std::stri
   return json_to_python(to_json(m));
 }
 
-}  // namespace
-
-PYBIND11_MODULE(tulip, m) {
-  m.doc() = "tulip: LiDAR scan upsampling with TULIP (CVPR 2024). NumPy arrays in and out; "
-            "clouds are N x C float32 (x y z intensity [ring] [time]), range images H x W x 2 (metres, intensity).";
-  py::register_exception<DataError>(m, "DataError", PyExc_ValueError);
-  py::register_exception<UsageError>(m, "UsageError", PyExc_ValueError);
-
+// Scan files in and out.
+void bind_files(py::module_& m) {
   m.def(
       "read_scan", [](const std::string& path, const std::string& fields) {
         return cloud_to_array(read_scan(path, ReadOptions{fields}));
@@ -180,6 +174,10 @@ PYBIND11_MODULE(tulip, m) {
       py::arg("path"), py::arg("points"), py::arg("fields") = "", py::arg("ascii") = false, py::arg("compress") = false,
       "Writes N x 3..6 points (x y z [intensity] [ring] [time]) by extension: .bin .pcd .ply .npy.\n"
       "ascii: text PCD/PLY; compress: PCD binary_compressed (PCL's LZF).");
+}
+
+// Points <-> range images, and rings.
+void bind_geometry(py::module_& m) {
   m.def(
       "project",
       [](const FloatArray& points, const std::string& profile, int rows, int cols) {
@@ -214,6 +212,10 @@ PYBIND11_MODULE(tulip, m) {
       py::arg("points"),
       "Rings of a scan stored ring by ring (KITTI .bin): (ring per point, ring count, whether the order looked\n"
       "ring by ring). A new ring starts where the azimuth jumps back across the seam.");
+}
+
+// Metrics and the shipped models.
+void bind_evaluation(py::module_& m) {
   m.def("metrics", &metrics, py::arg("gt"), py::arg("pred"), py::arg("profile") = "kitti",
         py::arg("protocol") = "official", py::arg("factor") = 4, py::arg("mc") = 0,
         "The paper's metrics of a prediction against the truth, both full-resolution range images in metres\n"
@@ -222,7 +224,9 @@ PYBIND11_MODULE(tulip, m) {
         "dropout passes the prediction came from (0: one plain forward).");
   m.def("shipped_model", &find_shipped_model, py::arg("profile") = "kitti",
         "Path of the model shipped for a profile, or '' when none ships.");
+}
 
+void bind_upsampler(py::module_& m) {
   py::class_<PyUpsampler>(m, "Upsampler",
                           "Dense clouds out of sparse scans.\n\n"
                           "  up = tulip.Upsampler()                  # the shipped model for kitti\n"
@@ -247,4 +251,17 @@ PYBIND11_MODULE(tulip, m) {
       .def_property_readonly("model", &PyUpsampler::model, "The model's kind: 'tulip', 'lidarsr' or 'iln'.")
       .def_property_readonly("input_shape", &PyUpsampler::input_shape, "The network's input rows, cols.")
       .def_property_readonly("output_shape", &PyUpsampler::output_shape, "The network's output rows, cols.");
+}
+
+}  // namespace
+
+PYBIND11_MODULE(tulip, m) {
+  m.doc() = "tulip: LiDAR scan upsampling with TULIP (CVPR 2024). NumPy arrays in and out; "
+            "clouds are N x C float32 (x y z intensity [ring] [time]), range images H x W x 2 (metres, intensity).";
+  py::register_exception<DataError>(m, "DataError", PyExc_ValueError);
+  py::register_exception<UsageError>(m, "UsageError", PyExc_ValueError);
+  bind_files(m);
+  bind_geometry(m);
+  bind_evaluation(m);
+  bind_upsampler(m);
 }
