@@ -158,10 +158,12 @@ struct FastTulip::Impl {
   // forward's steps.
   Tensor embed(const Tensor& input, bool mc) const;
   void run_stage(Tensor& x, const FStage& st, int64_t batch, bool mc);
-  Tensor merge(const Tensor& x, const FStage& st) const;
+  // merge and head take their input by value and drop it once used, so it
+  // is not held beside their outputs.
+  Tensor merge(Tensor x, const FStage& st) const;
   Tensor up(const Tensor& x, const FStage& st) const;
   Tensor skip(const Tensor& x, const Tensor& from_encoder, const FStage& st) const;
-  Tensor head(const Tensor& x, int64_t batch) const;
+  Tensor head(Tensor x, int64_t batch) const;
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
 };
 
@@ -603,9 +605,10 @@ void FastTulip::Impl::run_stage(Tensor& x, const FStage& st, int64_t batch, bool
   }
 }
 
-Tensor FastTulip::Impl::merge(const Tensor& x, const FStage& st) const {
+Tensor FastTulip::Impl::merge(Tensor x, const FStage& st) const {
   const int64_t d = cfg.stage_dim(st.level);
   const Tensor y = gather_rows(x, st.merge_gather, levels[st.level].l).view({-1, 4 * d});
+  x = Tensor();
   return linear(torch::layer_norm(y, {4 * d}, st.merge_ln_w, st.merge_ln_b, cfg.layer_norm_eps), st.merge_wt,
                 Tensor());
 }
@@ -625,10 +628,11 @@ Tensor FastTulip::Impl::skip(const Tensor& x, const Tensor& from_encoder, const 
 }
 
 // Head in chunks of tokens: GEMM, LeakyReLU (or LayerNorm), decoder_pred dot, scatter.
-Tensor FastTulip::Impl::head(const Tensor& input, int64_t batch) const {
+Tensor FastTulip::Impl::head(Tensor input, int64_t batch) const {
   const int64_t c0 = cfg.embed_dim;
   const double eps = cfg.layer_norm_eps;
   const Tensor x = torch::layer_norm(input, {c0}, norm_up_w, norm_up_b, eps);
+  input = Tensor();
   const int64_t ht = cfg.target_img_size[0], wt = cfg.target_img_size[1], npix = ht * wt, l0 = levels[0].l;
   auto out = torch::empty({batch, 1, ht, wt});
   float* op = out.data_ptr<float>();
@@ -670,7 +674,7 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
     run_stage(x, enc[i], batch, mc);
     mark("enc" + std::to_string(i) + " blocks", t0);
     if (i + 1 == stages) break;
-    x = merge(x, enc[i]);
+    x = merge(std::move(x), enc[i]);
     mark("enc" + std::to_string(i) + " merge", t0);
   }
   x = up(x, enc.back());
@@ -684,7 +688,7 @@ Tensor FastTulip::Impl::forward(const Tensor& input, bool mc) {
     if (st.has_up) x = up(x, st);
     mark(name + " up", t0);
   }
-  x = head(x, batch);
+  x = head(std::move(x), batch);
   mark("head", t0);
   return x;
 }
