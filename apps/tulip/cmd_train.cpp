@@ -16,6 +16,7 @@
 #include "lidar/profile.h"
 #include "model/checkpoint.h"
 #include "model/config.h"
+#include "train/architecture.h"
 #include "train/distributed.h"
 #include "train/state.h"
 #include "train/trainer.h"
@@ -97,70 +98,34 @@ void apply_run_config(CLI::App& app, Args& a) {
   }
 }
 
-// TULIP's architecture: --config, a run config's, the --init checkpoint's, or
-// a preset; then the per-field options.
-void tulip_architecture(Args& a, Size2 low, Size2 high) {
-  TrainOptions& o = a.o;
+// What the options ask of the network (train/architecture.h assembles it).
+ArchitectureRequest architecture_request(const Args& a, ModelKind kind) {
+  ArchitectureRequest r;
+  r.kind = kind;
+  r.preset = a.preset;
   if (a.config == "(run config)") {
-    o.model = config_from_json(a.run_model_config, a.run_config + " (model_config)");
-    o.model_name = a.run_config;
-  } else if (!a.config.empty()) {
-    o.model = load_config(a.config);
-    o.model_name = a.config;
-  } else if (!o.init.empty() && a.preset.empty()) {
-    // Fine-tuning: the checkpoint's own architecture at the data's sizes.
-    const Checkpoint ck = read_checkpoint(o.init);
-    if (!ck.config) throw file_error(o.init, "has no TULIP architecture to start from; give --config or --model");
-    o.model = *ck.config;
-    o.model_name = o.init;
+    r.config = a.run_model_config;
+    r.config_source = a.run_config;
   } else {
-    const std::string p = a.preset.empty() ? "tulip_base" : a.preset;
-    o.model = preset(p, low, high);
-    o.model_name = p;
+    r.config_file = a.config;
   }
-  if (a.config.empty()) o.model.set_sizes(low, high);
-  ModelConfig& m = o.model.tulip;
-  if (!a.window.empty()) m.window_size = {a.window[0], a.window[1]};
-  if (!a.patch.empty()) m.patch_size = {a.patch[0], a.patch[1]};
-  if (a.embed_dim > 0) m.embed_dim = a.embed_dim;
-  if (!a.depths.empty()) m.depths.assign(a.depths.begin(), a.depths.end());
-  if (!a.heads.empty()) m.num_heads.assign(a.heads.begin(), a.heads.end());
-  if (a.drop_path >= 0) m.drop_path_rate = a.drop_path;
-  if (a.drop >= 0) m.drop_rate = a.drop;
-  if (a.attn_drop >= 0) m.attn_drop_rate = a.attn_drop;
-  if (a.no_cp) m.circular_padding = false;
-  if (a.no_pu) m.patch_unmerging = false;
-  if (a.no_ps) m.pixel_shuffle = false;
-  if (a.no_log) m.log_transform = false;
-}
-
-// LiDAR-SR or ILN: their authors' defaults (or a run config's, or the --init
-// checkpoint's) at the data's sizes, and their optimizer settings (Adam, lr
-// 1e-4) unless given. TULIP's architecture options do not apply.
-void baseline_architecture(CLI::App& app, Args& a, ModelKind kind, Size2 low, Size2 high) {
-  TrainOptions& o = a.o;
-  const bool tulip_options = !a.preset.empty() || (!a.config.empty() && a.config != "(run config)") ||
-                             !a.window.empty() || !a.patch.empty() || a.embed_dim > 0 || !a.depths.empty() ||
-                             !a.heads.empty() || a.drop_path >= 0 || a.attn_drop >= 0 || a.no_cp || a.no_pu ||
-                             a.no_ps || a.no_log;
-  if (tulip_options)
-    throw UsageError("--preset, --config and the architecture options are TULIP's; --model " + kind_name(kind) +
-                     " takes its authors' architecture (--drop sets its dropout)");
-  if (a.config == "(run config)") {
-    o.model = spec_from_json({{"kind", kind_name(kind)}, {"config", a.run_model_config}}, a.run_config + " (model_config)");
-  } else if (!o.init.empty() || !o.resume.empty()) {
-    const std::string from = o.resume.empty() ? o.init : resume_path(o.resume);
-    const std::optional<NetworkSpec> saved = o.resume.empty() ? read_checkpoint(from).network : a.resumed;
-    if (!saved || saved->kind != kind) throw file_error(from, "is not a " + kind_name(kind) + " checkpoint");
-    o.model = *saved;
-  } else {
-    o.model = default_spec(kind, low, high);
-  }
-  o.model.set_sizes(low, high);
-  o.model_name = kind_name(kind);
-  if (a.drop >= 0) (kind == ModelKind::lidarsr ? o.model.lidarsr.dropout : o.model.iln.dropout) = a.drop;
-  if (app.get_option("--lr")->count() == 0) o.lr = 1e-4;
-  if (app.get_option("--weight-decay")->count() == 0) o.weight_decay = 0;
+  r.init = a.o.init;
+  r.resume = a.o.resume;
+  r.resumed = a.resumed;
+  TulipOverrides& t = r.tulip;
+  t.window = a.window;
+  t.patch = a.patch;
+  t.embed_dim = a.embed_dim;
+  t.depths = a.depths;
+  t.heads = a.heads;
+  t.drop_path = a.drop_path;
+  t.attn_drop = a.attn_drop;
+  t.plain_patch_embedding = a.no_cp;
+  t.patch_expanding = a.no_pu;
+  t.expanding_head = a.no_ps;
+  t.no_log = a.no_log;
+  (kind == ModelKind::tulip ? t.drop : r.dropout) = a.drop;
+  return r;
 }
 
 void add_data_options(CLI::App& app, Args& a) {
@@ -271,9 +236,12 @@ void choose_network(CLI::App& app, Args& a, Size2 low, Size2 high) {
     if (a.resumed && app.get_option("--model")->count() == 0) a.model = a.resumed->name();
   }
   const ModelKind kind = parse_kind(a.model);
-  if (kind == ModelKind::tulip) tulip_architecture(a, low, high);
-  else baseline_architecture(app, a, kind, low, high);
-  o.model.validate();
+  const Architecture arch = training_architecture(architecture_request(a, kind), low, high);
+  o.model = arch.spec;
+  o.model_name = arch.name;
+  // The baselines' authors trained with Adam at 1e-4 and no weight decay.
+  if (kind != ModelKind::tulip && app.get_option("--lr")->count() == 0) o.lr = 1e-4;
+  if (kind != ModelKind::tulip && app.get_option("--weight-decay")->count() == 0) o.weight_decay = 0;
 }
 
 void print_result(const TrainResult& r) {
