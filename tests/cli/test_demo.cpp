@@ -6,13 +6,17 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
+#include "tests/support/scratch.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 namespace fs = std::filesystem;
 
 namespace {
 fs::path demo_dir(const std::string& name) {
-  const fs::path out = fs::temp_directory_path() / ("tulip_" + name + "_" + std::to_string(::getpid()));
+  const fs::path out = tulip::testing::fresh_path(name);
   fs::remove_all(out);
   return out;
 }

@@ -1,4 +1,4 @@
-// Temporary dataset folders for the data tests.
+// Dataset images for the data tests (scratch folders: tests/support).
 #pragma once
 #include <gtest/gtest.h>
 
@@ -10,30 +10,11 @@
 #include <vector>
 
 #include "lidar/npy.h"
+#include "tests/support/scratch.h"
 
-namespace tulip_test {
+namespace tulip::testing {
 
 namespace fs = std::filesystem;
-
-// A fresh folder, removed afterwards; named after the test, the process (runs
-// from several build folders may overlap) and a counter (a test may hold several).
-class TempDir {
- public:
-  TempDir() {
-    static int count = 0;
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() / (std::string("tulip_data_") + info->test_suite_name() + "_" + info->name() +
-                                         "_" + std::to_string(getpid()) + "_" + std::to_string(count++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-  std::string str() const { return path_.string(); }
-
- private:
-  fs::path path_;
-};
 
 // Writes rows x cols (x 2 when `intensity`) float32 .npy with range value(r, c)
 // and intensity -1, creating the folders.
@@ -55,4 +36,4 @@ inline void write_image(const fs::path& p, int rows, int cols, const std::functi
 // A distinct range per (frame, row, col), inside every profile's valid interval.
 inline float pattern(int frame, int r, int c) { return 3.f + 0.5f * frame + 0.25f * r + 0.001f * c; }
 
-}  // namespace tulip_test
+}  // namespace tulip::testing

@@ -8,7 +8,7 @@
 #include "util/error.h"
 
 using namespace tulip;
-using namespace tulip_test;
+using namespace tulip::testing;
 
 namespace {
 
@@ -41,7 +41,7 @@ std::string message_of(const std::function<void()>& f) {
 }  // namespace
 
 TEST(Dataset, ReferenceLayoutSortedByName) {
-  TempDir d;
+  Scratch d;
   write_split(d.path(), "train", {"b.npy", "a.npy", "c.npy"});
   write_split(d.path(), "val", {"z.npy"});
   write_image(d.path() / "train" / "notes.txt", 1, 1, [](int, int) { return 0.f; });  // ignored: not .npy
@@ -57,7 +57,7 @@ TEST(Dataset, ReferenceLayoutSortedByName) {
 }
 
 TEST(Dataset, DerivedInputIsRowsZeroFTwoF) {
-  TempDir d;
+  Scratch d;
   write_split(d.path(), "val", {"a.npy", "b.npy"});
   Dataset ds(data_config(d.str(), small_profile(), 4), Split::Val);
   EXPECT_EQ(ds.size(), 2u);
@@ -74,7 +74,7 @@ TEST(Dataset, DerivedInputIsRowsZeroFTwoF) {
 }
 
 TEST(Dataset, RangeOnlyFilesAndFrames) {
-  TempDir d;
+  Scratch d;
   write_image(d.path() / "val" / "x.npy", 8, 16, [](int r, int c) { return pattern(0, r, c); }, false);
   Dataset ds(data_config(d.str(), small_profile(), 2), Split::Val);
   Frame f = ds.frame(0);
@@ -88,7 +88,7 @@ TEST(Dataset, RangeOnlyFilesAndFrames) {
 }
 
 TEST(Dataset, SeparateLowResRootPairsByName) {
-  TempDir hi, lo;
+  Scratch hi, lo;
   write_split(hi.path(), "train", {"a.npy", "b.npy"});
   // Low-res files with their own content (value 50 + r): the input must come from them.
   for (std::string n : {"b.npy", "a.npy"})
@@ -104,7 +104,7 @@ TEST(Dataset, SeparateLowResRootPairsByName) {
 }
 
 TEST(Dataset, UnpairedSetsListTheNames) {
-  TempDir hi, lo;
+  Scratch hi, lo;
   write_split(hi.path(), "train", {"a.npy", "b.npy", "c.npy"});
   write_split(lo.path(), "train", {"a.npy", "c.npy", "d.npy"}, 2, 16);
   DataConfig cfg = data_config(hi.str(), small_profile(), 4);
@@ -119,7 +119,7 @@ TEST(Dataset, UnpairedSetsListTheNames) {
 }
 
 TEST(Dataset, ManyUnpairedNamesAreCounted) {
-  TempDir hi, lo;
+  Scratch hi, lo;
   std::vector<std::string> names;
   for (int i = 0; i < 13; ++i) names.push_back("f" + std::to_string(10 + i) + ".npy");
   write_split(hi.path(), "val", names);
@@ -133,7 +133,7 @@ TEST(Dataset, ManyUnpairedNamesAreCounted) {
 }
 
 TEST(Dataset, MissingAndEmptyFolders) {
-  TempDir d;
+  Scratch d;
   SensorProfile p = small_profile();
   std::string missing = (d.path() / "nope").string();
   std::string m = message_of([&] { Dataset(data_config(missing, p, 4), Split::Train); });
@@ -154,13 +154,13 @@ TEST(Dataset, MissingAndEmptyFolders) {
 }
 
 TEST(Dataset, WrongShapeNamesFileFoundAndExpected) {
-  TempDir d;
+  Scratch d;
   write_split(d.path(), "train", {"a.npy"}, 4, 16);
   std::string m = message_of([&] { Dataset(data_config(d.str(), small_profile(), 4), Split::Train); });
   EXPECT_EQ(m, (d.path() / "train" / "a.npy").string() + ": shape 4 x 16, expected 8 x 16 (high-res kitti)");
 
   // A bad file later in the split: found when read (or by check_all).
-  TempDir e;
+  Scratch e;
   write_split(e.path(), "train", {"a.npy", "b.npy"});
   write_split(e.path(), "train", {"c.npy"}, 8, 12);
   Dataset ds(data_config(e.str(), small_profile(), 4), Split::Train);
@@ -171,7 +171,7 @@ TEST(Dataset, WrongShapeNamesFileFoundAndExpected) {
 }
 
 TEST(Dataset, WrongLowResShape) {
-  TempDir hi, lo;
+  Scratch hi, lo;
   write_split(hi.path(), "train", {"a.npy"});
   write_split(lo.path(), "train", {"a.npy"}, 8, 16);  // high-res files given as the low-res set
   DataConfig cfg = data_config(hi.str(), small_profile(), 4);
@@ -181,7 +181,7 @@ TEST(Dataset, WrongLowResShape) {
 }
 
 TEST(Dataset, BadOptionsAreUsageErrors) {
-  TempDir d;
+  Scratch d;
   write_split(d.path(), "train", {"a.npy"});
   DataConfig cfg = data_config(d.str(), small_profile(), 4);
   cfg.transform.crop_width = 17;
@@ -192,7 +192,7 @@ TEST(Dataset, BadOptionsAreUsageErrors) {
 }
 
 TEST(Dataset, RollAndCropAreSharedByInputAndTarget) {
-  TempDir d;
+  Scratch d;
   write_split(d.path(), "train", {"a.npy", "b.npy", "c.npy"});
   DataConfig cfg = data_config(d.str(), small_profile(), 4);
   cfg.transform.roll = true;
@@ -225,7 +225,7 @@ TEST(Dataset, CarlaTreeFromFixture) {
   const std::string rimg = std::string(TULIP_FIXTURES) + "/projection/carla_32x2048.rimg";
   NpyArray loaded = read_npy(std::string(TULIP_FIXTURES) + "/projection/carla_32x2048_loaded.npy");
   ASSERT_EQ(loaded.size(), size_t(32) * 2048);
-  TempDir d;
+  Scratch d;
   for (std::string p : {"Town02/32_2048/b.rimg", "Town01/32_2048/x.rimg", "Town02/32_2048/a.rimg",
                         "Town07/32_2048/v.rimg", "Town10HD/32_2048/w.rimg"}) {
     fs::create_directories((d.path() / p).parent_path());
@@ -254,7 +254,7 @@ TEST(Dataset, CarlaTreeFromFixture) {
 }
 
 TEST(Dataset, CarlaErrors) {
-  TempDir d;
+  Scratch d;
   fs::create_directories(d.path() / "Town01" / "16_1024");
   fs::create_directories(d.path() / "Town01" / "64_1024");
   DataConfig cfg = data_config(d.str(), builtin_profile("carla", 32, 2048), 4);
@@ -273,7 +273,7 @@ TEST(Dataset, KittiFixtureFile) {
   const std::string src = std::string(TULIP_FIXTURES) + "/projection/kitti_scan_range_intensity_64x1024x2.npy";
   NpyArray raw = read_npy(src);
   ASSERT_EQ(raw.shape, (std::vector<size_t>{64, 1024, 2}));
-  TempDir d;
+  Scratch d;
   fs::create_directories(d.path() / "val");
   fs::copy_file(src, d.path() / "val" / "00000000.npy");
   Dataset ds(data_config(d.str(), builtin_profile("kitti"), 4), Split::Val);

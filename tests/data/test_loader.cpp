@@ -9,7 +9,7 @@
 #include "util/error.h"
 
 using namespace tulip;
-using namespace tulip_test;
+using namespace tulip::testing;
 
 namespace {
 
@@ -28,7 +28,7 @@ void write_frames(const fs::path& root, int n) {
   }
 }
 
-DataConfig augmented(const TempDir& d) {
+DataConfig augmented(const Scratch& d) {
   DataConfig cfg = data_config(d.str(), small_profile(), 4);
   cfg.transform.roll = true;
   cfg.transform.crop_width = 12;
@@ -46,7 +46,7 @@ std::vector<Batch> epoch(Loader& l, uint64_t e) {
 }  // namespace
 
 TEST(Loader, BatchLayoutMatchesSamples) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 5);
   Dataset ds(augmented(d), Split::Train);
   LoaderOptions o;
@@ -77,7 +77,7 @@ TEST(Loader, BatchLayoutMatchesSamples) {
 }
 
 TEST(Loader, ThreadsGiveTheSingleThreadedBatches) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 23);
   Dataset ds(augmented(d), Split::Train);
   LoaderOptions o;
@@ -101,7 +101,7 @@ TEST(Loader, ThreadsGiveTheSingleThreadedBatches) {
 }
 
 TEST(Loader, OrderPerSeedAndEpoch) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 16);
   Dataset ds(data_config(d.str(), small_profile(), 4), Split::Train);
   LoaderOptions o;
@@ -127,7 +127,7 @@ TEST(Loader, OrderPerSeedAndEpoch) {
 }
 
 TEST(Loader, ResumeMidEpoch) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 11);
   Dataset ds(augmented(d), Split::Train);
   LoaderOptions o;
@@ -149,7 +149,7 @@ TEST(Loader, ResumeMidEpoch) {
 }
 
 TEST(Loader, DropLast) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 10);
   Dataset ds(data_config(d.str(), small_profile(), 4), Split::Train);
   LoaderOptions o;
@@ -169,7 +169,7 @@ TEST(Loader, TwoRanksSplitTheOneRankBatches) {
   // What data-parallel training relies on: rank 0 and rank 1 with batch b
   // together hold exactly the samples of the 1-rank batch 2b, with the same
   // augmentation (it depends on the dataset index, not on the rank).
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 12);
   Dataset ds(augmented(d), Split::Train);
   LoaderOptions o;
@@ -202,7 +202,7 @@ TEST(Loader, TwoRanksSplitTheOneRankBatches) {
 }
 
 TEST(Loader, BadFileErrorReachesTheConsumer) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 6);
   write_image(d.path() / "train" / "0003.npy", 8, 10, [](int, int) { return 5.f; });
   Dataset ds(data_config(d.str(), small_profile(), 4), Split::Train);
@@ -225,7 +225,7 @@ TEST(Loader, BadFileErrorReachesTheConsumer) {
 }
 
 TEST(Loader, BadOptions) {
-  TempDir d;
+  Scratch d;
   write_frames(d.path(), 2);
   Dataset ds(data_config(d.str(), small_profile(), 4), Split::Train);
   LoaderOptions o;

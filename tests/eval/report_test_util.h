@@ -4,7 +4,7 @@
 
 #include "lidar/profile.h"
 
-namespace tulip_report_test {
+namespace tulip::testing {
 
 // Returns everywhere but every `gap`-th column; ranges grow with row and column, offset by `shift` metres.
 inline std::vector<float> scene(const tulip::SensorProfile& p, float shift, int gap = 7) {
@@ -15,4 +15,4 @@ inline std::vector<float> scene(const tulip::SensorProfile& p, float shift, int 
   return img;
 }
 
-}  // namespace tulip_report_test
+}  // namespace tulip::testing

@@ -9,7 +9,9 @@
 #include <nlohmann/json.hpp>
 
 #include "lidar/npy.h"
+#include "tests/support/cli.h"
 #include "util/atomic_file.h"
+#include "tests/support/scratch.h"
 
 namespace fs = std::filesystem;
 using namespace tulip;
@@ -27,14 +29,13 @@ class CliMetrics : public ::testing::Test {
   fs::path tmp;
   void SetUp() override {
     ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
-    tmp = fs::temp_directory_path() / ("tulip_cli_metrics_" + std::to_string(::getpid()));
+    tmp = tulip::testing::fresh_path("cli_metrics");
     fs::create_directories(tmp);
   }
   void TearDown() override { fs::remove_all(tmp); }
   CliResult run(const std::string& args) {
-    const std::string out = (tmp / "stdout").string(), err = (tmp / "stderr").string();
-    const int status = std::system((std::string(TULIP_BINARY) + " metrics " + args + " >" + out + " 2>" + err).c_str());
-    return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, read_file(out), read_file(err)};
+    const auto r = tulip::testing::tulip_cli_streams("metrics " + args, (tmp / "stderr").string());
+    return {r.code, r.out, r.err};
   }
   std::string image(const std::string& name, int rows, int cols, float value) {
     const std::string path = (tmp / name).string();

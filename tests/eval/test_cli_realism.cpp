@@ -7,8 +7,12 @@
 #include <nlohmann/json.hpp>
 
 #include "lidar/scan_io.h"
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include "util/atomic_file.h"
+#include "tests/support/scratch.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 namespace fs = std::filesystem;
 using namespace tulip;
@@ -20,7 +24,7 @@ class CliRealism : public ::testing::Test {
   fs::path tmp;
   void SetUp() override {
     ASSERT_TRUE(fs::exists(TULIP_BINARY)) << "build tulip_cli first: " << TULIP_BINARY;
-    tmp = fs::temp_directory_path() / ("tulip_cli_realism_" + std::to_string(::getpid()));
+    tmp = tulip::testing::fresh_path("cli_realism");
     fs::remove_all(tmp);
     fs::create_directories(tmp / "real");
     fs::create_directories(tmp / "sim" / "train");

@@ -9,6 +9,7 @@
 #include "lidar/scan_io.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -31,7 +32,7 @@ const RealismRow& stat(const RealismReport& r, const std::string& prefix) {
 }
 
 fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("tulip_realism_" + name + "_" + std::to_string(::getpid()));
+  const fs::path d = tulip::testing::fresh_path("realism_" + name);
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

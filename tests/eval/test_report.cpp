@@ -11,11 +11,12 @@
 #include "lidar/scan_io.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
 
-using tulip_report_test::scene;
+using tulip::testing::scene;
 
 TEST(Report, WritesHtmlReferencingEveryFile) {
   const SensorProfile p = builtin_profile("kitti");
@@ -25,7 +26,7 @@ TEST(Report, WritesHtmlReferencingEveryFile) {
   const FrameMetrics m = evaluate_frame(gt.data(), pred.data(), p, 4);
   in.methods = {{"tulip", {m, m}}, {"bilinear", {evaluate_frame(gt.data(), gt.data(), p, 4)}}};
   in.frames = {{"000042", "tulip", gt, pred}, {"000042", "bilinear", gt, gt}};
-  const fs::path dir = fs::temp_directory_path() / ("tulip_report_test_" + std::to_string(::getpid()));
+  const fs::path dir = tulip::testing::fresh_path("report_test");
   fs::remove_all(dir);
   const std::string html_path = write_report(dir.string(), in);
   EXPECT_EQ(fs::path(html_path), dir / "index.html");
@@ -60,7 +61,7 @@ TEST(Report, RejectsFrameOfWrongSize) {
   ReportInput in;
   in.profile = builtin_profile("kitti");
   in.frames = {{"f", "m", std::vector<float>(10, 0.1f), std::vector<float>(10, 0.1f)}};
-  const fs::path dir = fs::temp_directory_path() / ("tulip_report_bad_" + std::to_string(::getpid()));
+  const fs::path dir = tulip::testing::fresh_path("report_bad");
   EXPECT_THROW(write_report(dir.string(), in), UsageError);
   fs::remove_all(dir);
 }
@@ -99,7 +100,7 @@ TEST(Report, ViewerDataHoldsEveryReturnedPointAndItsError) {
   in.profile = p;
   in.methods = {{"tulip", {evaluate_frame(gt.data(), pred.data(), p, 4)}}};
   in.frames = {{"000042", "tulip", gt, pred}};
-  const fs::path dir = fs::temp_directory_path() / ("tulip_report_viewer_" + std::to_string(::getpid()));
+  const fs::path dir = tulip::testing::fresh_path("report_viewer");
   fs::remove_all(dir);
   const std::string html = read_file(write_report(dir.string(), in));
   EXPECT_NE(html.find("<canvas id='v_000042_tulip'"), std::string::npos);

@@ -11,6 +11,7 @@
 #include "eval/report.h"
 #include "tests/eval/report_test_util.h"
 #include "util/atomic_file.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -40,13 +41,13 @@ TEST(ReportBrowser, EveryViewerDrawsItsPointsInChromium) {
   run("command -v chromium", &code);
   ASSERT_EQ(code, 0) << "chromium is not installed (`make deps` installs it)";
   const SensorProfile p = builtin_profile("kitti");
-  const auto gt = tulip_report_test::scene(p, 0.f, 5), pred = tulip_report_test::scene(p, 0.5f, 5);
+  const auto gt = tulip::testing::scene(p, 0.f, 5), pred = tulip::testing::scene(p, 0.5f, 5);
   ReportInput in;
   in.profile = p;
   in.methods = {{"tulip", {evaluate_frame(gt.data(), pred.data(), p, 4)}},
                 {"bilinear", {evaluate_frame(gt.data(), gt.data(), p, 4)}}};
   in.frames = {{"000007", "tulip", gt, pred}, {"000007", "bilinear", gt, gt}};
-  const fs::path dir = fs::temp_directory_path() / ("tulip_report_browser_" + std::to_string(::getpid()));
+  const fs::path dir = tulip::testing::fresh_path("report_browser");
   fs::remove_all(dir);
   const std::string html = write_report(dir.string(), in);
 

@@ -2,7 +2,7 @@
 // model briefly, `tulip upsample` scans and folders, `tulip eval` the split.
 #include <gtest/gtest.h>
 
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -16,6 +16,9 @@
 #include "model/config.h"
 #include "tests/infer/infer_test_util.h"
 #include "util/atomic_file.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -35,7 +38,7 @@ class EndToEnd : public ::testing::Test {
 
   // "" when the dataset, the scans and the checkpoint are ready, else what failed.
   static std::string prepare() {
-    root_ = fs::temp_directory_path() / ("tulip_infer_e2e_" + std::to_string(getpid()));
+    root_ = tulip::testing::fresh_path("infer_e2e");
     fs::remove_all(root_);
     fs::create_directories(root_);
     data_ = (root_ / "sim").string();
@@ -49,7 +52,7 @@ class EndToEnd : public ::testing::Test {
     std::sort(bins_.begin(), bins_.end());
     if (bins_.size() != 2u) return "expected 2 .bin scans, found " + std::to_string(bins_.size());
     const std::string cfg = (root_ / "tiny.json").string();
-    write_atomic(cfg, config_to_json(tulip_infer_test::tiny_config()).dump());
+    write_atomic(cfg, config_to_json(tulip::testing::tiny_config()).dump());
     r = tulip_cli("train --data " + data_ + " --profile kitti --config " + cfg + " --out " + (root_ / "run").string() +
                   " --epochs 1 --batch 2 --warmup-epochs 0 --lr 0.001 --eval-every 0 --workers 1 --quiet");
     if (r.code != 0) return "train: " + r.out;
@@ -70,7 +73,7 @@ std::vector<std::string> EndToEnd::bins_;
 using namespace cli_infer_test;
 
 TEST_F(EndToEnd, UpsampleBinScanToPly) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " +
                              (out / "dense.ply") + " --range-image");
   ASSERT_EQ(r.code, 0) << r.out;
@@ -90,7 +93,7 @@ TEST_F(EndToEnd, UpsampleBinScanToPly) {
 }
 
 TEST_F(EndToEnd, UpsampleWithMcWritesSigma) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[1] + " --output " +
                              (out / "dense") + " --format pcd --mc 8 --mc-batch 4 --sigma");
   ASSERT_EQ(r.code, 0) << r.out;
@@ -114,7 +117,7 @@ TEST_F(EndToEnd, UpsampleWithMcWritesSigma) {
 }
 
 TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
-  tulip_infer_test::Scratch in, out;
+  tulip::testing::Scratch in, out;
   fs::copy_file(bins_[0], in / "a.bin");
   fs::copy_file(fs::path(data_) / "val" / "00000000.npy", in / "b.npy");  // a full-res range image
   write_atomic(in / "c.bin", std::string("12345"));                         // not a multiple of 16 bytes
@@ -131,7 +134,7 @@ TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
 }
 
 TEST_F(EndToEnd, UpsampleErrors) {
-  tulip_infer_test::Scratch in, out;
+  tulip::testing::Scratch in, out;
   // Empty folder.
   CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + in.path().string() + " --output " + (out / "o"));
   EXPECT_EQ(r.code, 1) << r.out;
@@ -162,7 +165,7 @@ TEST_F(EndToEnd, UpsampleErrors) {
 }
 
 TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   const CliRun r = tulip_cli("eval --checkpoint " + ck_ + " --data " + data_ + " --profile kitti --out " +
                              (out / "e") + " --report --report-frames 1 --quiet");
   ASSERT_EQ(r.code, 0) << r.out;
@@ -191,7 +194,7 @@ TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
 }
 
 TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   CliRun r = tulip_cli("eval --data " + data_ + " --profile kitti --method bilinear --frames 1 --out " + (out / "b") +
                        " --quiet");
   ASSERT_EQ(r.code, 0) << r.out;
@@ -212,7 +215,7 @@ namespace cli_infer_test {
 
 // Without --checkpoint, eval and upsample run the model shipped for the profile.
 TEST_F(EndToEnd, ShippedModelWithoutCheckpoint) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   CliRun r = tulip_cli("eval --data " + data_ + " --profile kitti --frames 1 --out " + (out / "e") + " --quiet");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(contains(r.out, "kitti-sim.pth (shipped for profile kitti)")) << r.out;
@@ -231,7 +234,7 @@ TEST_F(EndToEnd, ShippedModelWithoutCheckpoint) {
 
 // --fields reads a raw .bin of another layout exactly as the same scan in KITTI's.
 TEST_F(EndToEnd, UpsampleReadsBinLayoutsWithFields) {
-  tulip_infer_test::Scratch out;
+  tulip::testing::Scratch out;
   WriteOptions w;
   w.bin_fields = "ixyz";
   write_scan(out / "ixyz.bin", read_scan(bins_[0]), w);

@@ -53,7 +53,7 @@ TEST(ShippedModels, NoModelForAProfileIsAClearError) {
 }
 
 TEST(ShippedModels, TulipModelsFolderComesFirst) {
-  tulip_infer_test::Scratch dir;
+  tulip::testing::Scratch dir;
   fs::copy_file(find_shipped_model("kitti"), dir / "kitti-sim.pth");
   ::setenv("TULIP_MODELS", dir.path().c_str(), 1);
   const std::string found = find_shipped_model("kitti");
@@ -78,7 +78,7 @@ TEST(ShippedModels, UpsamplerWithoutCheckpointUsesIt) {
 // What a user relies on when no checkpoint is given: the model is better than
 // bilinear interpolation, here on simulated scans of scenes it never saw.
 TEST(ShippedModels, KittiModelBeatsBilinearOnHeldOutSimulatedScans) {
-  tulip_infer_test::Scratch dir;
+  tulip::testing::Scratch dir;
   DatasetSpec spec;
   spec.out_dir = dir / "data";
   spec.profile = builtin_profile("kitti");

@@ -12,7 +12,7 @@
 #include "util/error.h"
 
 using namespace tulip;
-using tulip_infer_test::tiny_config;
+using tulip::testing::tiny_config;
 
 namespace {
 

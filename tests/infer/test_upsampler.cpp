@@ -17,8 +17,8 @@
 #include "util/error.h"
 
 using namespace tulip;
-using tulip_infer_test::Scratch;
-using tulip_infer_test::tiny_config;
+using tulip::testing::Scratch;
+using tulip::testing::tiny_config;
 
 namespace {
 

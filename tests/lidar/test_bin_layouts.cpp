@@ -7,12 +7,15 @@
 #include <filesystem>
 
 #include "lidar/scan_io.h"
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include "tests/lidar/lidar_test_util.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 using tulip::testing::write_bytes;
 
 namespace {
@@ -34,7 +37,7 @@ PointCloud cloud_with(bool ring, bool time, size_t n = 50) {
 }  // namespace
 
 TEST(BinLayouts, KittiByDefaultNuScenesByName) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "k.bin", floats({1, 2, 3, 0.5f, 4, 5, 6, 0.25f}));
   const PointCloud k = read_scan(dir / "k.bin");
   ASSERT_EQ(k.size(), 2u);
@@ -59,7 +62,7 @@ TEST(BinLayouts, KittiByDefaultNuScenesByName) {
 }
 
 TEST(BinLayouts, ExplicitFieldsInAnyOrderRoundTrip) {
-  ScratchDir dir;
+  Scratch dir;
   for (const char* fields : {"xyz", "xyzi", "xyzir", "xyzirt", "izyx", "txyzr", "zrxy"}) {
     const std::string f = fields;
     const bool ring = f.find('r') != std::string::npos, time = f.find('t') != std::string::npos;
@@ -95,7 +98,7 @@ TEST(BinLayouts, ExplicitFieldsInAnyOrderRoundTrip) {
 }
 
 TEST(BinLayouts, WritingPicksTheLayoutByName) {
-  ScratchDir dir;
+  Scratch dir;
   write_scan(dir / "k.bin", cloud_with(true, true));
   EXPECT_EQ(read_file(dir / "k.bin").size(), 50u * 16u);  // KITTI: rings and times are not written
   write_scan(dir / "n.pcd.bin", cloud_with(true, false));
@@ -112,7 +115,7 @@ TEST(BinLayouts, WritingPicksTheLayoutByName) {
 }
 
 TEST(BinLayouts, BadFieldStringsAreUsageErrors) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "a.bin", floats({1, 2, 3, 4}));
   const struct {
     const char* fields;
@@ -132,7 +135,7 @@ TEST(BinLayouts, BadFieldStringsAreUsageErrors) {
 }
 
 TEST(BinLayouts, SizeMustBeAWholeNumberOfRecords) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "k.bin", std::string(20, '\0'));
   expect_error([&] { read_scan(dir / "k.bin"); }, dir / "k.bin",
                "size 20 bytes is not a multiple of 16 (layout KITTI x y z intensity (float32))");
@@ -148,7 +151,7 @@ TEST(BinLayouts, SizeMustBeAWholeNumberOfRecords) {
 }
 
 TEST(BinLayouts, RingsMustBeWholeNonNegativeNumbers) {
-  ScratchDir dir;
+  Scratch dir;
   for (float bad : {-1.f, 2.5f, NAN, INFINITY, 70000.f}) {
     write_bytes(dir / "r.pcd.bin", floats({0, 0, 0, 1, 3, 1, 1, 1, 1, bad}));
     expect_error([&] { read_scan(dir / "r.pcd.bin"); }, dir / "r.pcd.bin", "bad ring value");
@@ -158,7 +161,7 @@ TEST(BinLayouts, RingsMustBeWholeNonNegativeNumbers) {
 
 // `tulip convert --fields / --compress` through the binary.
 TEST(CliConvertLayouts, FieldsAndCompressReachTheFilesAndTheSummary) {
-  ScratchDir dir;
+  Scratch dir;
   write_scan(dir / "n.pcd.bin", cloud_with(true, false));
   CliRun r = tulip_cli("convert " + (dir / "n.pcd.bin") + " " + (dir / "n.pcd") + " --compress");
   ASSERT_EQ(r.code, 0) << r.out;

@@ -38,7 +38,7 @@ std::string as_string(const std::vector<uint8_t>& v) { return std::string(v.begi
 // ------------------------------------------------------------------ pcap
 
 TEST(PcapReader, ReadsEthernetVlanAndLinuxCookedLinks) {
-  ScratchDir dir;
+  Scratch dir;
   for (uint32_t link : {PcapBuilder::kEthernet, PcapBuilder::kLinuxSll}) {
     PcapBuilder b(link);
     b.datagram(payload_of(100, 1), 7502, 1000000123000ull);
@@ -63,7 +63,7 @@ TEST(PcapReader, ReadsEthernetVlanAndLinuxCookedLinks) {
 }
 
 TEST(PcapReader, ReassemblesFragmentsOutOfOrderAndOverlapping) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   b.mtu = 200;
   b.datagram(payload_of(1000, 3), 7502, 1000, /*reverse_fragments=*/true);
@@ -84,7 +84,7 @@ TEST(PcapReader, ReassemblesFragmentsOutOfOrderAndOverlapping) {
 }
 
 TEST(PcapReader, DropsAndCountsBadFragments) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   const std::string u = PcapBuilder::udp(payload_of(100, 5), 7502);
   auto frag = [&](uint16_t id, size_t off, size_t len, bool more) {
@@ -107,7 +107,7 @@ TEST(PcapReader, DropsAndCountsBadFragments) {
 }
 
 TEST(PcapReader, PendingFragmentsStayBounded) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   const std::string u = PcapBuilder::udp(payload_of(100, 7), 7502);
   for (uint16_t id = 0; id < 300; ++id)
@@ -122,7 +122,7 @@ TEST(PcapReader, PendingFragmentsStayBounded) {
 }
 
 TEST(PcapReader, SkipsWhatIsNotUdpOverIpv4) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   const std::string eth = b.link_header();
   b.record(eth + PcapBuilder::ipv4(std::string(20, 't'), 1, false, 0, /*TCP*/ 6), 1);
@@ -144,7 +144,7 @@ TEST(PcapReader, SkipsWhatIsNotUdpOverIpv4) {
 }
 
 TEST(PcapReader, DamagedFilesAreDataErrorsNamingTheFile) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   b.datagram(payload_of(3000, 11), 7502, 1000);
   const std::string good = b.bytes;
@@ -164,7 +164,7 @@ TEST(PcapReader, DamagedFilesAreDataErrorsNamingTheFile) {
 }
 
 TEST(PcapReader, NeverCrashesOnDamagedBytes) {
-  ScratchDir dir;
+  Scratch dir;
   PcapBuilder b;
   b.mtu = 300;
   for (int i = 0; i < 6; ++i) b.datagram(payload_of(700 + size_t(i) * 50, i), 7502, 1000 * uint64_t(i));
@@ -190,7 +190,7 @@ TEST(PcapReader, NeverCrashesOnDamagedBytes) {
 // ------------------------------------------------------------------ Ouster metadata
 
 TEST(OusterMetadata, ReadsTheThreeLayouts) {
-  ScratchDir dir;
+  Scratch dir;
   OusterSpec s(OusterProfile::Single, 16);
   s.origin_z_mm = 5;
   write_bytes(dir / "flat.json", ouster_meta_json(s, MetaLayout::Flat));
@@ -225,7 +225,7 @@ TEST(OusterMetadata, ReadsTheThreeLayouts) {
 }
 
 TEST(OusterMetadata, BadFieldsNameTheFileAndTheField) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   const std::string good = ouster_meta_json(s, MetaLayout::Flat);
   auto expect_bad = [&](const std::string& text, const std::string& field) {
@@ -324,7 +324,7 @@ std::vector<CaptureFrame> read_frames(const std::string& pcap, CaptureOptions op
 }  // namespace
 
 TEST(OusterCapture, EveryProfileAndLayoutDecodesExactly) {
-  ScratchDir dir;
+  Scratch dir;
   std::vector<OusterCase> cases;
   for (OusterProfile p : {OusterProfile::Legacy, OusterProfile::Single, OusterProfile::Dual, OusterProfile::LowData})
     for (MetaLayout l : {MetaLayout::Flat, MetaLayout::Nested}) cases.push_back({OusterSpec(p, p == OusterProfile::Dual ? 16 : 8), l});
@@ -353,7 +353,7 @@ TEST(OusterCapture, EveryProfileAndLayoutDecodesExactly) {
 }
 
 TEST(OusterCapture, ColumnWindowAndInvalidColumns) {
-  ScratchDir dir;
+  Scratch dir;
   OusterSpec s(OusterProfile::Single, 8);
   s.first = 96, s.last = 399;
   write_bytes(dir / "meta.json", ouster_meta_json(s, MetaLayout::Nested));
@@ -378,7 +378,7 @@ TEST(OusterCapture, ColumnWindowAndInvalidColumns) {
 }
 
 TEST(OusterCapture, PacketsThatFitNothingAreAnError) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   write_bytes(dir / "meta.json", ouster_meta_json(s, MetaLayout::Flat));
   CaptureOptions opt;
@@ -406,7 +406,7 @@ TEST(OusterCapture, PacketsThatFitNothingAreAnError) {
 }
 
 TEST(OusterCapture, StreamsFramesAndStopsWhenAsked) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   write_bytes(dir / "meta.json", ouster_meta_json(s, MetaLayout::Flat));
   write_bytes(dir / "cap.pcap", ouster_capture(s));
@@ -503,7 +503,7 @@ VeloSpec velo_spec(VelodyneModel m, uint8_t mode) {
 }  // namespace
 
 TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
-  ScratchDir dir;
+  Scratch dir;
   struct Case {
     VelodyneModel model;
     uint8_t mode;
@@ -566,7 +566,7 @@ TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
 }
 
 TEST(VelodyneCapture, LostPacketOrOtherModelIsCaught) {
-  ScratchDir dir;
+  Scratch dir;
   const VeloSpec s = velo_spec(VelodyneModel::Vlp16, 0x37);
   CaptureOptions opt;
   opt.velodyne_sensor = "vlp16";
@@ -598,7 +598,7 @@ TEST(VelodyneCapture, LostPacketOrOtherModelIsCaught) {
 }
 
 TEST(VelodyneCalibration, TableFilesAndTheirErrors) {
-  ScratchDir dir;
+  Scratch dir;
   std::vector<double> elev;
   for (int i = 0; i < 64; ++i) elev.push_back(-24.0 + i * 0.4);
   write_bytes(dir / "cal.json", "{\"elevation_deg\": " + json_array(elev) + ", \"distance_unit_m\": 0.002}");

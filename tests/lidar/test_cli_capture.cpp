@@ -9,9 +9,12 @@
 #include "lidar/profile.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include "tests/lidar/capture_test_util.h"
 #include "tests/lidar/lidar_test_util.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 using namespace tulip;
 using namespace tulip::testing;
@@ -20,7 +23,7 @@ namespace fs = std::filesystem;
 namespace {
 
 // Frames 3 (from its middle), 4 and 5 of a small RNG15_RFL8_NIR8 sensor.
-void write_ouster_capture(const ScratchDir& dir, const OusterSpec& s) {
+void write_ouster_capture(const Scratch& dir, const OusterSpec& s) {
   write_bytes(dir / "meta.json", ouster_meta_json(s, MetaLayout::Flat));
   PcapBuilder b;
   for (int frame = 3; frame <= 5; ++frame)
@@ -30,7 +33,7 @@ void write_ouster_capture(const ScratchDir& dir, const OusterSpec& s) {
   write_bytes(dir / "cap.pcap", b.bytes);
 }
 
-std::vector<CaptureFrame> decoded(const ScratchDir& dir) {
+std::vector<CaptureFrame> decoded(const Scratch& dir) {
   CaptureOptions o;
   o.ouster_metadata = dir / "meta.json";
   std::vector<CaptureFrame> frames;
@@ -53,7 +56,7 @@ void expect_image(const std::string& npy, const RangeImage& want) {
 }  // namespace
 
 TEST(CliCapture, OusterFrameToFileAndAllFramesToAFolder) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   write_ouster_capture(dir, s);
   const auto frames = decoded(dir);
@@ -88,7 +91,7 @@ TEST(CliCapture, OusterFrameToFileAndAllFramesToAFolder) {
 }
 
 TEST(CliCapture, FailuresWriteNothing) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   write_ouster_capture(dir, s);
   const std::string cap = dir / "cap.pcap";
@@ -115,13 +118,13 @@ TEST(CliCapture, FailuresWriteNothing) {
   EXPECT_EQ(tulip_cli("convert " + cap + " " + (dir / "x.npy")).code, 2);  // no sensor at all
   // Only the inputs remain.
   std::vector<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir.path)) names.push_back(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(dir.str())) names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
   EXPECT_EQ(names, (std::vector<std::string>{"bad.json", "cap.pcap", "cut.pcap", "meta.json"}));
 }
 
 TEST(CliCapture, VelodyneToPoints) {
-  ScratchDir dir;
+  Scratch dir;
   VeloSpec s;
   s.model = VelodyneModel::Vlp16, s.mode = 0x39, s.step = 40, s.start = 30000;
   s.packets = (6000 + 36000 + 9000) / s.step / 6;
@@ -146,7 +149,7 @@ TEST(CliCapture, VelodyneToPoints) {
 }
 
 TEST(CliCapture, PrepareScansFromACaptureAndAFolder) {
-  ScratchDir dir;
+  Scratch dir;
   const OusterSpec s(OusterProfile::LowData, 8);
   write_ouster_capture(dir, s);
   const auto frames = decoded(dir);

@@ -2,7 +2,7 @@
 // messages, outputs (and none on failure).
 #include <gtest/gtest.h>
 
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include <sys/wait.h>
 
 #include <cmath>
@@ -14,8 +14,11 @@
 #include "lidar/scan_io.h"
 #include "tests/lidar/lidar_test_util.h"
 
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
+
 using namespace tulip;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 namespace fs = std::filesystem;
 
 namespace {
@@ -32,7 +35,7 @@ void expect_failure(const CliRun& r, int code, const std::string& names, const s
 }  // namespace
 
 TEST(CliConvert, ScanFormatsRoundTrip) {
-  ScratchDir dir;
+  Scratch dir;
   const std::string bin = kDir + "kitti_scan.bin";
   ASSERT_EQ(tulip_cli("convert " + bin + " " + (dir / "a.pcd")).code, 0);
   ASSERT_EQ(tulip_cli("convert " + (dir / "a.pcd") + " " + (dir / "a.ply") + " --ascii").code, 0);
@@ -45,7 +48,7 @@ TEST(CliConvert, ScanFormatsRoundTrip) {
 }
 
 TEST(CliConvert, ScanToRangeImageAndBack) {
-  ScratchDir dir;
+  Scratch dir;
   const CliRun r = tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "img.npy") + " --profile kitti");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("120000 points"), std::string::npos) << r.out;
@@ -69,7 +72,7 @@ TEST(CliConvert, ScanToRangeImageAndBack) {
 }
 
 TEST(CliConvert, BadInputGivesExitCodeMessageAndNoOutput) {
-  ScratchDir dir;
+  Scratch dir;
   tulip::testing::write_bytes(dir / "t.bin", std::string(20, '\0'));
   expect_failure(tulip_cli("convert " + (dir / "t.bin") + " " + (dir / "o.pcd")), 1, dir / "t.bin", "multiple of 16");
   expect_failure(tulip_cli("convert " + (dir / "none.bin") + " " + (dir / "o.pcd")), 1, dir / "none.bin", "cannot open");
@@ -92,7 +95,7 @@ TEST(CliConvert, BadInputGivesExitCodeMessageAndNoOutput) {
 }
 
 TEST(CliPrepare, KittiAndDurlar) {
-  ScratchDir dir;
+  Scratch dir;
   for (int d = 1; d <= 3; ++d) {
     const fs::path data = fs::path(dir / "raw") / ("drive_" + std::to_string(d)) / "velodyne_points" / "data";
     fs::create_directories(data);

@@ -16,7 +16,7 @@
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 using tulip::testing::write_bytes;
 
 namespace {
@@ -210,7 +210,7 @@ TEST(Lzf, RejectsBadStreamsWithoutOverrunning) {
 // ---- reading ----
 
 TEST(PcdRead, EveryDataKindTypeSizeAndCount) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> intensity_types = {
       {"intensity", 'U', 1}, {"intensity", 'U', 2}, {"intensity", 'I', 2}, {"intensity", 'I', 4},
       {"intensity", 'U', 4}, {"intensity", 'F', 4}, {"intensity", 'F', 8}, {"intensity", 'I', 8},
@@ -262,7 +262,7 @@ TEST(PcdRead, EveryDataKindTypeSizeAndCount) {
 }
 
 TEST(PcdRead, OrganizedCloudDropsNonFinitePointsKeepingChannelsAligned) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> fs = {
       {"x"}, {"y"}, {"z"}, {"ring", 'U', 2}, {"time", 'F', 4}, {"intensity", 'U', 1}};
   std::vector<std::vector<double>> rows;
@@ -294,7 +294,7 @@ TEST(PcdRead, OrganizedCloudDropsNonFinitePointsKeepingChannelsAligned) {
 }
 
 TEST(PcdRead, TimeFieldsBecomeSeconds) {
-  ScratchDir dir;
+  Scratch dir;
   std::vector<std::vector<double>> rows;
   for (int k = 0; k < 4; ++k) rows.push_back({double(k), 0, 0, 0});
   // Float seconds are kept as they are.
@@ -315,7 +315,7 @@ TEST(PcdRead, TimeFieldsBecomeSeconds) {
 }
 
 TEST(PcdRead, XyzOnlyAndCrlfAscii) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "a.pcd", header({{"x"}, {"y"}, {"z"}, {"rgb", 'U', 4}}, 2, 1, "ascii") +
                                  "1 2 3 4278190080\r\n-0.5 1e-3 7 0\r\n");
   const PointCloud c = read_scan(dir / "a.pcd");
@@ -328,7 +328,7 @@ TEST(PcdRead, XyzOnlyAndCrlfAscii) {
 // ---- writing ----
 
 TEST(PcdWrite, RoundTripsKeepPointsIntensityRingAndTimeExactly) {
-  ScratchDir dir;
+  Scratch dir;
   for (bool ring : {false, true})
     for (bool time : {false, true})
       for (bool intensity : {false, true})
@@ -366,7 +366,7 @@ TEST(PcdWrite, RoundTripsKeepPointsIntensityRingAndTimeExactly) {
 TEST(PcdWrite, PclReadsOurFiles) {
   ASSERT_EQ(std::system("command -v pcl_convert_pcd_ascii_binary >/dev/null 2>&1"), 0)
       << "pcl_convert_pcd_ascii_binary is not on PATH: install pcl-tools (make deps does)";
-  ScratchDir dir;
+  Scratch dir;
   const PointCloud c = sample_cloud(5000, true, true);
   for (int kind = 0; kind < 3; ++kind) {
     WriteOptions wo;
@@ -394,7 +394,7 @@ TEST(PcdWrite, PclReadsOurFiles) {
 // ---- malformed files: a DataError naming the file ----
 
 TEST(PcdErrors, Header) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> xyz = {{"x"}, {"y"}, {"z"}};
   const std::string ok4 = "4 4 4", F = "F F F", one = "1 1 1";
   auto head = [](const std::string& fields, const std::string& size, const std::string& type,
@@ -434,7 +434,7 @@ TEST(PcdErrors, Header) {
 }
 
 TEST(PcdErrors, DataSections) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> xyz = {{"x"}, {"y"}, {"z"}};
   const std::string ring_i = header({{"x"}, {"y"}, {"z"}, {"ring", 'I', 2}}, 1, 1, "binary");
   const struct {
@@ -457,7 +457,7 @@ TEST(PcdErrors, DataSections) {
 }
 
 TEST(PcdErrors, HugePointCountsFailBeforeAllocating) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> xyz = {{"x"}, {"y"}, {"z"}};
   const size_t trillion = 1000000000000ull;
   const auto start = std::chrono::steady_clock::now();
@@ -476,7 +476,7 @@ TEST(PcdErrors, HugePointCountsFailBeforeAllocating) {
 }
 
 TEST(PcdErrors, CompressedSections) {
-  ScratchDir dir;
+  Scratch dir;
   const std::vector<Field> xyz = {{"x"}, {"y"}, {"z"}};
   const std::string h2 = header(xyz, 2, 1, "binary_compressed");           // 24 bytes uncompressed
   const std::string good = std::string("\x17", 1) + std::string(24, 'a');  // one 24-byte literal

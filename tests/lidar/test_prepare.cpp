@@ -12,7 +12,7 @@
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 namespace fs = std::filesystem;
 
 namespace {
@@ -75,7 +75,7 @@ TEST(Prepare, SampleIndicesAreSeededDistinctAndSorted) {
 }
 
 TEST(Prepare, KittiPlanSplitsDrivesAndSamplesEveryDrive) {
-  ScratchDir dir;
+  Scratch dir;
   make_kitti_tree(dir / "raw", {6, 6, 6, 6});
   KittiPrepareOptions o;
   o.num_train = 7;
@@ -97,7 +97,7 @@ TEST(Prepare, KittiPlanSplitsDrivesAndSamplesEveryDrive) {
 }
 
 TEST(Prepare, KittiDriveLists) {
-  ScratchDir dir;
+  Scratch dir;
   make_kitti_tree(dir / "raw", {3, 2, 4});
   tulip::testing::write_bytes(dir / "train.txt", "2011_09_26_drive_0001_sync\n# comment\n2011_09_26/2011_09_26_drive_0003_sync\n");
   tulip::testing::write_bytes(dir / "val.txt", "2011_09_26_drive_0002_sync\n");
@@ -116,7 +116,7 @@ TEST(Prepare, KittiDriveLists) {
 }
 
 TEST(Prepare, BuildsTheReferenceLayout) {
-  ScratchDir dir;
+  Scratch dir;
   make_kitti_tree(dir / "raw", {3, 3, 3});
   KittiPrepareOptions o;
   o.num_train = 4;
@@ -150,7 +150,7 @@ TEST(Prepare, BuildsTheReferenceLayout) {
 }
 
 TEST(Prepare, ABadFrameLeavesNoDataset) {
-  ScratchDir dir;
+  Scratch dir;
   make_kitti_tree(dir / "raw", {3, 3});
   const std::string bad = dir / "raw/2011_09_26/2011_09_26_drive_0002_sync/velodyne_points/data/0000000001.bin";
   fs::remove(bad);
@@ -164,12 +164,12 @@ TEST(Prepare, ABadFrameLeavesNoDataset) {
 }
 
 TEST(Prepare, DurlarUsesTheReferenceDrivesAndFrameSkips) {
-  ScratchDir dir;
+  Scratch dir;
   const SensorProfile d = builtin_profile("durlar");
   // One staggered Ouster frame: unproject an image (the inverse of the raw rule).
   RangeImage img(d.rows, d.cols);
   for (size_t i = 0; i < img.size(); ++i) img.range[i] = 2.f + float(i % 300) * 0.1f, img.intensity[i] = float(i % 7);
-  fs::create_directories(dir.path);
+  fs::create_directories(dir.str());
   write_scan(dir / "frame.bin", unproject(img, d));
   const struct {
     std::string date;
@@ -203,7 +203,7 @@ TEST(Prepare, DurlarUsesTheReferenceDrivesAndFrameSkips) {
 }
 
 TEST(Prepare, AFolderOfScansSplitsEveryNthToVal) {
-  ScratchDir dir;
+  Scratch dir;
   make_kitti_tree(dir / "raw", {2});
   const fs::path raw = dir / "raw";
   // Other formats and a subfolder: a user's recordings as they come.
@@ -228,7 +228,7 @@ TEST(Prepare, AFolderOfScansSplitsEveryNthToVal) {
   EXPECT_TRUE(plan_scans(raw.string(), 0).val.empty());
   EXPECT_EQ(plan_scans(raw.string(), 0).train.size(), 5u);
   // One scan and every scan to val leaves nothing to train on.
-  ScratchDir one;
+  Scratch one;
   fs::create_directories(one / "s");
   write_scan(one / "s/x.bin", read_scan(kScan));
   expect_error<UsageError>([&] { plan_scans(one / "s", 1); }, one / "s", "none for training");
@@ -243,7 +243,7 @@ TEST(Prepare, AFolderOfScansSplitsEveryNthToVal) {
 }
 
 TEST(Prepare, AFolderOfRawBinsWithAnotherLayout) {
-  ScratchDir dir;
+  Scratch dir;
   PointCloud scan = read_scan(kScan);
   scan.points.pop_back();  // 119,999 records of 20 bytes: a multiple of neither 16 nor 24
   scan.ring.assign(scan.size(), 0);

@@ -8,7 +8,7 @@
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 using tulip::testing::write_bytes;
 
 TEST(Profile, BuiltinFacts) {
@@ -72,7 +72,7 @@ TEST(Profile, BuiltinErrorsNameTheAllowedValues) {
 }
 
 TEST(Profile, CustomJsonProfiles) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "fov.json",
               R"({"name": "vlp32", "rows": 32, "cols": 1800, "max_range": 100, "min_range": 1, "fov_up": 15, "fov_down": -25})");
   const SensorProfile p = resolve_profile(dir / "fov.json");
@@ -95,7 +95,7 @@ TEST(Profile, CustomJsonProfiles) {
 }
 
 TEST(Profile, CustomJsonErrorsNameTheFileAndField) {
-  ScratchDir dir;
+  Scratch dir;
   const struct {
     std::string body, what;
   } cases[] = {

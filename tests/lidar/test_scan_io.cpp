@@ -11,7 +11,7 @@
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 using tulip::testing::write_bytes;
 
 namespace {
@@ -43,7 +43,7 @@ void expect_same(const PointCloud& a, const PointCloud& b) {
 }  // namespace
 
 TEST(ScanIo, EveryPointFormatRoundTripsExactly) {
-  ScratchDir dir;
+  Scratch dir;
   for (bool intensity : {true, false})
     for (const char* name : {"a.bin", "a.pcd", "a.ply", "a.npy"})
       for (bool binary : {true, false}) {
@@ -61,7 +61,7 @@ TEST(ScanIo, EveryPointFormatRoundTripsExactly) {
 }
 
 TEST(ScanIo, WrittenHeadersAreTheStandardOnes) {
-  ScratchDir dir;
+  Scratch dir;
   write_scan(dir / "a.pcd", sample_cloud(true, 3), WriteOptions{false});
   EXPECT_EQ(read_file(dir / "a.pcd")
                 .rfind("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z intensity\nSIZE 4 4 4 4\n"
@@ -80,7 +80,7 @@ TEST(ScanIo, WrittenHeadersAreTheStandardOnes) {
 }
 
 TEST(ScanIo, ReadsForeignPlyLayouts) {
-  ScratchDir dir;
+  Scratch dir;
   // CloudCompare-style: double xyz, scalar_Intensity, and a face element.
   std::string b =
       "ply\nformat binary_little_endian 1.0\ncomment CloudCompare\nelement vertex 2\nproperty double x\n"
@@ -107,7 +107,7 @@ TEST(ScanIo, ReadsForeignPlyLayouts) {
 }
 
 TEST(ScanIo, RangeImagesInEveryNpyLayout) {
-  ScratchDir dir;
+  Scratch dir;
   // H x W (W not 3 or 4: those are N x 3 / N x 4 point arrays), H x W x 2, B x C x H x W.
   std::vector<float> hw(10), hw2(20), bchw(40, 99.f);  // bchw: 2 x 2 x 2 x 5, second batch ignored
   for (int i = 0; i < 10; ++i) {
@@ -149,7 +149,7 @@ TEST(ScanIo, CarlaRimgLoadsExactlyAsTheReference) {
   ASSERT_EQ(ref.size(), img.size());
   for (size_t i = 0; i < img.size(); ++i) ASSERT_EQ(img.range[i], ref.data[i]) << i;
   // Writing it back reproduces the file byte for byte.
-  ScratchDir dir;
+  Scratch dir;
   write_range_image(dir / "c.rimg", img);
   EXPECT_TRUE(read_file(dir / "c.rimg") == read_file(kDir + "carla_32x2048.rimg"));
 }
@@ -167,7 +167,7 @@ TEST(ScanIo, HalfPrecisionConversionRoundsToNearestEven) {
 // ---- bad input: the message names the file, nothing is written ----
 
 TEST(ScanIoErrors, Bin) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "t.bin", std::string(17, '\0'));
   expect_error([&] { read_scan(dir / "t.bin"); }, dir / "t.bin", "not a multiple of 16");
   write_bytes(dir / "e.bin", "");
@@ -176,7 +176,7 @@ TEST(ScanIoErrors, Bin) {
 }
 
 TEST(ScanIoErrors, Ply) {
-  ScratchDir dir;
+  Scratch dir;
   const std::string head = "ply\nformat binary_little_endian 1.0\nelement vertex 2\n";
   const std::string xyz = "property float x\nproperty float y\nproperty float z\nend_header\n";
   const struct {
@@ -208,7 +208,7 @@ TEST(ScanIoErrors, Ply) {
 }
 
 TEST(ScanIoErrors, NpyAndRimg) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "m.npy", "\x93NUMPX garbage");
   expect_error([&] { read_scan(dir / "m.npy"); }, dir / "m.npy", "bad magic");
   const std::vector<float> v(10, 1.f);
@@ -242,7 +242,7 @@ TEST(ScanIoErrors, NpyAndRimg) {
 }
 
 TEST(ScanIoErrors, WritersLeaveNothingBehind) {
-  ScratchDir dir;
+  Scratch dir;
   expect_error([&] { write_scan(dir / "e.pcd", PointCloud{}); }, dir / "e.pcd", "empty point cloud");
   expect_error([&] { write_range_image(dir / "e.npy", RangeImage{}); }, dir / "e.npy", "empty");
   EXPECT_EQ(dir.count(), 0u);

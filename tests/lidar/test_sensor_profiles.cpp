@@ -10,7 +10,7 @@
 
 using namespace tulip;
 using tulip::testing::expect_error;
-using tulip::testing::ScratchDir;
+using tulip::testing::Scratch;
 using tulip::testing::write_bytes;
 
 namespace {
@@ -144,7 +144,7 @@ std::string ouster_metadata_json(int beams) {
 }  // namespace
 
 TEST(SensorProfiles, OusterMetadataFileIsAProfile) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "os1.json", ouster_metadata_json(8));
   const SensorProfile p = resolve_profile(dir / "os1.json");
   EXPECT_EQ(p.name, "os1");
@@ -198,7 +198,7 @@ TEST(SensorProfiles, OusterRingCloudProjectsBackToItsImage) {
 }
 
 TEST(SensorProfiles, CustomJsonStatesItsRowSource) {
-  ScratchDir dir;
+  Scratch dir;
   write_bytes(dir / "r.json",
               R"({"rows": 4, "cols": 64, "max_range": 50, "elevation_table": [3, 1, -2, -7], "row_source": "ring", "ring0": "top"})");
   const SensorProfile p = load_profile(dir / "r.json");

@@ -8,6 +8,7 @@
 #include "model/checkpoint.h"
 #include "model/networks.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -195,7 +196,7 @@ TEST(NetworkSpec, JsonRoundTripAndErrors) {
 
 TEST(NetworkCheckpoint, EveryKindRoundTripsWithItsDescription) {
   torch::NoGradGuard ng;
-  const fs::path dir = fs::temp_directory_path() / "tulip_test_baseline_ckpt";
+  const fs::path dir = tulip::testing::fresh_path("test_baseline_ckpt");
   fs::remove_all(dir);
   fs::create_directories(dir);
   for (const NetworkSpec& s : {NetworkSpec(small_lidarsr()), NetworkSpec(small_iln())}) {

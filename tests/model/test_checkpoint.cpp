@@ -11,6 +11,7 @@
 #include "model/checkpoint.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -21,7 +22,8 @@ namespace {
 std::string fixture(const std::string& name) { return std::string(TULIP_FIXTURES) + "/parity/" + name + "/checkpoint.pth"; }
 
 std::string temp_path(const std::string& name) {
-  return (fs::temp_directory_path() / ("tulip_test_" + std::to_string(getpid()) + "_" + name)).string();
+  static const fs::path dir = tulip::testing::scratch("checkpoint");  // one folder for the binary
+  return (dir / name).string();
 }
 
 // A torch.save-style archive with the given pickle and storage records.

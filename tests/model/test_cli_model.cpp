@@ -1,7 +1,7 @@
 // `tulip forward` and `tulip info` as a user runs them (exit codes, output files).
 #include <gtest/gtest.h>
 
-#include "tests/cli_run.h"
+#include "tests/support/cli.h"
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,6 +11,10 @@
 
 #include "lidar/npy.h"
 #include "util/atomic_file.h"
+#include "tests/support/scratch.h"
+
+using tulip::testing::CliRun;
+using tulip::testing::tulip_cli;
 
 namespace fs = std::filesystem;
 
@@ -21,7 +25,8 @@ Result run(const std::string& args) { return tulip_cli(args); }
 
 std::string fx(const std::string& f) { return std::string(TULIP_FIXTURES) + "/parity/tulip_small/" + f; }
 std::string tmp(const std::string& name) {
-  return (fs::temp_directory_path() / ("tulip_cli_" + std::to_string(getpid()) + "_" + name)).string();
+  static const fs::path dir = tulip::testing::scratch("cli_model");  // one folder for the binary
+  return (dir / name).string();
 }
 
 TEST(CliForward, MatchesReferenceOutput) {

@@ -2,22 +2,20 @@
 // not been built, e.g. a test_sim-only build).
 #include <gtest/gtest.h>
 
-#include <cstdlib>
 #include <filesystem>
 #include <string>
+
+#include "tests/support/cli.h"
+#include "tests/support/scratch.h"
 
 namespace fs = std::filesystem;
 
 namespace {
 
-int run(const std::string& args) {
-  const std::string cmd = std::string(TULIP_BINARY) + " " + args + " >/dev/null 2>&1";
-  int rc = std::system(cmd.c_str());
-  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
-}
+int run(const std::string& args) { return tulip::testing::tulip_cli(args).code; }
 
 fs::path fresh_dir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("tulip_cli_sim_" + name + "_" + std::to_string(::getpid()));
+  fs::path d = tulip::testing::fresh_path("cli_sim_" + name);
   fs::remove_all(d);
   return d;
 }

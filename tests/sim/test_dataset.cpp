@@ -12,6 +12,7 @@
 #include "sim/dataset.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -19,7 +20,7 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path fresh_dir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("tulip_sim_" + name + "_" + std::to_string(::getpid()));
+  fs::path d = tulip::testing::fresh_path("sim_" + name);
   fs::remove_all(d);
   return d;
 }

@@ -5,6 +5,7 @@
 
 #include "util/config_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 using namespace tulip;
 namespace fs = std::filesystem;
@@ -27,7 +28,7 @@ TEST(ConfigFile, YamlScalarsGetJsonTypes) {
 }
 
 TEST(ConfigFile, PicksTheParserByExtensionAndNamesTheFileOnErrors) {
-  const fs::path dir = fs::temp_directory_path() / ("tulip_cfg_" + std::to_string(::getpid()));
+  const fs::path dir = tulip::testing::fresh_path("cfg");
   fs::create_directories(dir);
   const auto yaml = (dir / "run.yml").string(), json = (dir / "run.json").string(), bad = (dir / "bad.yaml").string();
   std::ofstream(yaml) << "batch: 8\n";

@@ -6,13 +6,14 @@
 #include "lidar/npy.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "tests/support/scratch.h"
 
 namespace fs = std::filesystem;
 using namespace tulip;
 
 TEST(Npy, RoundTripAndFixtureRead) {
   std::vector<float> v = {1, 2, 3, 4, 5, 6};
-  auto dir = fs::temp_directory_path() / "tulip_npy_test";
+  auto dir = tulip::testing::fresh_path("npy_test");
   fs::create_directories(dir);
   auto p = (dir / "a.npy").string();
   write_npy(p, v.data(), {2, 3});
@@ -52,7 +53,7 @@ TEST(Npy, BadInputNamesFile) {
 }
 
 TEST(AtomicFile, FailureLeavesNothing) {
-  auto dir = fs::temp_directory_path() / "tulip_atomic_test";
+  auto dir = tulip::testing::fresh_path("atomic_test");
   fs::remove_all(dir);
   fs::create_directories(dir);
   auto p = (dir / "out.bin").string();
