@@ -113,10 +113,12 @@ int run_convert(const ConvertArgs& a) {
 Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from range images (.npy/.rimg)",
                [](CLI::App& app) {
                  auto a = std::make_shared<ConvertArgs>();
-                 app.add_option("IN", a->in, "input scan or range image")->required();
-                 app.add_option("OUT", a->out, "output file; the extension picks the format")->required();
+                 // The positionals are the --input / --out of the other commands.
+                 app.add_option("IN,--input", a->in, "input scan or range image")->required();
+                 app.add_option("OUT,--out,--output", a->out, "output file; the extension picks the format")
+                     ->required();
                  cli::add_profile(app, a->profile,
-                             "projects scans to range images (.npy/.rimg output) and unprojects images to points");
+                                  "projects scans to range images (.npy/.rimg output) and unprojects images to points");
                  app.add_option("--rows", a->rows, "image rows when projecting (e.g. carla 32, kitti 16 = low-res)");
                  app.add_option("--cols", a->cols, "image columns when projecting (carla 1024/2048/4096)");
                  app.add_flag("--ascii", a->ascii, "write PCD/PLY as text instead of binary");

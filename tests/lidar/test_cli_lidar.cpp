@@ -45,6 +45,9 @@ TEST(CliConvert, ScanFormatsRoundTrip) {
   EXPECT_NE(r.out.find("120000 points"), std::string::npos) << r.out;
   EXPECT_TRUE(read_file(dir / "b.bin") == read_file(bin));
   EXPECT_EQ(read_npy(dir / "a.npy").shape, (std::vector<size_t>{120000, 4}));
+  // --input / --out, as the other commands spell them, are the positionals.
+  ASSERT_EQ(tulip_cli("convert --input " + bin + " --out " + (dir / "c.pcd")).code, 0);
+  EXPECT_TRUE(read_file(dir / "c.pcd") == read_file(dir / "a.pcd"));
 }
 
 TEST(CliConvert, ScanToRangeImageAndBack) {
