@@ -59,10 +59,10 @@ int run(const Args& a) {
                                  std::to_string(gt.cols) + " (" + a.gt + ")");
   const SensorProfile profile = profile_for(a, gt);
   if (a.downsample < 1 || gt.rows % a.downsample != 0)
-    throw UsageError("--downsample " + std::to_string(a.downsample) + " does not divide the " +
+    throw UsageError("--factor " + std::to_string(a.downsample) + " does not divide the " +
                      std::to_string(gt.rows) + " rows of " + a.gt);
   const FrameMetrics m = evaluate_frame(gt.data.data(), pred.data.data(), profile, a.downsample, protocol, a.mc > 0);
-  std::printf("%s vs %s: profile %s %dx%d, downsample %d, protocol %s%s\n", a.pred.c_str(), a.gt.c_str(),
+  std::printf("%s vs %s: profile %s %dx%d, factor %d, protocol %s%s\n", a.pred.c_str(), a.gt.c_str(),
               profile.name.c_str(), gt.rows, gt.cols, a.downsample, protocol_name(protocol), a.mc > 0 ? ", mc" : "");
   print_table(m);
   if (!a.json.empty()) {
@@ -81,7 +81,7 @@ cli::Registrar reg({"metrics", "Upsampling metrics (MAE, chamfer, voxel IoU/F1, 
                       app.add_option("--pred", a->pred, "Prediction: normalized H x W range image (.npy)")->required();
                       cli::add_profile(app, a->profile)
                           ->required();
-                      app.add_option("--downsample", a->downsample,
+                      app.add_option("--factor,--downsample", a->downsample,
                                      "Vertical factor: rows 0, f, 2f, ... are the measured input rows")
                           ->capture_default_str();
                       app.add_option("--protocol", a->protocol,

@@ -99,7 +99,8 @@ TEST_F(CliMetrics, NaNInputFailsWithPosition) {
 TEST_F(CliMetrics, UsageErrorsExitTwo) {
   const std::string gt = kDir + "gt_64x1024.npy", pred = kDir + "pred_64x1024.npy";
   EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --protocol strict").rc, 2);
-  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --downsample 5").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --factor 5").rc, 2);
+  EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile kitti --downsample 5").rc, 2);  // the older spelling
   EXPECT_EQ(run("--gt " + gt + " --pred " + pred + " --profile nosuch").rc, 2);
   EXPECT_EQ(run("--gt " + gt + " --profile kitti").rc, 2);  // --pred missing
   EXPECT_EQ(run("--gt " + (tmp / "absent.npy").string() + " --pred " + pred + " --profile kitti").rc, 1);
