@@ -228,7 +228,7 @@ class StagedSplits {
       Split s{name, fs::path(out) / ("." + name + ".partial-" + std::to_string(::getpid())), fs::path(out) / name};
       std::error_code ec;
       if (fs::exists(s.final_dir, ec) && !fs::is_empty(s.final_dir, ec) && !force)
-        throw UsageError(s.final_dir.string() + ": already exists and is not empty (use --force to replace it)");
+        throw OutputExists(s.final_dir.string() + ": already exists and is not empty (replacing it was not allowed)");
       splits_.push_back(s);
     }
     std::error_code ec;

@@ -95,7 +95,7 @@ void prepare_out_dir(const DatasetSpec& s) {
   std::error_code ec;
   if (fs::exists(root, ec) && !fs::is_directory(root, ec)) throw file_error(s.out_dir, "exists and is not a folder");
   if (fs::exists(root, ec) && !fs::is_empty(root, ec)) {
-    if (!s.overwrite) throw UsageError(s.out_dir + ": folder is not empty (pass --force to replace its dataset)");
+    if (!s.overwrite) throw OutputExists(s.out_dir + ": folder is not empty (replacing its dataset was not allowed)");
     for (const char* sub : {"train", "val", "previews", "dataset.json"}) fs::remove_all(root / sub, ec);
   }
   for (const char* sub : {"train", "val"}) {

@@ -15,6 +15,12 @@ struct UsageError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// An output that already holds data, which the caller did not allow to be
+// replaced (the CLI names its --force).
+struct OutputExists : UsageError {
+  using UsageError::UsageError;
+};
+
 // "path: message", the form every file error takes.
 inline DataError file_error(const std::string& path, const std::string& msg) {
   return DataError(path + ": " + msg);

@@ -45,6 +45,9 @@ int main(int argc, char** argv) {
   }
   try {
     for (auto* sub : app.get_subcommands()) return runners.at(sub)();
+  } catch (const OutputExists& e) {
+    std::cerr << "error: " << e.what() << "; pass --force to replace it\n";
+    return 2;
   } catch (const UsageError& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 2;

@@ -144,7 +144,7 @@ TEST(Prepare, BuildsTheReferenceLayout) {
     }
   }
   // A second run refuses to overwrite without force, and replaces with it.
-  expect_error<UsageError>([&] { build_dataset(p, k, dir / "ds", 2, false); }, dir / "ds/train", "--force");
+  expect_error<OutputExists>([&] { build_dataset(p, k, dir / "ds", 2, false); }, dir / "ds/train", "not allowed");
   EXPECT_EQ(build_dataset(p, k, dir / "ds", 1, true).frames, 6u);
   EXPECT_EQ(files_in(dir / "ds"), (std::set<std::string>{"train", "val"}));
 }

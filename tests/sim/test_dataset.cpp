@@ -145,7 +145,7 @@ TEST(SimDataset, RefusesBadSpecsWithoutWriting) {
   s = small_spec(out, p);
   s.train = 1, s.val = 0, s.previews = 0;
   simulate_dataset(s);
-  EXPECT_THROW(simulate_dataset(s), UsageError);
+  EXPECT_THROW(simulate_dataset(s), OutputExists);
   s.overwrite = true, s.train = 2;
   simulate_dataset(s);
   EXPECT_TRUE(fs::exists(out / "train/00000001.npy"));
