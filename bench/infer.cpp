@@ -337,7 +337,7 @@ cli::BenchRegistrar reg(
        app.add_option("--mc-batch", o->mc_batch, "MC passes per network call")->capture_default_str();
        app.add_option("--repeat", o->repeat, "Timed forward runs (after --warmup)")->capture_default_str();
        app.add_option("--warmup", o->warmup, "Untimed forward runs first")->capture_default_str();
-       app.add_option("--checkpoint", o->checkpoint, "Weights to use (default: random weights of the preset)");
+       cli::add_checkpoint(app, o->checkpoint, "random weights of the preset");
        app.add_flag("--large", o->large, "Add tulip_large 32x2048->128x2048 (forward and MC)");
        app.add_flag("--no-plain", o->no_plain, "Skip the plain path (fast path only)");
        cli::add_precision(app, o->precision)->description(

@@ -119,7 +119,7 @@ BenchRegistrar reg(
     {"upsample", "Whole scans end to end (read, project, network, unproject, write): frames/s vs the network alone",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       app.add_option("--checkpoint", o->checkpoint, "Model (default: the model shipped for --profile)");
+       cli::add_checkpoint(app, o->checkpoint, "the model shipped for --profile");
        cli::add_profile(app, o->profile, "of the simulated scans")->capture_default_str();
        app.add_option("--frames", o->frames, "Simulated scans to upsample")->capture_default_str();
        app.add_option("--batch", o->batch, "Frames per network call")->capture_default_str();

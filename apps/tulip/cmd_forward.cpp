@@ -60,10 +60,8 @@ tulip::cli::Registrar reg(
     {"forward", "Run the raw network (eval mode) on a B x 1 x H x W float32 .npy array",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip; TULIP, LiDAR-SR or ILN)")
-           ->required();
-       app.add_option("--config", o->config,
-                      "model config JSON (keys of fixtures/parity/*/config.json); overrides the checkpoint's");
+       tulip::cli::add_checkpoint(app, o->checkpoint, "")->required();
+       tulip::cli::add_config(app, o->config);
        app.add_option("--input", o->input, "B x in_chans x H x W array, H x W = the model's img_size")->required();
        tulip::cli::add_output(app, o->output, "B x 1 x Ht x Wt float32 output (written atomically)")->required();
        tulip::cli::add_device(app, o->device);

@@ -98,8 +98,8 @@ tulip::cli::Registrar reg(
     {"info", "Architecture, per-stage shapes, parameters and multiply-adds of a checkpoint or preset",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       auto* ck = app.add_option("--checkpoint", o->checkpoint, "torch.save checkpoint (reference or tulip; TULIP, LiDAR-SR or ILN)");
-       app.add_option("--config", o->config, "model config JSON overriding the checkpoint's architecture");
+       auto* ck = tulip::cli::add_checkpoint(app, o->checkpoint, "");
+       tulip::cli::add_config(app, o->config);
        auto* pr = tulip::cli::add_shape(app, o->preset, o->low, o->high, "Preset name (see below)");
        ck->excludes(pr);
        app.footer(presets_help());

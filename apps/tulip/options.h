@@ -26,11 +26,8 @@ inline CLI::Option* add_precision(CLI::App& app, Precision& p) {
 // --threshold --device --precision.
 inline void add_model_options(CLI::App& app, UpsamplerOptions& o) {
   const std::string g = "Model";
-  app.add_option("--checkpoint", o.checkpoint,
-                 "Model checkpoint (.pth of tulip train or the reference, or a shipped model's name such as "
-                 "kitti-sim); default: the model shipped for --profile")
-      ->group(g);
-  app.add_option("--config", o.config, "Model config JSON overriding the checkpoint's architecture")->group(g);
+  add_checkpoint(app, o.checkpoint, "the model shipped for --profile")->group(g);
+  add_config(app, o.config)->group(g);
   app.add_option("--mc", o.mc_passes,
                  "Monte-Carlo dropout passes (0 = one plain forward). Dropout AND drop path sample in every pass, "
                  "so a model trained with dropout rates 0 still varies through drop path; with drop_path_rate 0 "

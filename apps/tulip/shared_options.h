@@ -34,6 +34,20 @@ inline CLI::Option* add_device(CLI::App& app, std::string& device) {
   return app.add_option("--device", device, "cpu | cuda | cuda:N")->capture_default_str();
 }
 
+// The model source: --checkpoint (a .pth of tulip train or the reference, of
+// any network kind, or a shipped model's name) and --config; `when_absent`
+// says what an empty --checkpoint means.
+inline CLI::Option* add_checkpoint(CLI::App& app, std::string& checkpoint, const std::string& when_absent) {
+  return app.add_option("--checkpoint", checkpoint,
+                        "Model checkpoint (.pth of tulip train or the reference: TULIP, LiDAR-SR or ILN; or a shipped "
+                        "model's name such as kitti-sim)" +
+                            (when_absent.empty() ? std::string() : "; default: " + when_absent));
+}
+inline CLI::Option* add_config(CLI::App& app, std::string& config) {
+  return app.add_option("--config", config,
+                        "Model config JSON (the keys of the reference's config) overriding the checkpoint's architecture");
+}
+
 // The network's shape: --preset and the --low / --high image sizes (H W).
 template <class Int>
 CLI::Option* add_shape(CLI::App& app, std::string& preset, std::vector<Int>& low, std::vector<Int>& high,
