@@ -10,7 +10,8 @@
 
 using namespace tulip;
 
-#if defined(__GLIBC__)
+// Under AddressSanitizer malloc is the sanitizer's, which glibc's knobs do not reach.
+#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__)
 TEST(Allocator, LargeBlocksComeFromTheHeapAndStayAfterFree) {
   ASSERT_TRUE(keep_freed_memory());
   const size_t n = 8u << 20;  // a mid-size activation: glibc would mmap it by default
@@ -28,5 +29,5 @@ TEST(Allocator, LargeBlocksComeFromTheHeapAndStayAfterFree) {
   std::free(q);
 }
 #else
-TEST(Allocator, OtherCLibrariesAreLeftAlone) { EXPECT_FALSE(keep_freed_memory()); }
+TEST(Allocator, OtherAllocatorsAreLeftAlone) { EXPECT_FALSE(keep_freed_memory()); }
 #endif
