@@ -5,6 +5,9 @@ JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 ifeq ($(SANITIZE),1)
 CMAKE_FLAGS += -DTULIP_SANITIZE=ON -DCMAKE_BUILD_TYPE=RelWithDebInfo
+# LibTorch's own zip reader leaks when it refuses a corrupt archive (fuzz/lsan.supp).
+export LSAN_OPTIONS ?= suppressions=$(CURDIR)/fuzz/lsan.supp:print_suppressions=0
+export UBSAN_OPTIONS ?= print_stacktrace=1
 endif
 
 # Debian packages the project needs (see README).
