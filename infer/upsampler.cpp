@@ -12,6 +12,7 @@
 #include "model/checkpoint.h"
 #include "model/networks.h"
 #include "model/device.h"
+#include "model/image_tensor.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -143,22 +144,11 @@ RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from
 
 std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {
   if (batch < 1) throw UsageError("frames per network call must be >= 1, got " + std::to_string(batch));
-  const int h = low_.rows, W = low_.cols, H = high_.rows;
+  const int h = low_.rows, W = low_.cols;
   for (const Image& im : inputs)
     if (im.rows != h || im.cols != W)
       throw UsageError("network input is " + shape(im.rows, im.cols) + ", the model takes " + shape(h, W));
-  auto tensor_of = [&](size_t first, size_t n) {
-    auto t = torch::empty({int64_t(n), 1, h, W});
-    for (size_t i = 0; i < n; ++i)
-      std::copy(inputs[first + i].data.begin(), inputs[first + i].data.end(), t[int64_t(i)].data_ptr<float>());
-    return t.to(device_);
-  };
-  auto image_of = [&](const torch::Tensor& t) {
-    Image im(H, W);
-    auto c = t.to(torch::kCPU, torch::kFloat32).contiguous();
-    std::copy(c.data_ptr<float>(), c.data_ptr<float>() + im.size(), im.data.begin());
-    return im;
-  };
+  auto tensor_of = [&](size_t first, size_t n) { return images_to_tensor(&inputs[first], n, device_); };
   std::vector<Prediction> out;
   out.reserve(inputs.size());
   if (opt_.mc_passes == 0) {
@@ -168,7 +158,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
       const size_t n = std::min(inputs.size() - first, size_t(batch));
       auto x = tensor_of(first, n);
       auto pred = to_normalized(fast_ ? run_network(*fast_, x) : run_network(net_, x), net_->log_transform());
-      for (size_t i = 0; i < n; ++i) out.push_back({image_of(pred[int64_t(i)]), Image(), 0});
+      for (size_t i = 0; i < n; ++i) out.push_back({tensor_to_image(pred[int64_t(i)]), Image(), 0});
     }
     return out;
   }
@@ -177,7 +167,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
     McResult mc = fast_ ? mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch)
                         : mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
-    Prediction p{image_of(kept), image_of(mc.sigma), 0};
+    Prediction p{tensor_to_image(kept), tensor_to_image(mc.sigma), 0};
     p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());
     out.push_back(std::move(p));
   }

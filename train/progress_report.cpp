@@ -19,8 +19,8 @@ std::string fmt_duration(double s) {
 
 }  // namespace
 
-TrainReport::TrainReport(const TrainOptions& opt, bool main, size_t steps_per_epoch)
-    : opt_(opt), main_(main), steps_per_epoch_(steps_per_epoch) {
+TrainReport::TrainReport(const TrainOptions& opt, const StopPolicy& stop, bool main, size_t steps_per_epoch)
+    : opt_(opt), stop_(stop), main_(main), steps_per_epoch_(steps_per_epoch) {
   if (main_) log_.open((std::filesystem::path(opt.out) / "log.jsonl").string(), std::ios::app);
 }
 
@@ -36,7 +36,7 @@ void TrainReport::resumed(const std::string& from, const TrainState& st) {
   write({{"type", "resume"}, {"from", from}, {"epoch", st.epoch}, {"step", st.step_in_epoch},
          {"global_step", st.global_step}});
   if (main_)
-    std::fprintf(stderr, "resumed from %s at epoch %d step %lld\n", from.c_str(), st.epoch,
+    std::fprintf(stderr, "resumed from %s at epoch %d step %lld\n", from.c_str(), st.epoch + 1,
                  (long long)st.step_in_epoch);
 }
 
@@ -55,11 +55,10 @@ double TrainReport::step_time() {
 
 std::string TrainReport::progress_line(const StepRecord& rec, const TrainState& st, double samples_per_s) const {
   // By time: the budget left; by epochs: the steps left at this epoch's pace.
-  const bool by_time = opt_.budget_minutes > 0;
+  const bool by_time = stop_.by_time();
   const double left_steps = double(steps_per_epoch_ - size_t(st.step_in_epoch)) +
                             double(opt_.epochs - rec.epoch - 1) * double(steps_per_epoch_);
-  const double eta = by_time ? std::max(0.0, opt_.budget_minutes * 60 - st.train_seconds)
-                             : seconds_since(epoch_start_) / double(steps_in_epoch_) * left_steps;
+  const double eta = by_time ? stop_.budget_left(st) : seconds_since(epoch_start_) / double(steps_in_epoch_) * left_steps;
   const std::string of_epochs = by_time ? "" : "/" + std::to_string(opt_.epochs);
   return strprintf("epoch %d%s  step %lld/%zu  loss %.4f  lr %.2e  %.1f samples/s  %s %s", rec.epoch + 1,
                    of_epochs.c_str(), (long long)st.step_in_epoch, steps_per_epoch_, rec.loss, rec.lr, samples_per_s,

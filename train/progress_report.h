@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "train/state.h"
+#include "train/stop_policy.h"
 #include "train/trainer.h"
 #include "train/validation.h"
 #include "util/progress.h"
@@ -26,7 +27,7 @@ struct StepRecord {
 
 class TrainReport {
  public:
-  TrainReport(const TrainOptions& opt, bool main, size_t steps_per_epoch);
+  TrainReport(const TrainOptions& opt, const StopPolicy& stop, bool main, size_t steps_per_epoch);
 
   void resumed(const std::string& from, const TrainState& st);
   void start_epoch();
@@ -48,6 +49,7 @@ class TrainReport {
   std::string progress_line(const StepRecord& rec, const TrainState& st, double samples_per_s) const;
 
   const TrainOptions& opt_;
+  const StopPolicy& stop_;
   bool main_;
   size_t steps_per_epoch_;
   std::ofstream log_;

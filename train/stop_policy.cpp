@@ -1,5 +1,6 @@
 #include "train/stop_policy.h"
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 
@@ -25,6 +26,10 @@ StopPolicy::StopPolicy(const TrainOptions& opt)
 
 bool StopPolicy::budget_spent(const TrainState& st) const {
   return by_time() && st.train_seconds >= budget_minutes_ * 60;
+}
+
+double StopPolicy::budget_left(const TrainState& st) const {
+  return by_time() ? std::max(0.0, budget_minutes_ * 60 - st.train_seconds) : 0.0;
 }
 
 bool StopPolicy::agreed_stop(Distributed& dist, const TrainState& st, bool boundary) const {

@@ -15,7 +15,11 @@ class StopPolicy {
  public:
   explicit StopPolicy(const TrainOptions& opt);
 
+  // The wall-time limit counts from here (the loop's start, not the setup's).
+  void start() { start_ = std::chrono::steady_clock::now(); }
   bool by_time() const { return budget_minutes_ > 0; }
+  // Training seconds left of the budget (0 when training by epochs).
+  double budget_left(const TrainState& st) const;
   // The time budget is used up (never when training by epochs).
   bool budget_spent(const TrainState& st) const;
   // The schedule has run to its end.

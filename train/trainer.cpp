@@ -212,7 +212,7 @@ Trainer::Trainer(const TrainOptions& opt, Distributed& dist, const torch::Device
   if (main_) write_run_json(opt_, dist_, st_.scaler.enabled);
   loader_ = std::make_unique<Loader>(*data_.train, loader_options(opt_, dist_));
   if (loader_->batches() == 0) throw DataError(opt_.data + ": no full batch per rank; lower the batch size");
-  report_ = std::make_unique<TrainReport>(opt_, main_, loader_->batches());
+  report_ = std::make_unique<TrainReport>(opt_, stop_, main_, loader_->batches());
   if (!opt_.resume.empty()) report_->resumed(resume_path(opt_.resume), st_);
 }
 
@@ -317,6 +317,7 @@ void Trainer::stop_inside_epoch() {
 
 TrainResult Trainer::run() {
   st_.finished = stop_.finished(st_);
+  stop_.start();
   while (!st_.finished) {
     begin_epoch();
     const EpochEnd end = run_epoch();

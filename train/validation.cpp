@@ -6,17 +6,10 @@
 
 #include "eval/metrics.h"
 #include "lidar/prediction.h"
+#include "model/image_tensor.h"
 
 namespace tulip {
 namespace {
-
-torch::Tensor batch_tensor(const std::vector<Frame>& frames, const torch::Device& device) {
-  const Image& first = frames[0].input;
-  auto t = torch::empty({int64_t(frames.size()), 1, first.rows, first.cols});
-  for (size_t i = 0; i < frames.size(); ++i)
-    std::copy(frames[i].input.data.begin(), frames[i].input.data.end(), t[int64_t(i)].data_ptr<float>());
-  return t.to(device);
-}
 
 // Mean |out - target| in the network's space.
 double loss_of(const float* out, const Image& high, bool log) {
@@ -58,8 +51,13 @@ ValResult validate(Network& net, const Dataset& val, const TrainOptions& opt, co
   const size_t n = opt.val_frames > 0 ? std::min<size_t>(val.size(), opt.val_frames) : val.size();
   for (size_t start = 0; start < n; start += size_t(opt.batch)) {
     std::vector<Frame> frames;
-    for (size_t i = start; i < std::min(n, start + size_t(opt.batch)); ++i) frames.push_back(val.frame(i));
-    const torch::Tensor out = net->forward(batch_tensor(frames, device)).to(torch::kCPU).contiguous();
+    std::vector<Image> inputs;
+    for (size_t i = start; i < std::min(n, start + size_t(opt.batch)); ++i) {
+      frames.push_back(val.frame(i));
+      inputs.push_back(frames.back().input);
+    }
+    const torch::Tensor x = images_to_tensor(inputs.data(), inputs.size(), device);
+    const torch::Tensor out = net->forward(x).to(torch::kCPU).contiguous();
     const torch::Tensor pred = opt.model.log_transform() ? torch::expm1(out) : out;
     for (size_t i = 0; i < frames.size(); ++i)
       add_frame(r, frames[i], out[int64_t(i)].data_ptr<float>(), pred[int64_t(i)].data_ptr<float>(), opt);

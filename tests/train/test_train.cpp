@@ -442,6 +442,30 @@ TEST(Train, TimeBudgetResumesWithTheTimeLeft) {
   fs::remove_all(dir);
 }
 
+TEST(Train, MaxMinutesStopsAfterThatMuchTrainingAndResumes) {
+  // The wall-time limit of a job slot: the run saves and stops; the clock
+  // starts with the first step, so the setup does not eat into it.
+  auto dir = scratch("max_minutes");
+  TrainOptions o = tiny_run(dir);
+  o.epochs = 100000;
+  o.max_minutes = 0.02;
+  o.threads = 1;
+  Distributed single(DistEnv{}, torch::kCPU);
+  const TrainResult a = train(o, single);
+  EXPECT_FALSE(a.finished);
+  EXPECT_GE(a.train_seconds, 0.5 * o.max_minutes * 60) << "epoch ends (loader, checkpoint) are not training time";
+  EXPECT_LT(a.train_seconds, o.max_minutes * 60 + 2.0) << "it must stop at the first step past the limit";
+  Checkpoint ck = read_checkpoint((dir / "run" / "last.pth").string());
+  EXPECT_EQ(ck.get("tulip_train")->get("global_step")->i, a.steps);
+  EXPECT_FALSE(ck.get("tulip_train")->get("finished")->b);
+
+  o.resume = (dir / "run").string();
+  const TrainResult b = train(o, single);
+  EXPECT_FALSE(b.finished);
+  EXPECT_GT(b.steps, a.steps) << "the resumed run trains on with a limit of its own";
+  fs::remove_all(dir);
+}
+
 TEST(Train, InitStartsFromTheCheckpointsWeightsWithAFreshSchedule) {
   auto dir = scratch("init");
   for (const char* sub : {"a", "b"}) fs::create_directories(dir / sub);
