@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "lidar/fast_angles.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -238,26 +239,13 @@ inline int kitti_col_exact(const Point& q, int W) {
   return col >= 0 && col < W ? col : -1;
 }
 
-// Returns the full-grid row (or -1) and sets col.
-inline int kitti_pixel_exact(const Point& q, const SensorProfile& p, int& col) {
+// The full-grid row, or -1 outside the grid.
+inline int kitti_row_exact(const Point& q, const SensorProfile& p) {
   const float res_y = static_cast<float>(26.8 / (p.full_rows - 1));
   const float xy = std::sqrt(q.x * q.x + q.y * q.y);
   const float va = degrees_f32(reference_atan2f(q.z, xy));
   const float rowf = std::nearbyint((va + 24.8f) / res_y);  // half to even, as numpy.round
-  col = kitti_col_exact(q, p.cols);
-  if (!(rowf >= 0.f && rowf < float(p.full_rows)) || col < 0) return -1;
-  return static_cast<int>(rowf);
-}
-
-// atan2 to ~1e-5 rad (odd minimax polynomial on [0, 1] + octant folding).
-inline float fast_atan2(float y, float x) {
-  const float ax = std::fabs(x), ay = std::fabs(y);
-  const float mx = std::max(ax, ay), mn = std::min(ax, ay);
-  const float t = mx > 0.f ? mn / mx : 0.f, t2 = t * t;
-  float r = t * (0.99997726f + t2 * (-0.33262347f + t2 * (0.19354346f + t2 * (-0.11643287f + t2 * (0.05265332f + t2 * -0.01172120f)))));
-  if (ay > ax) r = 1.57079637f - r;
-  if (x < 0.f) r = 3.14159274f - r;
-  return y < 0.f ? -r : r;
+  return rowf >= 0.f && rowf < float(p.full_rows) ? static_cast<int>(rowf) : -1;
 }
 
 // The same bins from a fast approximate angle; points whose bin coordinate
@@ -274,16 +262,14 @@ inline int kitti_column(const Point& q, int W) {
   return col >= 0 && col < W ? col : -1;
 }
 
-inline int kitti_pixel(const Point& q, const SensorProfile& p, int& col, float& range) {
+inline int kitti_row(const Point& q, const SensorProfile& p, float& range) {
   const float xy2 = q.x * q.x + q.y * q.y;
   range = std::sqrt(xy2 + q.z * q.z);
   const float rowc = (fast_atan2(q.z, std::sqrt(xy2)) * (180.f / kPiF) + 24.8f) * (float(p.full_rows - 1) / 26.8f);
   const float rf = rowc - std::floor(rowc);
-  if (std::fabs(rf - 0.5f) < kEdge || !(std::fabs(rowc) < 1e6f)) return kitti_pixel_exact(q, p, col);
-  col = kitti_column(q, p.cols);
+  if (std::fabs(rf - 0.5f) < kEdge || !(std::fabs(rowc) < 1e6f)) return kitti_row_exact(q, p);
   const int row = int(std::floor(rowc + 0.5f));
-  if (row < 0 || row >= p.full_rows || col < 0) return -1;
-  return row;
+  return row >= 0 && row < p.full_rows ? row : -1;
 }
 
 // Column of the profile's unprojection nearest to the point's azimuth
@@ -333,12 +319,10 @@ inline int azimuth_column(const Point& q, const SensorProfile& p) {
   }
 }
 
-// Row by elevation (full grid, -1 outside), column by azimuth.
-inline int elevation_pixel(const Point& q, const SensorProfile& p, const BeamTable& t, int& col, float& range) {
-  if (p.model == BeamModel::Kitti) return kitti_pixel(q, p, col, range);
-  const float deg = point_elevation(q, p, range);
-  col = azimuth_column(q, p);
-  return nearest_row(t.full_elev, deg);
+// Row by elevation (full grid, -1 outside).
+inline int elevation_row(const Point& q, const SensorProfile& p, const BeamTable& t, float& range) {
+  if (p.model == BeamModel::Kitti) return kitti_row(q, p, range);
+  return nearest_row(t.full_elev, point_elevation(q, p, range));
 }
 
 void store(RangeImage& img, std::vector<char>& written, ProjectStats& st, size_t pix, float range, float intensity,
@@ -459,10 +443,12 @@ void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const
       ++st.non_finite;
       continue;
     }
-    int col;
     float range;
-    const int full_row = elevation_pixel(q, p, t, col, range);
-    if (full_row < 0 || full_row % p.row_stride != 0 || full_row / p.row_stride >= p.rows) {
+    const int full_row = elevation_row(q, p, t, range);
+    // The column only for rows on this grid: a low-res grid skips most points.
+    const bool on_grid = full_row >= 0 && full_row % p.row_stride == 0 && full_row / p.row_stride < p.rows;
+    const int col = on_grid ? azimuth_column(q, p) : -1;
+    if (col < 0) {
       ++st.out_of_view;
       continue;
     }

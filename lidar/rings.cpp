@@ -4,20 +4,25 @@
 #include <cmath>
 #include <limits>
 
+#include "lidar/fast_angles.h"
 #include "util/error.h"
 
 namespace tulip {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 double wrap180(double d) {  // into [-180, 180)
+  if (d >= -180.0 && d < 180.0) return d;  // the usual cases without fmod, which is slow
+  if (d >= 180.0 && d < 540.0) return d - 360.0;
+  if (d >= -540.0 && d < -180.0) return d + 360.0;
   d = std::fmod(d + 180.0, 360.0);
   return (d < 0 ? d + 360.0 : d) - 180.0;
 }
 
 double mod360(double d) {
+  if (d >= 360.0 && d < 720.0) return d - 360.0;  // the usual cases without fmod, which is slow
+  if (d >= -360.0 && d < 360.0) return d < 0 ? d + 360.0 : d;
   d = std::fmod(d, 360.0);
   return d < 0 ? d + 360.0 : d;
 }
@@ -26,9 +31,7 @@ bool has_return(const Point& q) {
   return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && (q.x != 0.f || q.y != 0.f || q.z != 0.f);
 }
 
-float elevation_deg(const Point& q) {
-  return static_cast<float>(std::atan2(double(q.z), std::hypot(double(q.x), double(q.y))) * 180.0 / kPi);
-}
+float elevation_deg(const Point& q) { return fast_atan2_deg(q.z, std::sqrt(q.x * q.x + q.y * q.y)); }
 
 // The points with a return, in storage order, with their angles.
 struct Sweep {
@@ -39,11 +42,14 @@ struct Sweep {
 
 Sweep sweep_of(const PointCloud& cloud) {
   Sweep s;
+  s.index.reserve(cloud.size());
+  s.azimuth.reserve(cloud.size());
+  s.elevation.reserve(cloud.size());
   for (size_t i = 0; i < cloud.size(); ++i) {
     const Point& q = cloud.points[i];
     if (!has_return(q)) continue;
     s.index.push_back(i);
-    s.azimuth.push_back(std::atan2(double(q.y), double(q.x)) * 180.0 / kPi);
+    s.azimuth.push_back(fast_atan2_deg(q.y, q.x));
     s.elevation.push_back(elevation_deg(q));
   }
   return s;
@@ -102,14 +108,26 @@ float core_elevation(const Sweep& s, const std::vector<double>& rho, size_t a, s
   return median_of(std::move(e));
 }
 
-// Median elevation of sweep points [a, b).
-float span_elevation(const Sweep& s, size_t a, size_t b) {
+// Median elevation of sweep points [a, b), any span.
+float span_median(const Sweep& s, size_t a, size_t b) {
   return median_of(std::vector<float>(s.elevation.begin() + std::ptrdiff_t(a), s.elevation.begin() + std::ptrdiff_t(b)));
+}
+
+// The same for a span of at most kMaxSpan, without allocating.
+constexpr size_t kMaxSpan = 8;
+float span_elevation(const Sweep& s, size_t a, size_t b) {
+  if (b <= a) return std::numeric_limits<float>::quiet_NaN();
+  float v[kMaxSpan];  // on the stack: this runs for every point near the seam
+  const size_t n = b - a;
+  std::copy(s.elevation.begin() + std::ptrdiff_t(a), s.elevation.begin() + std::ptrdiff_t(b), v);
+  std::nth_element(v, v + n / 2, v + n);
+  return v[n / 2];
 }
 
 // Medians are flat near a step: the exact split within `k` points of `j` is
 // where the fewest points sit nearer the other side's median elevation.
-size_t sharpen(const Sweep& s, size_t a, size_t j, size_t c, size_t k) {
+size_t sharpen(const Sweep& s, size_t a, size_t j, size_t c) {
+  constexpr size_t k = kMaxSpan;
   const size_t lo = std::max(a + 1, j >= k ? j - k : size_t(0)), hi = std::min(c - 1, j + k);
   const float left = span_elevation(s, std::max(a, lo >= k ? lo - k : size_t(0)), lo);
   const float right = span_elevation(s, hi, std::min(c, hi + k));
@@ -132,7 +150,7 @@ size_t sharpen(const Sweep& s, size_t a, size_t j, size_t c, size_t k) {
 // surfaces lift them) by as much as two rings are apart, so only a local step
 // tells them apart; one under half the rings' spacing leaves the boundary.
 size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a, size_t b, size_t c, double window) {
-  constexpr size_t kStep = 8;
+  constexpr size_t kStep = kMaxSpan;
   const float ea = core_elevation(s, rho, a, b, window), eb = core_elevation(s, rho, b, c, window);
   if (!(std::fabs(ea - eb) > 0.f)) return b;  // NaN or equal: no evidence
   const float sign = eb > ea ? 1.f : -1.f;
@@ -148,7 +166,7 @@ size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a,
     const float step = sign * (right - left);
     if (step > best_step) best_step = step, best = j, found = true;
   }
-  return found ? sharpen(s, a, best, c, kStep) : b;
+  return found ? sharpen(s, a, best, c) : b;
 }
 
 }  // namespace
@@ -171,6 +189,7 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
   for (size_t k = 1; k + 1 < starts.size(); ++k)
     starts[k] = refine_boundary(s, rho, starts[k - 1], starts[k], starts[k + 1], window);
   out.rings = int(starts.size()) - 1;
+  for (int k = 0; k < out.rings; ++k) out.elevation.push_back(span_median(s, starts[size_t(k)], starts[size_t(k) + 1]));
   out.ring.assign(cloud.size(), 0);
   size_t next = 0;  // sweep point
   int ring = 0;
@@ -266,7 +285,7 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   }
   const std::vector<int>& ids = scan.has_ring() ? scan.ring : order.ring;
   const std::string kind = scan.has_ring() ? "ring field" : "ring order (azimuth wrap-arounds)";
-  const std::vector<float> elev = ring_elevations(scan, ids);
+  const std::vector<float> elev = scan.has_ring() ? ring_elevations(scan, ids) : order.elevation;
   const int n = int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }));
   if (n == low.rows) {
     LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);

@@ -23,6 +23,7 @@ struct RingOrderOptions {
 
 struct RingOrder {
   std::vector<int> ring;    // per point: 0 = the first ring in storage order
+  std::vector<float> elevation;  // per ring: median elevation (degrees) of its returns, NaN for none
   int rings = 0;
   bool ring_major = false;  // the order looked ring by ring (else `ring` is meaningless)
 };

@@ -80,30 +80,22 @@ PointCloud parse_bin(const std::string& b, const std::string& path, const std::s
   c.points.resize(n);
   if (layout.find('r') != std::string::npos) c.ring.resize(n);
   if (layout.find('t') != std::string::npos) c.time.resize(n);
-  for (size_t k = 0; k < n; ++k) {
-    const char* rec = b.data() + k * record;
-    Point& p = c.points[k];
-    for (size_t f = 0; f < layout.size(); ++f) {
-      const float v = read_f32(rec + 4 * f);
-      switch (layout[f]) {
-        case 'x':
-          p.x = v;
-          break;
-        case 'y':
-          p.y = v;
-          break;
-        case 'z':
-          p.z = v;
-          break;
-        case 'i':
-          p.intensity = v;
-          break;
-        case 'r':
-          c.ring[k] = checked_ring(v, k, path);
-          break;
-        default:
-          c.time[k] = v;
-      }
+  static_assert(sizeof(Point) == 16, "Point is x y z intensity, four floats");
+  if (layout == "xyzi") {  // KITTI: the records are Points already
+    std::memcpy(c.points.data(), b.data(), n * record);
+    return c;
+  }
+  // One field at a time, as columns of the records.
+  for (size_t f = 0; f < layout.size(); ++f) {
+    const char* col = b.data() + 4 * f;
+    const char l = layout[f];
+    if (l == 'r') {
+      for (size_t k = 0; k < n; ++k) c.ring[k] = checked_ring(read_f32(col + k * record), k, path);
+    } else if (l == 't') {
+      for (size_t k = 0; k < n; ++k) c.time[k] = read_f32(col + k * record);
+    } else {
+      float Point::*m = l == 'x' ? &Point::x : l == 'y' ? &Point::y : l == 'z' ? &Point::z : &Point::intensity;
+      for (size_t k = 0; k < n; ++k) c.points[k].*m = read_f32(col + k * record);
     }
   }
   return c;

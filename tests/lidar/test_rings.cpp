@@ -78,6 +78,11 @@ TEST(Rings, RecoveredFromARingMajorOrder) {
       size_t wrong = 0;
       for (size_t i = 0; i < c.size(); ++i) wrong += o.ring[i] != int(c.points[i].intensity);
       EXPECT_EQ(wrong, 0u) << "seam " << seam << ", first ring from " << first_from;
+      // Each ring's elevation, as ring_elevations gives it for the recovered rings.
+      const std::vector<float> e = ring_elevations(c, o.ring);
+      ASSERT_EQ(o.elevation.size(), e.size());
+      for (size_t r = 0; r < e.size(); ++r) EXPECT_FLOAT_EQ(o.elevation[r], e[r]) << "ring " << r;
+      EXPECT_NEAR(o.elevation.front(), spec.elevation.front(), 0.01);
     }
 }
 

@@ -1,0 +1,24 @@
+// atan2 in float to about 1e-5 rad, several times faster than std::atan2:
+// for angles that bin points (rows, columns, rings), where the error is far
+// below a bin. Exact binning rules keep their own path near bin edges.
+#pragma once
+#include <algorithm>
+#include <cmath>
+
+namespace tulip {
+
+// Odd minimax polynomial on [0, 1] and octant folding.
+inline float fast_atan2(float y, float x) {
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const float mx = std::max(ax, ay), mn = std::min(ax, ay);
+  const float t = mx > 0.f ? mn / mx : 0.f, t2 = t * t;
+  float r = t * (0.99997726f + t2 * (-0.33262347f + t2 * (0.19354346f + t2 * (-0.11643287f + t2 * (0.05265332f + t2 * -0.01172120f)))));
+  if (ay > ax) r = 1.57079637f - r;
+  if (x < 0.f) r = 3.14159274f - r;
+  return y < 0.f ? -r : r;
+}
+
+// The same in degrees.
+inline float fast_atan2_deg(float y, float x) { return fast_atan2(y, x) * (180.f / 3.14159265f); }
+
+}  // namespace tulip
