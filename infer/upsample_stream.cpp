@@ -1,7 +1,5 @@
 #include "infer/upsample_stream.h"
 
-#include <sys/resource.h>
-#include <unistd.h>
 #include <chrono>
 #include <exception>
 #include <mutex>
@@ -43,12 +41,6 @@ struct Shared {
     if (!error) error = std::move(e);
   }
 };
-
-// The reader and the writer yield the cores to the network's threads: where
-// those fill every core, a stage thread taking one stalls all of them at the
-// next barrier (measured here on 2 cores: the network took 1.5x as long).
-// Best effort: a thread left at normal priority only runs slower.
-void lower_priority() { setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), 19); }
 
 void read_stage(const Upsampler& up, size_t frames, int batch, const std::function<RangeImage(size_t)>& read,
                 Shared& sh, BoundedQueue<Batch>& out) {
@@ -116,14 +108,8 @@ StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<Ra
   const auto start = Clock::now();
   Shared sh{{}, {}, nullptr, on_error};
   BoundedQueue<Batch> to_network(size_t(opt.depth)), to_writer(size_t(opt.depth));
-  std::thread reader([&] {
-    lower_priority();
-    read_stage(up, frames, opt.batch, read, sh, to_network);
-  });
-  std::thread writer([&] {
-    lower_priority();
-    write_stage(up, write, progress, sh, to_writer, start);
-  });
+  std::thread reader([&] { read_stage(up, frames, opt.batch, read, sh, to_network); });
+  std::thread writer([&] { write_stage(up, write, progress, sh, to_writer, start); });
   try {
     while (auto b = to_network.pop()) {
       if (b->inputs.empty()) continue;

@@ -2,8 +2,6 @@
 // thread (read, project, normalize), the network on the calling thread, and
 // a writer thread (clip, restore rows, unproject, write), joined by bounded
 // queues of `depth` batches, so frames/s approaches the network's own rate.
-// The two stage threads run at the lowest priority (nice 19): the network's
-// threads keep the cores, and the stages take what they leave.
 //
 //   StreamStats s = upsample_stream(up, files.size(),
 //       [&](size_t i) { return up.read_input(files[i]); },
