@@ -113,12 +113,27 @@ float span_median(const Sweep& s, size_t a, size_t b) {
   return median_of(std::vector<float>(s.elevation.begin() + std::ptrdiff_t(a), s.elevation.begin() + std::ptrdiff_t(b)));
 }
 
+// The 5th smallest of 8 (what nth_element gives as their median): a
+// 19-comparator sorting network, without branches.
+float median8(const float* p) {
+  float v[8];
+  std::copy(p, p + 8, v);
+  static constexpr int kNet[19][2] = {{0, 2}, {1, 3}, {4, 6}, {5, 7}, {0, 4}, {1, 5}, {2, 6}, {3, 7}, {0, 1}, {2, 3},
+                                      {4, 5}, {6, 7}, {2, 4}, {3, 5}, {1, 4}, {3, 6}, {1, 2}, {3, 4}, {5, 6}};
+  for (const auto& c : kNet) {
+    const float lo = std::min(v[c[0]], v[c[1]]), hi = std::max(v[c[0]], v[c[1]]);
+    v[c[0]] = lo, v[c[1]] = hi;
+  }
+  return v[4];
+}
+
 // The same for a span of at most kMaxSpan, without allocating.
 constexpr size_t kMaxSpan = 8;
 float span_elevation(const Sweep& s, size_t a, size_t b) {
   if (b <= a) return std::numeric_limits<float>::quiet_NaN();
-  float v[kMaxSpan];  // on the stack: this runs for every point near the seam
   const size_t n = b - a;
+  if (n == kMaxSpan) return median8(s.elevation.data() + a);
+  float v[kMaxSpan];  // on the stack: this runs for every point near the seam
   std::copy(s.elevation.begin() + std::ptrdiff_t(a), s.elevation.begin() + std::ptrdiff_t(b), v);
   std::nth_element(v, v + n / 2, v + n);
   return v[n / 2];
@@ -160,9 +175,16 @@ size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a,
   size_t best = b;
   bool found = false;
   float best_step = 0.5f * std::fabs(eb - ea);
+  // Medians of the whole kStep spans starting at lo - kStep .. hi, each
+  // needed twice (left of one j, right of another).
+  const size_t first = lo >= a + kStep ? lo - kStep : a;
+  std::vector<float> med;
+  for (size_t i = first; i <= hi && i + kStep <= c; ++i) med.push_back(span_elevation(s, i, i + kStep));
+  auto full_span = [&](size_t i) { return i >= first && i - first < med.size(); };
   for (size_t j = lo; j <= hi; ++j) {
-    const float left = span_elevation(s, std::max(a, j >= kStep ? j - kStep : size_t(0)), j);
-    const float right = span_elevation(s, j, std::min(c, j + kStep));
+    const size_t l = j >= a + kStep ? j - kStep : a;
+    const float left = full_span(l) && j - l == kStep ? med[l - first] : span_elevation(s, l, j);
+    const float right = full_span(j) ? med[j - first] : span_elevation(s, j, std::min(c, j + kStep));
     const float step = sign * (right - left);
     if (step > best_step) best_step = step, best = j, found = true;
   }
