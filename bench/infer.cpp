@@ -21,6 +21,7 @@
 
 #include "apps/tulip/bench.h"
 #include "apps/tulip/options.h"
+#include "infer/fast_iln.h"
 #include "infer/fast_tulip.h"
 #include "infer/kernels/gemm.h"
 #include "infer/mc_dropout.h"
@@ -33,7 +34,7 @@ namespace tulip {
 namespace bench_infer {  // named per file: the CLI is a unity build
 
 struct Options {
-  std::string model = "tulip";  // lidarsr / iln: the plain LibTorch network (no fast path)
+  std::string model = "tulip";  // lidarsr: the plain LibTorch network; iln: FastIln and plain
   std::string preset = "tulip_base";
   std::vector<int64_t> low{16, 1024}, high{64, 1024};
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
@@ -238,7 +239,8 @@ void print_mc(const std::string& name, const nlohmann::json& r) {
 }
 
 // LiDAR-SR or ILN (random weights of the authors' architecture, or a
-// checkpoint's): the plain network's forward and MC dropout times.
+// checkpoint's): the plain network's forward and MC dropout times; ILN's
+// forward through FastIln too (fp32, and bf16 when --precision resolves to it).
 nlohmann::json baseline_case(const Options& o, ModelKind kind) {
   Network net = o.checkpoint.empty() ? make_network(default_spec(kind, {o.low[0], o.low[1]}, {o.high[0], o.high[1]}), 0)
                                      : load_network(o.checkpoint, "", torch::kCPU);
@@ -247,12 +249,24 @@ nlohmann::json baseline_case(const Options& o, ModelKind kind) {
   torch::manual_seed(1);
   auto x = torch::rand({o.batch, 1, low[0], low[1]});
   nlohmann::json out = {{"case", kind_name(kind) + " " + size_text(low) + "->" + size_text(net->output_size())},
-                        {"parameters", net->parameter_count()}};
+                        {"parameters", net->parameter_count()}, {"batch", o.batch}};
   PeakMemory mem;
-  mem.start();
-  Stats s = time_it(o.warmup, o.repeat, [&] { (void)net->forward(x); });
-  out["forward"] = {{"batch", o.batch}, {"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max}};
-  out["forward"].update(mem.stop());
+  auto forward = [&](const std::function<void()>& f) {
+    mem.start();
+    const Stats s = time_it(o.warmup, o.repeat, f);
+    nlohmann::json r = {{"batch", o.batch}, {"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max}};
+    r.update(mem.stop());
+    return r;
+  };
+  if (auto iln = std::dynamic_pointer_cast<IlnNetImpl>(net.ptr())) {
+    FastIln fast{IlnNet(iln)};
+    for (const Path& p : paths_of(o)) {
+      if (p.plain) continue;
+      fast.set_precision(p.precision);
+      out["fast_" + p.name] = forward([&] { (void)fast.forward(x); });
+    }
+  }
+  if (!o.no_plain) out["forward"] = forward([&] { (void)net->forward(x); });
   if (o.mc > 0) {
     auto x1 = x.narrow(0, 0, 1);
     mem.start();
@@ -266,14 +280,23 @@ nlohmann::json baseline_case(const Options& o, ModelKind kind) {
 }
 
 void print_baseline(const nlohmann::json& r) {
-  const auto& f = r["forward"];
-  std::printf("%s (%lld parameters), plain LibTorch, batch %d: median %.4f s (min %.4f, max %.4f)  peak RSS %.0f MB\n",
-              r["case"].get<std::string>().c_str(), (long long)r["parameters"].get<int64_t>(), f["batch"].get<int>(),
-              f["median_s"].get<double>(), f["min_s"].get<double>(), f["max_s"].get<double>(),
-              f["peak_rss_mb"].get<double>());
+  std::printf("%s (%lld parameters), batch %d:\n", r["case"].get<std::string>().c_str(),
+              (long long)r["parameters"].get<int64_t>(), r["batch"].get<int>());
+  for (const char* k : {"fast_fp32", "fast_bf16", "forward"}) {
+    if (!r.contains(k)) continue;
+    const auto& f = r[k];
+    std::printf("  %-14s median %.4f s (min %.4f, max %.4f)  peak RSS %.0f MB\n",
+                std::string(k) == "forward" ? "plain LibTorch" : k, f["median_s"].get<double>(),
+                f["min_s"].get<double>(), f["max_s"].get<double>(), f["peak_rss_mb"].get<double>());
+  }
+  if (r.contains("forward"))
+    for (const char* k : {"fast_fp32", "fast_bf16"})
+      if (r.contains(k))
+        std::printf("  %s is %.2fx plain\n", k, r["forward"]["median_s"].get<double>() / r[k]["median_s"].get<double>());
   if (r.contains("mc"))
-    std::printf("  MC dropout, %d passes in batches of %d: total %.3f s (%.4f s a pass)\n", r["mc"]["passes"].get<int>(),
-                r["mc"]["mc_batch"].get<int>(), r["mc"]["total_s"].get<double>(), r["mc"]["per_pass_s"].get<double>());
+    std::printf("  MC dropout (plain), %d passes in batches of %d: total %.3f s (%.4f s a pass)\n",
+                r["mc"]["passes"].get<int>(), r["mc"]["mc_batch"].get<int>(), r["mc"]["total_s"].get<double>(),
+                r["mc"]["per_pass_s"].get<double>());
 }
 
 int run(const Options& o) {
@@ -326,7 +349,7 @@ cli::BenchRegistrar reg(
     {"infer", "Fast vs plain network inference: forward and MC dropout time, GFLOP/s, peak memory",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: plain LibTorch, forward and MC)")
+       app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: plain LibTorch forward and MC; ILN also through its fast path)")
            ->capture_default_str();
        cli::add_shape(app, o->preset, o->low, o->high, "Preset of the first case", "Low-res input H W (default 16 1024)",
                  "High-res output H W (default 64 1024)")

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "infer/engine_ops.h"
 #include "infer/kernels/activation.h"
 #include "infer/kernels/attention.h"
 #include "infer/kernels/gemm.h"
@@ -63,14 +64,6 @@ struct FLevel {
   Size2 window{1, 1}, shift{0, 0};
   Index perm[2], pos[2];  // window order without / with the cyclic shift
   Tensor mask;            // nW x N x N (shifted blocks), float
-};
-
-// A linear layer's K x N weight (transposed from torch's N x K): fp32, or
-// only its bf16 copy when the engine runs in bf16.
-struct GemmWeight {
-  Tensor f32;  // empty when bf16 holds the weight
-  std::shared_ptr<kernels::Bf16Matrix> bf16;
-  int64_t cols() const { return bf16 ? bf16->cols() : f32.size(1); }
 };
 
 struct FBlock {
@@ -174,12 +167,7 @@ struct FastTulip::Impl {
 // the head writes the ranges (in bf16 it cost 0.003 IoU more on simulated
 // KITTI scans with the shipped model); together they are ~8% of the GEMM work.
 GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
-  GemmWeight g{w.t().contiguous(), nullptr};
-  if (precision == Precision::bf16 && !keep_fp32) {
-    g.bf16 = std::make_shared<kernels::Bf16Matrix>(g.f32.data_ptr<float>(), g.f32.size(0), g.f32.size(1));
-    g.f32 = Tensor();  // the bf16 matrix has its own copy
-  }
-  return g;
+  return gemm_weight(w, precision == Precision::bf16 && !keep_fp32);
 }
 
 // A CPU fp32 snapshot of the weights (not views); false when the network
@@ -469,29 +457,6 @@ void add_residual(Tensor& x, const Tensor& y, const Tensor& scale) {
     x.addcmul_(y, scale);
   else
     x.add_(y);
-}
-
-// out (M x N) = x (M x K) @ W (K x N) + beta * out, in the weight's precision.
-void gemm_into(const Tensor& x, const GemmWeight& w, Tensor& out, float beta) {
-  const auto xc = x.contiguous();
-  const int64_t m = xc.size(0), k = xc.size(1);
-  if (w.bf16)
-    w.bf16->multiply(m, xc.data_ptr<float>(), out.data_ptr<float>(), beta);
-  else
-    kernels::sgemm(m, w.cols(), k, xc.data_ptr<float>(), w.f32.data_ptr<float>(), beta, out.data_ptr<float>());
-}
-
-// GELU in place (the tensor is a fresh GEMM output).
-Tensor gelu_(Tensor x) {
-  kernels::gelu_inplace(x.data_ptr<float>(), x.numel());
-  return x;
-}
-
-Tensor linear(const Tensor& x, const GemmWeight& w, const Tensor& b) {
-  const int64_t m = x.size(0), n = w.cols();
-  Tensor out = b.defined() ? b.expand({m, n}).contiguous() : torch::empty({m, n}, x.options());
-  gemm_into(x, w, out, b.defined() ? 1.0f : 0.0f);
-  return out;
 }
 
 }  // namespace

@@ -84,6 +84,10 @@ void Upsampler::init() {
                                   " input channels; only range (1) is supported");
     fast_ = std::make_unique<FastTulip>(TulipNet(tulip));
     fast_->set_precision(opt_.precision);
+  } else if (auto iln = std::dynamic_pointer_cast<IlnNetImpl>(net_.ptr())) {
+    fast_iln_ = std::make_unique<FastIln>(IlnNet(iln));
+    // bf16 only when asked: its accuracy on ILN has not been measured.
+    fast_iln_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
   }
   const Size2 in = net_->input_size();
   try {
@@ -142,6 +146,12 @@ RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from
   return low_image(read_scan(path, read), path, rows_from);
 }
 
+torch::Tensor Upsampler::run_once(const torch::Tensor& x) {
+  if (fast_) return run_network(*fast_, x);
+  if (fast_iln_) return fast_iln_->forward(x);
+  return run_network(net_, x);
+}
+
 std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int batch) {
   if (batch < 1) throw UsageError("frames per network call must be >= 1, got " + std::to_string(batch));
   const int h = low_.rows, W = low_.cols;
@@ -157,7 +167,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
     for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
       const size_t n = std::min(inputs.size() - first, size_t(batch));
       auto x = tensor_of(first, n);
-      auto pred = to_normalized(fast_ ? run_network(*fast_, x) : run_network(net_, x), net_->log_transform());
+      auto pred = to_normalized(run_once(x), net_->log_transform());
       for (size_t i = 0; i < n; ++i) out.push_back({tensor_to_image(pred[int64_t(i)]), Image(), 0});
     }
     return out;

@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <memory>
 
+#include "infer/fast_iln.h"
 #include "infer/fast_tulip.h"
 #include <string>
 #include <vector>
@@ -39,7 +40,8 @@ struct UpsamplerOptions {
   int mc_passes = 0;             // 0: one deterministic forward; N >= 1: MC dropout with N passes
   int mc_batch = 8;              // passes per network call
   float threshold = -1.f;        // λ of the MC rule; < 0: the profile's (0.03 kitti/carla, 0.0005 durlar)
-  Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto)
+  Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto);
+                                               // ILN: fp32 unless bf16 is asked for; LiDAR-SR: plain fp32
   int rows = 0, cols = 0;        // output size other than the model's (models that answer any size: ILN)
   uint64_t seed = 0;             // MC sampling: each frame's masks are drawn from this seed, so a frame's result
                                  // (for a given mc_batch) does not depend on the frames before it; the program's
@@ -110,10 +112,12 @@ class Upsampler {
 
  private:
   void init();
+  torch::Tensor run_once(const torch::Tensor& x);  // one pass without MC, the fastest path there is
 
   UpsamplerOptions opt_;
   Network net_{nullptr};
-  std::unique_ptr<FastTulip> fast_;  // TULIP's inference path (plain fallback on CUDA); null for other kinds
+  std::unique_ptr<FastTulip> fast_;     // TULIP's inference path (plain fallback on CUDA); null for other kinds
+  std::unique_ptr<FastIln> fast_iln_;  // ILN's; null for other kinds
   torch::Device device_{torch::kCPU};
   SensorProfile high_, low_;
   Transform transform_;

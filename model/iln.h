@@ -102,8 +102,10 @@ class IlnNetImpl : public NetworkImpl {
   torch::nn::LayerNorm head_norm{nullptr};
   torch::nn::Linear weight_head{nullptr};
 
- private:
+  // B x 1 x h x W -> B x features x h x W (the EDSR encoder).
   torch::Tensor encode(const torch::Tensor& x);
+
+ private:
   torch::Tensor interpolate(const torch::Tensor& feat, const torch::Tensor& x, const QueryNeighbours& q);
   IlnConfig cfg_;
 };
