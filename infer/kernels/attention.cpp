@@ -177,12 +177,43 @@ __attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a
 
 }  // namespace
 
+// The same for 4 tokens of 8-wide heads (ILN's neighbours): fixed sizes, so
+// every loop unrolls and no scratch is allocated.
+#if TULIP_X86
+__attribute__((target_clones("arch=haswell", "default")))
+#endif
+void attention_units_4x8(const AttnArgs& a, int64_t lo, int64_t hi) {
+  constexpr int N = 4, HD = 8;
+  const int64_t c3 = 3 * a.c;
+  for (int64_t u = lo; u < hi; ++u) {
+    const auto [q, k, v, bias, mask, drop, out] = attn_unit(a, u);
+    for (int i = 0; i < N; ++i) {
+      float l[N];
+      for (int j = 0; j < N; ++j) {
+        float s = bias[i * N + j] + (mask ? mask[i * N + j] : 0.f);
+        for (int p = 0; p < HD; ++p) s += q[i * c3 + p] * k[j * c3 + p];
+        l[j] = s;
+      }
+      const float m = std::max(std::max(l[0], l[1]), std::max(l[2], l[3]));
+      float sum = 0.f;
+      for (int j = 0; j < N; ++j) sum += (l[j] = exp_nonpositive(l[j] - m));
+      const float inv = 1.f / sum;
+      for (int j = 0; j < N; ++j) l[j] *= drop ? inv * drop[i * N + j] * a.drop_scale : inv;
+      float acc[HD] = {};
+      for (int j = 0; j < N; ++j)
+        for (int p = 0; p < HD; ++p) acc[p] += l[j] * v[j * c3 + p];
+      for (int p = 0; p < HD; ++p) out[i * a.c + p] = acc[p];
+    }
+  }
+}
+
 // The AVX2 kernel where it applies (x86 with AVX2 + FMA), else the generic one.
 void run_attention(const AttnArgs& a, int64_t lo, int64_t hi) {
 #if TULIP_X86
   static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   if (avx2 && a.n == 16 && a.hd == 32) return attention_units_16x32(a, lo, hi);
 #endif
+  if (a.n == 4 && a.hd == 8) return attention_units_4x8(a, lo, hi);
   attention_units(a, lo, hi);
 }
 

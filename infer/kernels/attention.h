@@ -18,7 +18,8 @@ struct AttnArgs {
 };
 
 // Units [lo, hi) of `a`: the AVX2 + FMA kernel for 16-token windows of 32-wide
-// heads (the reference's shapes), a generic one elsewhere.
+// heads (the reference's shapes), a fixed-size one for 4 tokens of 8-wide
+// heads (ILN's), a generic one elsewhere.
 void run_attention(const AttnArgs& a, int64_t lo, int64_t hi);
 
 }  // namespace tulip::kernels

@@ -190,12 +190,12 @@ std::vector<double> naive_attention(const AttnArgs& a, int64_t windows) {
   return out;
 }
 
-TEST(Attention, BothKernelsMatchTheFormula) {
+TEST(Attention, EveryKernelMatchesTheFormula) {
   struct Shape {
     int64_t n, hd, heads;
   };
-  // 16 x 32: the AVX2 kernel; 8 x 12: the generic one.
-  for (const Shape sh : {Shape{16, 32, 3}, Shape{8, 12, 2}}) {
+  // 16 x 32: the AVX2 kernel; 4 x 8: ILN's fixed-size one; 8 x 12: the generic one.
+  for (const Shape sh : {Shape{16, 32, 3}, Shape{4, 8, 8}, Shape{8, 12, 2}}) {
     for (bool extras : {false, true}) {
       const int64_t windows = 5, nw = 3, c = sh.hd * sh.heads;
       auto qkv = random_values(size_t(windows * sh.n * 3 * c), 40), bias = random_values(size_t(sh.heads * sh.n * sh.n), 41);
