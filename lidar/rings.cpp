@@ -11,7 +11,6 @@ namespace tulip {
 
 namespace {
 
-
 double wrap180(double d) {  // into [-180, 180)
   if (d >= -180.0 && d < 180.0) return d;  // the usual cases without fmod, which is slow
   if (d >= 180.0 && d < 540.0) return d - 360.0;

@@ -2,7 +2,6 @@
 
 #include <cmath>
 
-#include "model/small_matmul.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -85,9 +84,8 @@ WeightLayerImpl::WeightLayerImpl(int64_t dim, int64_t heads, double dropout) : h
 torch::Tensor WeightLayerImpl::forward(torch::Tensor x) {
   const int64_t n = x.size(0), t = x.size(1), d = x.size(2), dh = d / heads_;
   auto qkv_ = qkv(norm1(x)).reshape({n, t, 3, heads_, dh}).permute({2, 0, 3, 1, 4});  // 3 x n x heads x t x dh
-  // Four tokens a query: one batched call for all of them (small_matmul), not a GEMM each.
-  auto attn = torch::softmax(small_matmul(qkv_[0], qkv_[1].transpose(-2, -1)) * (1.0 / std::sqrt(double(dh))), -1);
-  auto o = small_matmul(attn, qkv_[2]).transpose(1, 2).reshape({n, t, d});
+  auto attn = torch::softmax(torch::matmul(qkv_[0], qkv_[1].transpose(-2, -1)) * (1.0 / std::sqrt(double(dh))), -1);
+  auto o = torch::matmul(attn, qkv_[2]).transpose(1, 2).reshape({n, t, d});
   x = x + drop(proj(o));
   return x + drop(fc2(drop(torch::gelu(fc1(norm2(x))))));
 }

@@ -175,8 +175,6 @@ __attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a
 
 #endif  // TULIP_X86
 
-}  // namespace
-
 // The same for 4 tokens of 8-wide heads (ILN's neighbours): fixed sizes, so
 // every loop unrolls and no scratch is allocated.
 #if TULIP_X86
@@ -207,7 +205,10 @@ void attention_units_4x8(const AttnArgs& a, int64_t lo, int64_t hi) {
   }
 }
 
-// The AVX2 kernel where it applies (x86 with AVX2 + FMA), else the generic one.
+}  // namespace
+
+// The AVX2 kernel where it applies (x86 with AVX2 + FMA), the 4 x 8 one for
+// ILN's shape, else the generic one.
 void run_attention(const AttnArgs& a, int64_t lo, int64_t hi) {
 #if TULIP_X86
   static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
