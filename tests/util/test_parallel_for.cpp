@@ -30,6 +30,9 @@ TEST(ParallelFor, TheFirstErrorStopsNewWorkAndIsRethrown) {
                                    [&](size_t i) {
                                      ++ran;
                                      if (i == 5) throw std::runtime_error("job five");
+                                     // Jobs that take a moment: the other workers cannot
+                                     // finish all 10000 while the thrower is descheduled.
+                                     std::this_thread::sleep_for(std::chrono::microseconds(50));
                                    }),
                  std::runtime_error);
     EXPECT_LT(ran.load(), 10000) << "threads " << threads;
