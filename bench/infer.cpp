@@ -22,6 +22,7 @@
 #include "apps/tulip/bench.h"
 #include "apps/tulip/options.h"
 #include "infer/fast_iln.h"
+#include "infer/fast_lidarsr.h"
 #include "infer/fast_tulip.h"
 #include "infer/kernels/gemm.h"
 #include "infer/mc_dropout.h"
@@ -34,7 +35,7 @@ namespace tulip {
 namespace bench_infer {  // named per file: the CLI is a unity build
 
 struct Options {
-  std::string model = "tulip";  // lidarsr: the plain LibTorch network; iln: FastIln and plain
+  std::string model = "tulip";  // lidarsr, iln: their fast paths and the plain network
   std::string preset = "tulip_base";
   std::vector<int64_t> low{16, 1024}, high{64, 1024};
   int batch = 1, threads = 2, mc = 50, mc_batch = 8, repeat = 10, warmup = 2;
@@ -239,8 +240,9 @@ void print_mc(const std::string& name, const nlohmann::json& r) {
 }
 
 // LiDAR-SR or ILN (random weights of the authors' architecture, or a
-// checkpoint's): the plain network's forward and MC dropout times; ILN's
-// forward through FastIln too (fp32, and bf16 when --precision resolves to it).
+// checkpoint's): the forward through the model's fast path (fp32, and bf16
+// when --precision resolves to it) and the plain network; MC dropout through
+// LiDAR-SR's fast path and the plain network (ILN's fast path has no MC).
 nlohmann::json baseline_case(const Options& o, ModelKind kind) {
   Network net = o.checkpoint.empty() ? make_network(default_spec(kind, {o.low[0], o.low[1]}, {o.high[0], o.high[1]}), 0)
                                      : load_network(o.checkpoint, "", torch::kCPU);
@@ -258,24 +260,33 @@ nlohmann::json baseline_case(const Options& o, ModelKind kind) {
     r.update(mem.stop());
     return r;
   };
-  if (auto iln = std::dynamic_pointer_cast<IlnNetImpl>(net.ptr())) {
-    FastIln fast{IlnNet(iln)};
-    for (const Path& p : paths_of(o)) {
-      if (p.plain) continue;
-      fast.set_precision(p.precision);
-      out["fast_" + p.name] = forward([&] { (void)fast.forward(x); });
-    }
-  }
-  if (!o.no_plain) out["forward"] = forward([&] { (void)net->forward(x); });
-  if (o.mc > 0) {
-    auto x1 = x.narrow(0, 0, 1);
+  auto mc = [&](const std::function<McResult()>& f) {
     mem.start();
     const double t0 = now_s();
-    (void)mc_dropout(net, x1, o.mc, o.mc_batch);
+    (void)f();
     const double t = now_s() - t0;
-    out["mc"] = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"total_s", t}, {"per_pass_s", t / o.mc}};
-    out["mc"].update(mem.stop());
+    nlohmann::json r = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"total_s", t}, {"per_pass_s", t / o.mc}};
+    r.update(mem.stop());
+    return r;
+  };
+  const auto x1 = x.narrow(0, 0, 1);
+  std::unique_ptr<FastIln> iln;
+  std::unique_ptr<FastLidarSr> lidarsr;
+  if (auto n = std::dynamic_pointer_cast<IlnNetImpl>(net.ptr())) iln = std::make_unique<FastIln>(IlnNet(n));
+  if (auto n = std::dynamic_pointer_cast<LidarSrNetImpl>(net.ptr())) lidarsr = std::make_unique<FastLidarSr>(LidarSrNet(n));
+  for (const Path& p : paths_of(o)) {
+    if (p.plain) continue;
+    if (iln) {
+      iln->set_precision(p.precision);
+      out["fast_" + p.name] = forward([&] { (void)iln->forward(x); });
+    }
+    if (!lidarsr) continue;
+    lidarsr->set_precision(p.precision);
+    out["fast_" + p.name] = forward([&] { (void)lidarsr->forward(x); });
+    if (o.mc > 0) out["mc_fast_" + p.name] = mc([&] { return mc_dropout(*lidarsr, x1, o.mc, o.mc_batch); });
   }
+  if (!o.no_plain) out["forward"] = forward([&] { (void)net->forward(x); });
+  if (o.mc > 0 && !o.no_plain) out["mc"] = mc([&] { return mc_dropout(net, x1, o.mc, o.mc_batch); });
   return out;
 }
 
@@ -293,10 +304,13 @@ void print_baseline(const nlohmann::json& r) {
     for (const char* k : {"fast_fp32", "fast_bf16"})
       if (r.contains(k))
         std::printf("  %s is %.2fx plain\n", k, r["forward"]["median_s"].get<double>() / r[k]["median_s"].get<double>());
-  if (r.contains("mc"))
-    std::printf("  MC dropout (plain), %d passes in batches of %d: total %.3f s (%.4f s a pass)\n",
-                r["mc"]["passes"].get<int>(), r["mc"]["mc_batch"].get<int>(), r["mc"]["total_s"].get<double>(),
-                r["mc"]["per_pass_s"].get<double>());
+  for (const char* k : {"mc_fast_fp32", "mc_fast_bf16", "mc"}) {
+    if (!r.contains(k)) continue;
+    const auto& m = r[k];
+    std::printf("  MC dropout (%s), %d passes in batches of %d: total %.3f s (%.4f s a pass)  peak RSS %.0f MB\n",
+                std::string(k) == "mc" ? "plain" : k + 3, m["passes"].get<int>(), m["mc_batch"].get<int>(),
+                m["total_s"].get<double>(), m["per_pass_s"].get<double>(), m["peak_rss_mb"].get<double>());
+  }
 }
 
 int run(const Options& o) {
@@ -349,7 +363,7 @@ cli::BenchRegistrar reg(
     {"infer", "Fast vs plain network inference: forward and MC dropout time, GFLOP/s, peak memory",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
-       app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: plain LibTorch forward and MC; ILN also through its fast path)")
+       app.add_option("--model", o->model, "tulip | lidarsr | iln (the baselines: their fast paths beside the plain LibTorch network)")
            ->capture_default_str();
        cli::add_shape(app, o->preset, o->low, o->high, "Preset of the first case", "Low-res input H W (default 16 1024)",
                  "High-res output H W (default 64 1024)")

@@ -2,10 +2,12 @@
 
 #include <ATen/Parallel.h>
 
+#include <array>
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "infer/conv_ops.h"
 #include "infer/engine_ops.h"
 #include "infer/kernels/attention.h"
 #include "util/error.h"
@@ -36,8 +38,12 @@ struct FastIln::Impl {
   std::vector<Tensor> pe_b;
   std::vector<Layer> layers;
   Tensor head_ln_w, head_ln_b, head_w, head_b, zero_bias;
+  ConvPlan head_conv, body_conv;               // the EDSR encoder, channels-last
+  std::vector<std::array<ConvPlan, 2>> body;   // its ResBlocks
 
   void plan();
+  void plan_encoder();
+  Tensor encode(const Tensor& x) const;
   Tensor param(const std::string& name) const;
   Layer plan_layer(int64_t i) const;
   Tensor embed_offsets(const Tensor& offset) const;
@@ -86,7 +92,30 @@ void FastIln::Impl::plan() {
   head_ln_w = param("head_norm.weight"), head_ln_b = param("head_norm.bias");
   head_w = param("weight_head.weight").reshape({-1}), head_b = param("weight_head.bias");
   zero_bias = torch::zeros({net->config().heads, kTokens, kTokens});
+  plan_encoder();
   ok = true;
+}
+
+void FastIln::Impl::plan_encoder() {
+  const torch::ScalarType t = precision == Precision::bf16 ? torch::kBFloat16 : torch::kFloat;
+  head_conv = plan_conv(net->head_conv->conv, nullptr, t);
+  body_conv = plan_conv(net->body_conv->conv, nullptr, t);
+  body.clear();
+  for (const auto& m : *net->body) {
+    const auto b = std::dynamic_pointer_cast<ResBlockImpl>(m);
+    body.push_back({plan_conv(b->conv1->conv, nullptr, t), plan_conv(b->conv2->conv, nullptr, t)});
+  }
+}
+
+// IlnNetImpl::encode on channels-last tensors: B x 1 x h x w -> B x hw x D
+// float32 (channels-last memory is already one row of D per pixel).
+Tensor FastIln::Impl::encode(const Tensor& x) const {
+  auto range_conv = [](const Tensor& h, const ConvPlan& p) { return run_conv(pad_replicate_rows_wrap_cols(h, 1, 1), p); };
+  const Tensor f = range_conv(to_channels_last(x * 2 - 1, head_conv.bias.scalar_type()), head_conv);
+  Tensor r = f;
+  for (const auto& b : body) r = range_conv(range_conv(r, b[0]).relu_(), b[1]).add_(r);
+  const Tensor e = range_conv(r, body_conv).add_(f).to(torch::kFloat);
+  return e.permute({0, 2, 3, 1}).reshape({x.size(0), x.size(2) * x.size(3), e.size(1)});
 }
 
 Tensor FastIln::Impl::embed_offsets(const Tensor& offset) const {
@@ -144,7 +173,7 @@ torch::Tensor FastIln::forward(const torch::Tensor& x) {
   if (x.dim() != 4 || x.size(1) != 1 || x.size(2) != cfg.img_size[0] || x.size(3) != cfg.img_size[1])
     throw UsageError("network input must be B x 1 x " + size_text(cfg.img_size) + ", got " + dims_text(x));
   const Tensor xc = x.contiguous();
-  const Tensor rows = m.net->encode(xc).flatten(2).transpose(1, 2).contiguous();  // B x hw x D
+  const Tensor rows = m.encode(xc);  // B x hw x D
   const auto [qr, qc] = output_positions(cfg.img_size, cfg.target_img_size);
   const int64_t chunk = std::max<int64_t>(1, kQueryChunk / x.size(0));
   std::vector<Tensor> parts;

@@ -1,7 +1,7 @@
 // FastIln: ILN's inference (model/iln.h) with its weight transformer run by
 // the fast engine's pieces: GEMMs planned once (oneDNN, fp32 or bf16), the
 // four-token attention of every query and head in one kernel call, GELU in
-// place. The EDSR encoder stays LibTorch's convolutions (oneDNN already).
+// place; the EDSR encoder's convolutions planned channels-last (infer/conv_ops.h).
 //
 //   IlnNet net = ...;          // e.g. from load_network
 //   FastIln fast(net);

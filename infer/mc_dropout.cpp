@@ -16,6 +16,8 @@ torch::Tensor run_network(FastTulip& net, const torch::Tensor& input) {
   return net.forward(input);
 }
 
+torch::Tensor run_network(FastLidarSr& net, const torch::Tensor& input) { return net.forward(input); }
+
 torch::Tensor to_normalized(const torch::Tensor& output, bool log_transform) {
   return log_transform ? torch::expm1(output) : output;
 }
@@ -52,6 +54,9 @@ bool log_of(Network& n) { return n->log_transform(); }
 bool mc_of(FastTulip& n) { return n.mc(); }
 void set_mc_of(FastTulip& n, bool on) { n.set_mc(on); }
 bool log_of(FastTulip& n) { return n.config().log_transform; }
+bool mc_of(FastLidarSr& n) { return n.net()->mc_dropout(); }
+void set_mc_of(FastLidarSr& n, bool on) { n.net()->set_mc_dropout(on); }
+bool log_of(FastLidarSr& n) { return n.net()->log_transform(); }
 
 template <class Net>
 McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch) {
@@ -86,6 +91,10 @@ McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_
 }
 
 McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch) {
+  return mc_dropout_with(net, input, passes, mc_batch);
+}
+
+McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch) {
   return mc_dropout_with(net, input, passes, mc_batch);
 }
 

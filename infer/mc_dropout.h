@@ -14,6 +14,7 @@
 
 #include <cstdint>
 
+#include "infer/fast_lidarsr.h"
 #include "infer/fast_tulip.h"
 #include "model/network.h"
 
@@ -25,6 +26,7 @@ namespace tulip {
 torch::Tensor run_network(Network net, const torch::Tensor& input);
 // The same through the fast inference engine (the default for inference).
 torch::Tensor run_network(FastTulip& net, const torch::Tensor& input);
+torch::Tensor run_network(FastLidarSr& net, const torch::Tensor& input);
 
 // Network space -> normalized range (expm1 when the model uses log1p).
 torch::Tensor to_normalized(const torch::Tensor& output, bool log_transform);
@@ -55,6 +57,7 @@ struct McResult {
 // restores the net's previous setting. UsageError for N < 1 or mc_batch < 1.
 McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch);
 McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch);
+McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch);
 
 // MC dropout's masks come from the default generator of the device (the
 // network's dropout layers take no other). For its lifetime the generator is

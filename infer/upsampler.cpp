@@ -88,6 +88,10 @@ void Upsampler::init() {
     fast_iln_ = std::make_unique<FastIln>(IlnNet(iln));
     // bf16 only when asked: its accuracy on ILN has not been measured.
     fast_iln_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
+  } else if (auto lidarsr = std::dynamic_pointer_cast<LidarSrNetImpl>(net_.ptr())) {
+    fast_lidarsr_ = std::make_unique<FastLidarSr>(LidarSrNet(lidarsr));
+    // bf16 only when asked, as for ILN.
+    fast_lidarsr_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
   }
   const Size2 in = net_->input_size();
   try {
@@ -149,6 +153,7 @@ RangeImage Upsampler::read_input(const std::string& path, std::string* rows_from
 torch::Tensor Upsampler::run_once(const torch::Tensor& x) {
   if (fast_) return run_network(*fast_, x);
   if (fast_iln_) return fast_iln_->forward(x);
+  if (fast_lidarsr_) return fast_lidarsr_->forward(x);
   return run_network(net_, x);
 }
 
@@ -174,8 +179,10 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
   }
   for (size_t i = 0; i < inputs.size(); ++i) {
     const SeededGenerator seeded(device_, opt_.seed);
-    McResult mc = fast_ ? mc_dropout(*fast_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch)
-                        : mc_dropout(net_, tensor_of(i, 1), opt_.mc_passes, opt_.mc_batch);
+    const torch::Tensor x = tensor_of(i, 1);
+    McResult mc = fast_           ? mc_dropout(*fast_, x, opt_.mc_passes, opt_.mc_batch)
+                  : fast_lidarsr_ ? mc_dropout(*fast_lidarsr_, x, opt_.mc_passes, opt_.mc_batch)
+                                  : mc_dropout(net_, x, opt_.mc_passes, opt_.mc_batch);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
     Prediction p{tensor_to_image(kept), tensor_to_image(mc.sigma), 0};
     p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());

@@ -18,6 +18,7 @@
 #include <memory>
 
 #include "infer/fast_iln.h"
+#include "infer/fast_lidarsr.h"
 #include "infer/fast_tulip.h"
 #include <string>
 #include <vector>
@@ -118,6 +119,7 @@ class Upsampler {
   Network net_{nullptr};
   std::unique_ptr<FastTulip> fast_;     // TULIP's inference path (plain fallback on CUDA); null for other kinds
   std::unique_ptr<FastIln> fast_iln_;  // ILN's; null for other kinds
+  std::unique_ptr<FastLidarSr> fast_lidarsr_;  // LiDAR-SR's; null for other kinds
   torch::Device device_{torch::kCPU};
   SensorProfile high_, low_;
   Transform transform_;

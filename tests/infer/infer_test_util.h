@@ -1,5 +1,7 @@
 // Shared pieces of the infer tests: tiny networks (scratch folders: tests/support).
 #pragma once
+#include <gtest/gtest.h>
+
 #include <string>
 
 #include "model/config.h"
@@ -20,6 +22,12 @@ inline tulip::ModelConfig tiny_config(tulip::Size2 low = {16, 1024}, tulip::Size
   c.drop_rate = drop;
   c.attn_drop_rate = drop;
   return c;
+}
+
+// The largest element-wise difference of two tensors of one shape.
+inline double max_diff(const torch::Tensor& a, const torch::Tensor& b) {
+  EXPECT_EQ(a.sizes().vec(), b.sizes().vec());
+  return (a.to(torch::kDouble) - b.to(torch::kDouble)).abs().max().item<double>();
 }
 
 }  // namespace tulip::testing

@@ -11,9 +11,11 @@
 #include "lidar/npy.h"
 #include "model/checkpoint.h"
 #include "model/tulip.h"
+#include "tests/infer/infer_test_util.h"
 #include "util/error.h"
 
 using namespace tulip;
+using tulip::testing::max_diff;
 
 namespace {
 
@@ -23,11 +25,6 @@ torch::Tensor load_npy(const std::string& path) {
   NpyArray a = read_npy(path);
   std::vector<int64_t> shape(a.shape.begin(), a.shape.end());
   return torch::from_blob(a.data.data(), shape, torch::kFloat32).clone();
-}
-
-double max_diff(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes().vec(), b.sizes().vec());
-  return (a - b).abs().max().item<double>();
 }
 
 // A small config with the reference's structure; the tests vary its options.

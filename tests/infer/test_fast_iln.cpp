@@ -5,9 +5,11 @@
 
 #include "infer/fast_iln.h"
 #include "infer/kernels/gemm.h"
+#include "tests/infer/infer_test_util.h"
 #include "util/error.h"
 
 using namespace tulip;
+using tulip::testing::max_diff;
 
 namespace {
 
@@ -20,11 +22,6 @@ IlnConfig iln(Size2 low, Size2 high, int64_t features, int64_t heads, int64_t de
   c.heads = heads;
   c.depth = depth;
   return c;
-}
-
-double max_diff(const torch::Tensor& a, const torch::Tensor& b) {
-  EXPECT_EQ(a.sizes().vec(), b.sizes().vec());
-  return (a - b).abs().max().item<double>();
 }
 
 // Random weights with LayerNorms and biases away from their initial 1 and 0.

@@ -1,0 +1,107 @@
+#include "infer/fast_lidarsr.h"
+
+#include <array>
+#include <vector>
+
+#include "infer/conv_ops.h"
+#include "util/error.h"
+
+namespace tulip {
+
+namespace {
+using torch::Tensor;
+using Block = std::array<ConvPlan, 2>;  // a ConvBlock's two convolutions, batch norm folded
+}  // namespace
+
+struct FastLidarSr::Impl {
+  LidarSrNet net{nullptr};
+  Precision precision = Precision::fp32;  // resolved
+  bool ok = false;
+  std::vector<ConvPlan> rows_up, up;
+  std::vector<Block> down, fuse;
+  ConvPlan head;
+
+  torch::ScalarType dtype() const { return precision == Precision::bf16 ? torch::kBFloat16 : torch::kFloat; }
+  void plan();
+  Tensor drop(const Tensor& x) const;
+  Tensor unet(Tensor x) const;
+};
+
+void FastLidarSr::Impl::plan() {
+  ok = false;
+  for (const auto& p : net->parameters())
+    if (!p.device().is_cpu() || p.scalar_type() != torch::kFloat) return;
+  const torch::ScalarType t = dtype();
+  rows_up.clear(), up.clear(), down.clear(), fuse.clear();
+  for (const auto& m : *net->rows_up) {
+    const auto u = std::dynamic_pointer_cast<UpConvImpl>(m);
+    rows_up.push_back(plan_transposed_conv(u->conv, u->bn, t));
+  }
+  for (const auto& m : *net->up) {
+    const auto u = std::dynamic_pointer_cast<UpConvImpl>(m);
+    up.push_back(plan_transposed_conv(u->conv, u->bn, t));
+  }
+  auto block = [&](const std::shared_ptr<torch::nn::Module>& m) {
+    const auto b = std::dynamic_pointer_cast<ConvBlockImpl>(m);
+    return Block{plan_conv(b->conv1, b->bn1, t), plan_conv(b->conv2, b->bn2, t)};
+  };
+  for (const auto& m : *net->down) down.push_back(block(m));
+  for (const auto& m : *net->fuse) fuse.push_back(block(m));
+  head = plan_conv(net->head, nullptr, t);
+  ok = true;
+}
+
+Tensor FastLidarSr::Impl::drop(const Tensor& x) const {
+  const double p = net->config().dropout;
+  return net->mc_dropout() && p > 0 ? torch::dropout(x, p, /*train=*/true) : x;
+}
+
+// The network of LidarSrNetImpl::forward on channels-last tensors.
+Tensor FastLidarSr::Impl::unet(Tensor x) const {
+  auto conv_block = [](Tensor h, const Block& b) { return run_conv(run_conv(h, b[0]).relu_(), b[1]).relu_(); };
+  for (const ConvPlan& p : rows_up) x = run_conv(x, p).relu_();
+  std::vector<Tensor> skips;
+  for (size_t level = 0; level < down.size(); ++level) {
+    x = conv_block(x, down[level]);
+    if (level + 1 < down.size()) {
+      skips.push_back(x);
+      x = drop(torch::avg_pool2d(x, 2));
+    }
+  }
+  for (size_t j = 0; j < up.size(); ++j) {
+    x = run_conv(x, up[j]).relu_();
+    x = drop(torch::cat({x, skips[skips.size() - 1 - j]}, 1));
+    x = conv_block(x, fuse[j]);
+  }
+  return run_conv(x, head).relu_();
+}
+
+FastLidarSr::FastLidarSr(LidarSrNet net) : impl_(std::make_unique<Impl>()) {
+  impl_->net = std::move(net);
+  impl_->plan();
+}
+FastLidarSr::~FastLidarSr() = default;
+FastLidarSr::FastLidarSr(FastLidarSr&&) noexcept = default;
+FastLidarSr& FastLidarSr::operator=(FastLidarSr&&) noexcept = default;
+
+torch::Tensor FastLidarSr::forward(const torch::Tensor& x) {
+  Impl& m = *impl_;
+  torch::NoGradGuard no_grad;
+  if (!m.ok || !x.device().is_cpu() || x.scalar_type() != torch::kFloat || m.net->is_training())
+    return m.net->forward(x);
+  const LidarSrConfig& cfg = m.net->config();
+  if (x.dim() != 4 || x.size(1) != 1 || x.size(2) != cfg.img_size[0] || x.size(3) != cfg.img_size[1])
+    throw UsageError("network input must be B x 1 x " + size_text(cfg.img_size) + ", got " + dims_text(x));
+  return m.unet(to_channels_last(x, m.dtype())).to(torch::kFloat).contiguous();
+}
+
+void FastLidarSr::set_precision(Precision p) {
+  impl_->precision = resolve_precision(p);
+  impl_->plan();
+}
+Precision FastLidarSr::precision() const { return impl_->precision; }
+bool FastLidarSr::accelerated() const { return impl_->ok; }
+void FastLidarSr::refresh() { impl_->plan(); }
+LidarSrNet FastLidarSr::net() const { return impl_->net; }
+
+}  // namespace tulip
