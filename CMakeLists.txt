@@ -122,6 +122,7 @@ endif()
 # The fast engine and its GEMM compile on their own, with or without oneDNN:
 # their private types belong to their own files.
 set_source_files_properties(infer/fast_tulip.cpp infer/fast_iln.cpp infer/kernels/gemm.cpp infer/kernels/attention.cpp
+  infer/kernels/dropout.cpp
   PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 # Shipped models and the demo's real scan are found in the source tree too
 # (tests, examples, programs built against this tree); on this file only, as above.

@@ -28,29 +28,42 @@ Tensor bias_or_zero(const Tensor& b, int64_t n) { return b.defined() ? b.detach(
 
 constexpr int64_t kMaxWeightPart = int64_t(6) << 20;  // elements: 24 MiB in fp32
 
-ConvPlan finish(Tensor w, Tensor b, torch::ScalarType dtype) {
-  ConvPlan p;
+// Input-channel parts: the given inputs' channels, else halves until each part is small.
+std::vector<int64_t> weight_parts(const Tensor& w, const std::vector<int64_t>& inputs) {
+  if (!inputs.empty()) {
+    int64_t total = 0;
+    for (int64_t c : inputs) total += c;
+    if (total != w.size(1))
+      throw UsageError("fast convolutions: the inputs' channels add up to " + std::to_string(total) +
+                       ", the weight takes " + std::to_string(w.size(1)));
+    return inputs;
+  }
   int64_t parts = 1;
   while (w.numel() / parts > kMaxWeightPart && w.size(1) % (2 * parts) == 0) parts *= 2;
+  return std::vector<int64_t>(size_t(parts), w.size(1) / parts);
+}
+
+ConvPlan finish(Tensor w, Tensor b, torch::ScalarType dtype, const std::vector<int64_t>& inputs = {}) {
+  ConvPlan p;
   // One input channel: LibTorch's direct kernel (about 30x oneDNN's channels-last one here).
   const auto format = w.size(1) == 1 ? at::MemoryFormat::Contiguous : at::MemoryFormat::ChannelsLast;
-  for (const Tensor& part : w.chunk(parts, 1)) p.weight.push_back(part.to(dtype).contiguous(format));
+  int64_t from = 0;
+  for (int64_t c : weight_parts(w, inputs)) {
+    p.weight.push_back(w.narrow(1, from, c).to(dtype).contiguous(format));
+    from += c;
+  }
   p.bias = b.to(dtype).contiguous();
   return p;
 }
 
-// The products of every input-channel part, summed.
-Tensor convolve(const Tensor& x, const ConvPlan& p) {
+// The products of every input with its weight part, summed.
+Tensor convolve(const std::vector<Tensor>& xs, const ConvPlan& p) {
+  if (xs.size() != p.weight.size())
+    throw UsageError("fast convolutions: " + std::to_string(xs.size()) + " inputs for " +
+                     std::to_string(p.weight.size()) + " weight parts");
   const std::vector<int64_t> pad{p.pad_h, p.pad_w};
-  if (p.weight.size() == 1) return torch::conv2d(x, p.weight[0], p.bias, 1, pad);
-  Tensor y;
-  int64_t from = 0;
-  for (const Tensor& w : p.weight) {
-    const Tensor part = torch::conv2d(x.narrow(1, from, w.size(1)).contiguous(at::MemoryFormat::ChannelsLast), w,
-                                      y.defined() ? Tensor() : p.bias, 1, pad);
-    y = y.defined() ? y.add_(part) : part;
-    from += w.size(1);
-  }
+  Tensor y = torch::conv2d(xs[0], p.weight[0], p.bias, 1, pad);
+  for (size_t i = 1; i < xs.size(); ++i) y.add_(torch::conv2d(xs[i], p.weight[i], {}, 1, pad));
   return y;
 }
 
@@ -76,7 +89,8 @@ void check_transposed(const torch::nn::detail::ConvNdOptions<2>& o) {
 
 }  // namespace
 
-ConvPlan plan_conv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn, torch::ScalarType dtype) {
+ConvPlan plan_conv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn, torch::ScalarType dtype,
+                   const std::vector<int64_t>& inputs) {
   const auto& o = conv->options;
   const auto* pad = c10::get_if<torch::ExpandingArray<2>>(&o.padding());
   if (!pad || o.groups() != 1 || o.stride()->at(0) != 1 || o.stride()->at(1) != 1 || o.dilation()->at(0) != 1 ||
@@ -85,7 +99,7 @@ ConvPlan plan_conv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& 
   const int64_t out = o.out_channels();
   const auto [scale, shift] = bn_affine(bn, out);
   ConvPlan p = finish(conv->weight.detach() * scale.view({-1, 1, 1, 1}), bias_or_zero(conv->bias, out) * scale + shift,
-                      dtype);
+                      dtype, inputs);
   p.pad_h = (*pad)->at(0), p.pad_w = (*pad)->at(1);
   return p;
 }
@@ -117,9 +131,19 @@ ConvPlan plan_transposed_conv(const torch::nn::ConvTranspose2d& conv, const torc
 }
 
 torch::Tensor run_conv(const torch::Tensor& x, const ConvPlan& p) {
-  const Tensor y = convolve(x, p).contiguous(at::MemoryFormat::ChannelsLast);
+  std::vector<Tensor> xs;
+  int64_t from = 0;
+  for (const Tensor& w : p.weight) {
+    xs.push_back(p.weight.size() == 1 ? x : x.narrow(1, from, w.size(1)).contiguous(at::MemoryFormat::ChannelsLast));
+    from += w.size(1);
+  }
+  return run_conv(xs, p);
+}
+
+torch::Tensor run_conv(const std::vector<torch::Tensor>& xs, const ConvPlan& p) {
+  const Tensor y = convolve(xs, p).contiguous(at::MemoryFormat::ChannelsLast);
   if (p.phase_h * p.phase_w == 1) return y;
-  const int64_t B = x.size(0), H = x.size(2), W = x.size(3), C = p.out_channels();
+  const int64_t B = xs[0].size(0), H = xs[0].size(2), W = xs[0].size(3), C = p.out_channels();
   const kernels::PhaseLayout l{y.size(2), y.size(3), H, W, C, p.phase_h, p.phase_w, p.skip_h, p.skip_w};
   Tensor out = torch::empty({B, C, H * p.phase_h, W * p.phase_w}, y.options().memory_format(at::MemoryFormat::ChannelsLast));
   const void* s = y.data_ptr();

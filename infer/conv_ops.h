@@ -26,7 +26,11 @@ struct ConvPlan {
 };
 
 // `bn` (eval statistics) may be empty. dtype: torch::kFloat or torch::kBFloat16.
-ConvPlan plan_conv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn, torch::ScalarType dtype);
+// `inputs`: the channels of each input when the convolution takes the
+// concatenation of several (run_conv then takes them apart, and the
+// concatenation is never built).
+ConvPlan plan_conv(const torch::nn::Conv2d& conv, const torch::nn::BatchNorm2d& bn, torch::ScalarType dtype,
+                   const std::vector<int64_t>& inputs = {});
 // 3 x 3 kernels with padding 1, stride 1 or 2 per axis and output padding
 // stride - 1 (output = input x stride), as LiDAR-SR's; UsageError otherwise.
 ConvPlan plan_transposed_conv(const torch::nn::ConvTranspose2d& conv, const torch::nn::BatchNorm2d& bn,
@@ -34,6 +38,8 @@ ConvPlan plan_transposed_conv(const torch::nn::ConvTranspose2d& conv, const torc
 
 // x: B x C x H x W in channels-last memory and the plan's dtype; the result likewise.
 torch::Tensor run_conv(const torch::Tensor& x, const ConvPlan& p);
+// The convolution of the channel concatenation of `xs`, planned with their channels as `inputs`.
+torch::Tensor run_conv(const std::vector<torch::Tensor>& xs, const ConvPlan& p);
 // Any layout and dtype -> channels-last in `dtype`.
 torch::Tensor to_channels_last(const torch::Tensor& x, torch::ScalarType dtype);
 // Rows replicated and columns wrapped by (ph, pw), channels-last in and out.

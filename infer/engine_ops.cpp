@@ -1,6 +1,13 @@
 #include "infer/engine_ops.h"
 
+#include <ATen/CPUGeneratorImpl.h>
+#include <ATen/Parallel.h>
+
+#include <mutex>
+
 #include "infer/kernels/activation.h"
+#include "infer/kernels/dropout.h"
+#include "util/error.h"
 
 namespace tulip {
 
@@ -33,6 +40,28 @@ Tensor linear(const Tensor& x, const GemmWeight& w, const Tensor& b) {
 
 Tensor gelu_(Tensor x) {
   kernels::gelu_inplace(x.data_ptr<float>(), x.numel());
+  return x;
+}
+
+Tensor dropout_(Tensor x, double p) {
+  if (!(p > 0)) return x;
+  if (!x.is_contiguous() && !x.is_contiguous(at::MemoryFormat::ChannelsLast))
+    throw UsageError("dropout_ takes a contiguous tensor");
+  uint64_t seed;
+  {
+    auto* gen = at::check_generator<at::CPUGeneratorImpl>(at::detail::getDefaultCPUGenerator());
+    std::lock_guard<std::mutex> lock(gen->mutex_);
+    seed = gen->random64();
+  }
+  const uint64_t threshold = kernels::keep_threshold(1.0 - p);
+  const float scale = float(1.0 / (1.0 - p));
+  const bool bf16 = x.scalar_type() == torch::kBFloat16;
+  if (!bf16 && x.scalar_type() != torch::kFloat) throw UsageError("dropout_ takes float32 or bfloat16");
+  void* data = x.data_ptr();
+  at::parallel_for(0, x.numel(), 1 << 16, [&](int64_t lo, int64_t hi) {
+    if (bf16) kernels::dropout_bf16(static_cast<uint16_t*>(data), lo, hi, seed, threshold, scale);
+    else kernels::dropout_f32(static_cast<float*>(data), lo, hi, seed, threshold, scale);
+  });
   return x;
 }
 

@@ -30,4 +30,10 @@ torch::Tensor linear(const torch::Tensor& x, const GemmWeight& w, const torch::T
 // GELU in place (torch's exact erf form); returns x.
 torch::Tensor gelu_(torch::Tensor x);
 
+// Dropout in place at rate p on a contiguous (any memory format) float32 or
+// bfloat16 tensor: kept elements scaled by 1 / (1 - p). The mask's seed is
+// drawn from LibTorch's default CPU generator, so a seeded generator gives
+// the same masks. Returns x.
+torch::Tensor dropout_(torch::Tensor x, double p);
+
 }  // namespace tulip

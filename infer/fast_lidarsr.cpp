@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "infer/conv_ops.h"
+#include "infer/engine_ops.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -46,23 +47,31 @@ void FastLidarSr::Impl::plan() {
     return Block{plan_conv(b->conv1, b->bn1, t), plan_conv(b->conv2, b->bn2, t)};
   };
   for (const auto& m : *net->down) down.push_back(block(m));
-  for (const auto& m : *net->fuse) fuse.push_back(block(m));
+  for (const auto& m : *net->fuse) {  // its input: the up-convolution's output and the skip, as two
+    const auto b = std::dynamic_pointer_cast<ConvBlockImpl>(m);
+    const int64_t half = b->conv1->options.in_channels() / 2;
+    fuse.push_back(Block{plan_conv(b->conv1, b->bn1, t, {half, half}), plan_conv(b->conv2, b->bn2, t)});
+  }
   head = plan_conv(net->head, nullptr, t);
   ok = true;
 }
 
 Tensor FastLidarSr::Impl::drop(const Tensor& x) const {
   const double p = net->config().dropout;
-  return net->mc_dropout() && p > 0 ? torch::dropout(x, p, /*train=*/true) : x;
+  return net->mc_dropout() && p > 0 ? dropout_(x, p) : x;
 }
 
-// The network of LidarSrNetImpl::forward on channels-last tensors.
+// The network of LidarSrNetImpl::forward on channels-last tensors. The
+// concatenation of a skip is never built: the fusing convolution takes its
+// two parts (dropout on each is dropout on the concatenation).
 Tensor FastLidarSr::Impl::unet(Tensor x) const {
-  auto conv_block = [](Tensor h, const Block& b) { return run_conv(run_conv(h, b[0]).relu_(), b[1]).relu_(); };
+  auto conv_block = [](const std::vector<Tensor>& h, const Block& b) {
+    return run_conv(run_conv(h, b[0]).relu_(), b[1]).relu_();
+  };
   for (const ConvPlan& p : rows_up) x = run_conv(x, p).relu_();
   std::vector<Tensor> skips;
   for (size_t level = 0; level < down.size(); ++level) {
-    x = conv_block(x, down[level]);
+    x = conv_block({x}, down[level]);
     if (level + 1 < down.size()) {
       skips.push_back(x);
       x = drop(torch::avg_pool2d(x, 2));
@@ -70,8 +79,7 @@ Tensor FastLidarSr::Impl::unet(Tensor x) const {
   }
   for (size_t j = 0; j < up.size(); ++j) {
     x = run_conv(x, up[j]).relu_();
-    x = drop(torch::cat({x, skips[skips.size() - 1 - j]}, 1));
-    x = conv_block(x, fuse[j]);
+    x = conv_block({drop(x), drop(skips[skips.size() - 1 - j])}, fuse[j]);
   }
   return run_conv(x, head).relu_();
 }
@@ -92,7 +100,12 @@ torch::Tensor FastLidarSr::forward(const torch::Tensor& x) {
   const LidarSrConfig& cfg = m.net->config();
   if (x.dim() != 4 || x.size(1) != 1 || x.size(2) != cfg.img_size[0] || x.size(3) != cfg.img_size[1])
     throw UsageError("network input must be B x 1 x " + size_text(cfg.img_size) + ", got " + dims_text(x));
-  return m.unet(to_channels_last(x, m.dtype())).to(torch::kFloat).contiguous();
+  // One image at a time: a batch's level-0 tensors pass glibc's 32 MiB mmap
+  // threshold, and page-faulting them in each call cost more than batching gained.
+  std::vector<Tensor> out;
+  for (int64_t b = 0; b < x.size(0); ++b)
+    out.push_back(m.unet(to_channels_last(x.narrow(0, b, 1), m.dtype())).to(torch::kFloat));
+  return torch::cat(out, 0).contiguous();
 }
 
 void FastLidarSr::set_precision(Precision p) {

@@ -1,7 +1,8 @@
 // FastLidarSr: LiDAR-SR's inference (model/lidarsr.h) with every convolution
 // planned once (infer/conv_ops.h): channels-last, batch norm folded in,
-// transposed convolutions as plain ones, fp32 or bf16. MC dropout samples as
-// the plain network does (same layers, same rate, LibTorch's generator).
+// transposed convolutions as plain ones, fp32 or bf16. MC dropout samples
+// where the plain network does, at its rate (masks seeded from LibTorch's
+// generator, drawn by the engine's own kernel: other masks than the plain path's).
 //
 //   LidarSrNet net = ...;            // e.g. from load_network
 //   FastLidarSr fast(net);

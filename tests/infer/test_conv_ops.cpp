@@ -97,3 +97,17 @@ TEST(ConvOps, RefusesConvolutionsItDoesNotPlan) {
   nn::ConvTranspose2d wide(nn::ConvTranspose2dOptions(2, 2, 4).stride(2).padding(1));
   EXPECT_THROW(plan_transposed_conv(wide, nullptr, torch::kFloat), UsageError);
 }
+
+TEST(ConvOps, AConcatenationsPartsGoInSeparately) {
+  torch::NoGradGuard ng;
+  torch::manual_seed(5);
+  nn::Conv2d conv(nn::Conv2dOptions(5, 4, 3).padding(1));
+  auto bn = random_bn(4);
+  const auto a = torch::randn({1, 2, 6, 8}), b = torch::randn({1, 3, 6, 8});
+  const ConvPlan p = plan_conv(conv, bn, torch::kFloat, {2, 3});
+  ASSERT_EQ(p.weight.size(), 2u);
+  const auto y = run_conv({to_channels_last(a, torch::kFloat), to_channels_last(b, torch::kFloat)}, p);
+  EXPECT_LT(max_diff(y, bn(conv(torch::cat({a, b}, 1)))), 1e-5);
+  EXPECT_THROW(plan_conv(conv, bn, torch::kFloat, {2, 2}), UsageError);  // 4 of its 5 channels
+  EXPECT_THROW(run_conv(std::vector<torch::Tensor>{to_channels_last(a, torch::kFloat)}, p), UsageError);  // one of two
+}

@@ -9,9 +9,11 @@
 #include <thread>
 #include <vector>
 
+#include "infer/engine_ops.h"
 #include "infer/kernels/activation.h"
 #include "infer/kernels/attention.h"
 #include "infer/kernels/gemm.h"
+#include "infer/mc_dropout.h"
 #include "util/error.h"
 
 using namespace tulip;
@@ -211,4 +213,26 @@ TEST(Attention, EveryKernelMatchesTheFormula) {
         ASSERT_NEAR(out[i], want[i], 2e-5 * (1.0 + std::abs(want[i]))) << sh.n << "x" << sh.hd << " extras " << extras << " at " << i;
     }
   }
+}
+
+TEST(Dropout, DropsAtTheRateScalesTheRestAndRepeatsUnderASeed) {
+  auto masked = [](torch::ScalarType dtype, uint64_t seed, int threads) {
+    at::set_num_threads(threads);
+    const SeededGenerator seeded(torch::kCPU, seed);
+    return dropout_(torch::ones({1000, 1000}, torch::TensorOptions().dtype(dtype)), 0.25).to(torch::kFloat);
+  };
+  const int threads = at::get_num_threads();
+  const auto a = masked(torch::kFloat, 5, 1);
+  const double dropped = (a == 0).to(torch::kDouble).mean().item<double>();
+  EXPECT_NEAR(dropped, 0.25, 0.003);  // 7 standard deviations of a 10^6-element mask
+  EXPECT_EQ(((a != 0) & (a != float(1 / 0.75))).sum().item<int64_t>(), 0);  // kept ones scaled by 1 / (1 - p)
+  EXPECT_TRUE(torch::equal(a, masked(torch::kFloat, 5, 2)));                // whatever the thread split
+  EXPECT_FALSE(torch::equal(a, masked(torch::kFloat, 6, 2)));
+  const auto b = masked(torch::kBFloat16, 5, 2);
+  EXPECT_TRUE(torch::equal(a == 0, b == 0));  // the same mask in bf16
+  at::set_num_threads(threads);
+  auto x = torch::rand({7, 3});
+  EXPECT_TRUE(torch::equal(dropout_(x.clone(), 0.0), x));
+  EXPECT_THROW(dropout_(x.t(), 0.5), UsageError);
+  EXPECT_THROW(dropout_(x.to(torch::kDouble), 0.5), UsageError);
 }
