@@ -239,6 +239,28 @@ void print_mc(const std::string& name, const nlohmann::json& r) {
   print_ratios(r);
 }
 
+// A baseline's forward timed, with the peak memory it took.
+nlohmann::json timed_forward(const Options& o, const std::function<void()>& f) {
+  PeakMemory mem;
+  mem.start();
+  const Stats s = time_it(o.warmup, o.repeat, f);
+  nlohmann::json r = {{"batch", o.batch}, {"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max}};
+  r.update(mem.stop());
+  return r;
+}
+
+// --mc passes of a baseline timed, with the peak memory they took.
+nlohmann::json timed_mc(const Options& o, const std::function<McResult()>& f) {
+  PeakMemory mem;
+  mem.start();
+  const double t0 = now_s();
+  (void)f();
+  const double t = now_s() - t0;
+  nlohmann::json r = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"total_s", t}, {"per_pass_s", t / o.mc}};
+  r.update(mem.stop());
+  return r;
+}
+
 // LiDAR-SR or ILN (random weights of the authors' architecture, or a
 // checkpoint's): the forward through the model's fast path (fp32, and bf16
 // when --precision resolves to it) and the plain network; MC dropout through
@@ -249,27 +271,9 @@ nlohmann::json baseline_case(const Options& o, ModelKind kind) {
   net->eval();
   const Size2 low = net->input_size();
   torch::manual_seed(1);
-  auto x = torch::rand({o.batch, 1, low[0], low[1]});
+  const auto x = torch::rand({o.batch, 1, low[0], low[1]}), x1 = x.narrow(0, 0, 1);
   nlohmann::json out = {{"case", kind_name(kind) + " " + size_text(low) + "->" + size_text(net->output_size())},
                         {"parameters", net->parameter_count()}, {"batch", o.batch}};
-  PeakMemory mem;
-  auto forward = [&](const std::function<void()>& f) {
-    mem.start();
-    const Stats s = time_it(o.warmup, o.repeat, f);
-    nlohmann::json r = {{"batch", o.batch}, {"median_s", s.median}, {"min_s", s.min}, {"max_s", s.max}};
-    r.update(mem.stop());
-    return r;
-  };
-  auto mc = [&](const std::function<McResult()>& f) {
-    mem.start();
-    const double t0 = now_s();
-    (void)f();
-    const double t = now_s() - t0;
-    nlohmann::json r = {{"passes", o.mc}, {"mc_batch", o.mc_batch}, {"total_s", t}, {"per_pass_s", t / o.mc}};
-    r.update(mem.stop());
-    return r;
-  };
-  const auto x1 = x.narrow(0, 0, 1);
   std::unique_ptr<FastIln> iln;
   std::unique_ptr<FastLidarSr> lidarsr;
   if (auto n = std::dynamic_pointer_cast<IlnNetImpl>(net.ptr())) iln = std::make_unique<FastIln>(IlnNet(n));
@@ -278,15 +282,16 @@ nlohmann::json baseline_case(const Options& o, ModelKind kind) {
     if (p.plain) continue;
     if (iln) {
       iln->set_precision(p.precision);
-      out["fast_" + p.name] = forward([&] { (void)iln->forward(x); });
+      out["fast_" + p.name] = timed_forward(o, [&] { (void)iln->forward(x); });
     }
     if (!lidarsr) continue;
     lidarsr->set_precision(p.precision);
-    out["fast_" + p.name] = forward([&] { (void)lidarsr->forward(x); });
-    if (o.mc > 0) out["mc_fast_" + p.name] = mc([&] { return mc_dropout(*lidarsr, x1, o.mc, o.mc_batch); });
+    out["fast_" + p.name] = timed_forward(o, [&] { (void)lidarsr->forward(x); });
+    if (o.mc > 0) out["mc_fast_" + p.name] = timed_mc(o, [&] { return mc_dropout(*lidarsr, x1, o.mc, o.mc_batch); });
   }
-  if (!o.no_plain) out["forward"] = forward([&] { (void)net->forward(x); });
-  if (o.mc > 0 && !o.no_plain) out["mc"] = mc([&] { return mc_dropout(net, x1, o.mc, o.mc_batch); });
+  if (o.no_plain) return out;
+  out["forward"] = timed_forward(o, [&] { (void)net->forward(x); });
+  if (o.mc > 0) out["mc"] = timed_mc(o, [&] { return mc_dropout(net, x1, o.mc, o.mc_batch); });
   return out;
 }
 
