@@ -9,10 +9,12 @@
 
 #include "eval/metrics.h"
 #include "lidar/prediction.h"
+#include "infer/kernels/gemm.h"
 #include "infer/upsampler.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "model/checkpoint.h"
+#include "model/lidarsr.h"
 #include "tests/infer/infer_test_util.h"
 #include "util/error.h"
 
@@ -273,4 +275,37 @@ TEST(Upsampler, CheckpointSizesMustFitTheProfile) {
   o.profile = "kitti";
   o.checkpoint = dir / "missing.pth";
   EXPECT_THROW(Upsampler u(o), DataError);
+}
+
+TEST(Upsampler, LidarSrRunsItsFastPathInTheAskedPrecision) {
+  LidarSrConfig c;  // kitti's 16x1024 -> 64x1024, narrow
+  c.filters = 4;
+  torch::manual_seed(3);
+  LidarSrNet net(c);
+  {
+    torch::NoGradGuard ng;
+    net->head->bias.fill_(0.5);  // outputs above the final ReLU's 0
+  }
+  net->eval();
+  Image in(16, 1024);
+  for (size_t i = 0; i < in.data.size(); ++i) in.data[i] = 0.05f + 0.3f * float(i % 97) / 97.f;
+  const torch::Tensor want =
+      net->forward(torch::from_blob(in.data.data(), {1, 1, 16, 1024}).clone()).reshape({-1});
+  auto predicted = [&](Precision p) {
+    UpsamplerOptions o;
+    o.precision = p;
+    Upsampler up(Network(net), builtin_profile("kitti"), o);
+    const Image got = up.predict({in}, 1)[0].mean;
+    return torch::from_blob(const_cast<float*>(got.data.data()), {int64_t(got.data.size())}).clone();
+  };
+  const double scale = want.abs().max().item<double>();
+  ASSERT_GT(scale, 0.1);
+  EXPECT_LT(tulip::testing::max_diff(predicted(Precision::fp32), want), 2e-5 * std::max(1.0, scale));
+  if (!kernels::bf16_supported()) {
+    EXPECT_THROW(predicted(Precision::bf16), UsageError);
+    return;
+  }
+  const double d = tulip::testing::max_diff(predicted(Precision::bf16), want);  // only the fast path has bf16
+  EXPECT_GT(d, 0.0);
+  EXPECT_LT(d, 0.05 * scale);
 }
