@@ -34,24 +34,21 @@ void FastLidarSr::Impl::plan() {
     if (!p.device().is_cpu() || p.scalar_type() != torch::kFloat) return;
   const torch::ScalarType t = dtype();
   rows_up.clear(), up.clear(), down.clear(), fuse.clear();
-  for (const auto& m : *net->rows_up) {
+  auto upconv = [&](const std::shared_ptr<torch::nn::Module>& m) {
     const auto u = std::dynamic_pointer_cast<UpConvImpl>(m);
-    rows_up.push_back(plan_transposed_conv(u->conv, u->bn, t));
-  }
-  for (const auto& m : *net->up) {
-    const auto u = std::dynamic_pointer_cast<UpConvImpl>(m);
-    up.push_back(plan_transposed_conv(u->conv, u->bn, t));
-  }
-  auto block = [&](const std::shared_ptr<torch::nn::Module>& m) {
-    const auto b = std::dynamic_pointer_cast<ConvBlockImpl>(m);
-    return Block{plan_conv(b->conv1, b->bn1, t), plan_conv(b->conv2, b->bn2, t)};
+    return plan_transposed_conv(u->conv, u->bn, t);
   };
-  for (const auto& m : *net->down) down.push_back(block(m));
-  for (const auto& m : *net->fuse) {  // its input: the up-convolution's output and the skip, as two
+  // A fusing block's input is the up-convolution's output and the skip, taken as two.
+  auto block = [&](const std::shared_ptr<torch::nn::Module>& m, bool fusing) {
     const auto b = std::dynamic_pointer_cast<ConvBlockImpl>(m);
     const int64_t half = b->conv1->options.in_channels() / 2;
-    fuse.push_back(Block{plan_conv(b->conv1, b->bn1, t, {half, half}), plan_conv(b->conv2, b->bn2, t)});
-  }
+    return Block{plan_conv(b->conv1, b->bn1, t, fusing ? std::vector<int64_t>{half, half} : std::vector<int64_t>{}),
+                 plan_conv(b->conv2, b->bn2, t)};
+  };
+  for (const auto& m : *net->rows_up) rows_up.push_back(upconv(m));
+  for (const auto& m : *net->up) up.push_back(upconv(m));
+  for (const auto& m : *net->down) down.push_back(block(m, false));
+  for (const auto& m : *net->fuse) fuse.push_back(block(m, true));
   head = plan_conv(net->head, nullptr, t);
   ok = true;
 }
