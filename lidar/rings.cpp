@@ -210,7 +210,8 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
   for (size_t k = 1; k + 1 < starts.size(); ++k)
     starts[k] = refine_boundary(s, rho, starts[k - 1], starts[k], starts[k + 1], window);
   out.rings = int(starts.size()) - 1;
-  for (int k = 0; k < out.rings; ++k) out.elevation.push_back(span_median(s, starts[size_t(k)], starts[size_t(k) + 1]));
+  for (int k = 0; opt.elevations && k < out.rings; ++k)
+    out.elevation.push_back(span_median(s, starts[size_t(k)], starts[size_t(k) + 1]));
   out.ring.assign(cloud.size(), 0);
   size_t next = 0;  // sweep point
   int ring = 0;
@@ -296,7 +297,9 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   const bool ouster_frame = low.model == BeamModel::Ouster && !scan.has_ring() &&
                             (scan.size() == size_t(low.full_rows) * low.cols || scan.size() == size_t(low.rows) * low.cols);
   RingOrder order;
-  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan);
+  RingOrderOptions rings_only;
+  rings_only.elevations = false;  // needed only when the scan has low.rows rings
+  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan, rings_only);
   if (!scan.has_ring() && !order.ring_major) {
     LowResProjection out;
     out.image = project(scan, low, &out.stats);
@@ -306,9 +309,12 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   }
   const std::vector<int>& ids = scan.has_ring() ? scan.ring : order.ring;
   const std::string kind = scan.has_ring() ? "ring field" : "ring order (azimuth wrap-arounds)";
-  const std::vector<float> elev = scan.has_ring() ? ring_elevations(scan, ids) : order.elevation;
-  const int n = int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }));
+  std::vector<float> elev = scan.has_ring() ? ring_elevations(scan, ids) : std::vector<float>();
+  // A recovered ring always has a return.
+  const int n = scan.has_ring() ? int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }))
+                                : order.rings;
   if (n == low.rows) {
+    if (!scan.has_ring()) elev = ring_elevations(scan, ids);
     LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);
     out.rings = n;
     return out;

@@ -19,11 +19,14 @@ struct RingOrderOptions {
   // taken as not ring by ring (columns, shuffled points).
   double min_points_per_ring = 64;
   int max_rings = 512;
+  // RingOrder::elevation: a median per ring, about a third of the work on a
+  // 64-ring scan; a caller that needs only the rings leaves it empty.
+  bool elevations = true;
 };
 
 struct RingOrder {
   std::vector<int> ring;    // per point: 0 = the first ring in storage order
-  std::vector<float> elevation;  // per ring: median elevation (degrees) of its returns, NaN for none
+  std::vector<float> elevation;  // per ring: median elevation (degrees) of its returns (empty if not asked)
   int rings = 0;
   bool ring_major = false;  // the order looked ring by ring (else `ring` is meaningless)
 };
@@ -34,7 +37,7 @@ struct RingOrder {
 // boundary is then moved within the seam's neighbourhood to where the
 // elevation changes from one ring's to the next's, so an uncertain seam does
 // not move points between rings. Points at the origin or not finite take the
-// ring of the point before them.
+// ring of the point before them. Every ring found has a return.
 RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt = {});
 
 // Median elevation (degrees, from the origin) of each ring value's returns;

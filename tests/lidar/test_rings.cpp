@@ -83,6 +83,12 @@ TEST(Rings, RecoveredFromARingMajorOrder) {
       ASSERT_EQ(o.elevation.size(), e.size());
       for (size_t r = 0; r < e.size(); ++r) EXPECT_FLOAT_EQ(o.elevation[r], e[r]) << "ring " << r;
       EXPECT_NEAR(o.elevation.front(), spec.elevation.front(), 0.01);
+      RingOrderOptions rings_only;
+      rings_only.elevations = false;
+      const RingOrder r = rings_from_order(c, rings_only);
+      EXPECT_EQ(r.ring, o.ring);
+      EXPECT_EQ(r.rings, o.rings);
+      EXPECT_TRUE(r.elevation.empty());
     }
 }
 
