@@ -19,8 +19,8 @@ struct RingOrderOptions {
   // taken as not ring by ring (columns, shuffled points).
   double min_points_per_ring = 64;
   int max_rings = 512;
-  // RingOrder::elevation: a median per ring, about a third of the work on a
-  // 64-ring scan; a caller that needs only the rings leaves it empty.
+  // RingOrder::elevation: a median per ring (about 0.5 of 4.7 ms on a 64-ring
+  // scan here); a caller that needs only the rings leaves it empty.
   bool elevations = true;
 };
 
