@@ -90,8 +90,7 @@ void Upsampler::init() {
     fast_iln_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
   } else if (auto lidarsr = std::dynamic_pointer_cast<LidarSrNetImpl>(net_.ptr())) {
     fast_lidarsr_ = std::make_unique<FastLidarSr>(LidarSrNet(lidarsr));
-    // bf16 only when asked, as for ILN.
-    fast_lidarsr_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
+    fast_lidarsr_->set_precision(opt_.precision);  // bf16 moved its metrics by < 0.2% (README)
   }
   const Size2 in = net_->input_size();
   try {

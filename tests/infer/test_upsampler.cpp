@@ -277,7 +277,7 @@ TEST(Upsampler, CheckpointSizesMustFitTheProfile) {
   EXPECT_THROW(Upsampler u(o), DataError);
 }
 
-TEST(Upsampler, LidarSrRunsItsFastPathInTheAskedPrecision) {
+TEST(Upsampler, LidarSrRunsItsFastPathInTheAskedOrDefaultPrecision) {
   LidarSrConfig c;  // kitti's 16x1024 -> 64x1024, narrow
   c.filters = 4;
   torch::manual_seed(3);
@@ -305,7 +305,11 @@ TEST(Upsampler, LidarSrRunsItsFastPathInTheAskedPrecision) {
     EXPECT_THROW(predicted(Precision::bf16), UsageError);
     return;
   }
-  const double d = tulip::testing::max_diff(predicted(Precision::bf16), want);  // only the fast path has bf16
+  const torch::Tensor bf16 = predicted(Precision::bf16);
+  const double d = tulip::testing::max_diff(bf16, want);  // only the fast path has bf16
   EXPECT_GT(d, 0.0);
   EXPECT_LT(d, 0.05 * scale);
+  // The default: bf16 where the CPU has it natively, as for TULIP.
+  const torch::Tensor automatic = predicted(Precision::automatic);
+  EXPECT_TRUE(torch::equal(automatic, kernels::bf16_native() ? bf16 : predicted(Precision::fp32)));
 }
