@@ -291,6 +291,19 @@ LowResProjection rings_on_rows(const PointCloud& scan, const std::vector<int>& i
   return out;
 }
 
+// A full scan of n rings: rows 0, f, 2f, ... of the full grid, by ring field
+// for ring profiles, else by elevation.
+LowResProjection full_scan_rows(const PointCloud& scan, int n, const SensorProfile& low, const std::string& kind) {
+  LowResProjection out;
+  ProjectOptions o;
+  o.row_source = scan.has_ring() && low.row_source == RowSource::Ring ? RowSource::Ring : RowSource::Elevation;
+  out.image = project(scan, low, o, &out.stats);
+  out.rings = n;
+  out.rows_from = std::string(row_source_name(out.stats.rows_from)) + " (a full scan of " + std::to_string(n) +
+                  " rings, " + kind + "): " + grid_rows(low) + " kept";
+  return out;
+}
+
 }  // namespace
 
 LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& low) {
@@ -320,16 +333,7 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
     return out;
   }
   // A full scan (a few of its beams may see nothing): the grid's own rows 0, f, 2f, ...
-  if (n <= low.full_rows && 8 * n >= 7 * low.full_rows) {
-    LowResProjection out;
-    ProjectOptions o;
-    o.row_source = scan.has_ring() && low.row_source == RowSource::Ring ? RowSource::Ring : RowSource::Elevation;
-    out.image = project(scan, low, o, &out.stats);
-    out.rings = n;
-    out.rows_from = std::string(row_source_name(out.stats.rows_from)) + " (a full scan of " + std::to_string(n) +
-                    " rings, " + kind + "): " + grid_rows(low) + " kept";
-    return out;
-  }
+  if (n <= low.full_rows && 8 * n >= 7 * low.full_rows) return full_scan_rows(scan, n, low, kind);
   throw DataError("the scan has " + std::to_string(n) + " rings (" + kind + "); profile " + low.name + " places " +
                   std::to_string(low.rows) + " (one per low-res row: " + grid_rows(low) + ") or a full scan of " +
                   std::to_string(low.full_rows));
