@@ -310,9 +310,11 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   const bool ouster_frame = low.model == BeamModel::Ouster && !scan.has_ring() &&
                             (scan.size() == size_t(low.full_rows) * low.cols || scan.size() == size_t(low.rows) * low.cols);
   RingOrder order;
-  RingOrderOptions rings_only;
-  rings_only.elevations = false;  // needed only when the scan has low.rows rings
-  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan, rings_only);
+  // Ring elevations are needed only for a scan of low.rows rings: asked for
+  // up front when the scan is that small, else computed if it turns out so.
+  RingOrderOptions ro;
+  ro.elevations = scan.size() <= 2 * size_t(low.rows) * size_t(low.cols);
+  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan, ro);
   if (!scan.has_ring() && !order.ring_major) {
     LowResProjection out;
     out.image = project(scan, low, &out.stats);
@@ -327,7 +329,7 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   const int n = scan.has_ring() ? int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }))
                                 : order.rings;
   if (n == low.rows) {
-    if (!scan.has_ring()) elev = ring_elevations(scan, ids);
+    if (!scan.has_ring()) elev = order.elevation.empty() ? ring_elevations(scan, ids) : order.elevation;
     LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);
     out.rings = n;
     return out;
