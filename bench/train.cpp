@@ -15,6 +15,7 @@
 #include "model/device.h"
 #include "model/small_matmul.h"
 #include "model/tulip.h"
+#include "train/autocast.h"
 #include "train/flat_adamw.h"
 
 namespace tulip::cli {
@@ -30,10 +31,18 @@ double median_of(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// libtorch_ops: the step as LibTorch alone would run it (its bmm, its
-// per-parameter AdamW), the baseline of tulip's kernels in the same run.
+struct StepSetup {
+  // The step as LibTorch alone would run it (its bmm, its per-parameter
+  // AdamW), the baseline of tulip's kernels in the same run.
+  bool libtorch_ops = false;
+  bool amp = false;   // the trainer's autocast (bf16 on the CPU)
+  std::string trace;  // Chrome trace of the timed steps
+};
+
 StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device,
-                     bool libtorch_ops = false, const std::string& trace = "") {
+                     const StepSetup& setup = {}) {
+  const bool libtorch_ops = setup.libtorch_ops;
+  const std::string& trace = setup.trace;
   set_small_matmul_enabled(!libtorch_ops);
   TulipNet net = make_tulip(cfg, 0);
   net->to(device);
@@ -57,7 +66,11 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
     if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
     const auto t0 = mark();
     flat ? flat->zero_grad() : optim.zero_grad();
-    auto loss = mean_abs_error(net->forward(x), y);
+    torch::Tensor loss;
+    {
+      AutocastScope autocast(device, setup.amp);
+      loss = mean_abs_error(net->forward(x).to(torch::kFloat32), y);
+    }
     const auto t1 = mark();
     loss.backward();
     const auto t2 = mark();
@@ -78,18 +91,64 @@ void print_phases(const StepTimes& s) {
   std::printf("  forward %.4f s, backward %.4f s, AdamW %.4f s\n", s.forward, s.backward, s.optimizer);
 }
 
+// The other ways of running the same step, each against `base` (measured in
+// this run): LibTorch's own kernels, and with --amp bf16 autocast.
+void print_variants(const ModelConfig& cfg, int batch, int repeat, const torch::Device& d, bool amp,
+                    const StepTimes& base, const char* fmt) {
+  StepSetup libtorch;
+  libtorch.libtorch_ops = true;
+  StepTimes l = time_steps(cfg, batch, repeat, d, libtorch);
+  std::printf(fmt, "with LibTorch's bmm and AdamW", l.median, l.median / base.median);
+  print_phases(l);
+  if (!amp) return;
+  StepSetup autocast;
+  autocast.amp = true;
+  StepTimes a = time_steps(cfg, batch, repeat, d, autocast);
+  std::printf(fmt, d.is_cuda() ? "fp16 autocast" : "bf16 autocast (--amp)", a.median, base.median / a.median);
+  print_phases(a);
+}
+
+void bench_base(int batch, int repeat, const torch::Device& d, bool amp) {
+  ModelConfig base = preset("tulip_base", {16, 1024}, {64, 1024});
+  StepTimes s = time_steps(base, batch, repeat, d);
+  std::printf("train tulip_base 16x1024->64x1024 batch %d on %s: median %.2f s/step (min %.2f), %.2f samples/s, %d "
+              "threads\n",
+              batch, d.str().c_str(), s.median, s.min, batch / s.median, torch::get_num_threads());
+  print_phases(s);
+  print_variants(base, batch, repeat, d, amp, s, "  %s: median %.2f s/step (fp32 tulip / this %.2fx)\n");
+}
+
+// The demo's network on its 256-column crops, as the demo trains it.
+void bench_demo(int batch, int threads, int repeat, const torch::Device& d, bool amp, const std::string& trace) {
+  const ModelConfig demo = demo_model(16, 256);
+  const int caller_threads = torch::get_num_threads();
+  if (threads > 0) torch::set_num_threads(threads);
+  repeat = std::max(repeat, 20);
+  StepSetup traced;
+  traced.trace = trace;
+  StepTimes s = time_steps(demo, batch, repeat, d, traced);
+  std::printf("train demo network (C=16) on 256-column crops, batch %d, %d threads, on %s: median %.4f s/step (min "
+              "%.4f), %.1f samples/s\n",
+              batch, torch::get_num_threads(), d.str().c_str(), s.median, s.min, batch / s.median);
+  print_phases(s);
+  print_variants(demo, batch, repeat, d, amp, s, "  %s: median %.4f s/step (fp32 tulip / this %.2fx)\n");
+  torch::set_num_threads(caller_threads);
+}
+
 BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 and the demo network",
                     [](CLI::App& app) {
                       auto batch = std::make_shared<int>(8);
                       auto repeat = std::make_shared<int>(3);
                       auto device = std::make_shared<std::string>("cpu");
                       auto skip_base = std::make_shared<bool>(false);
+                      auto amp = std::make_shared<bool>(false);
                       auto trace = std::make_shared<std::string>();
                       auto demo_batch = std::make_shared<int>(1), demo_threads = std::make_shared<int>(1);
                       app.add_option("--batch", *batch, "Batch of the tulip_base step")->capture_default_str();
                       app.add_option("--repeat", *repeat, "Timed steps after one warm-up")->capture_default_str();
                       app.add_option("--device", *device)->capture_default_str();
                       app.add_flag("--demo-only", *skip_base, "Only the demo network");
+                      app.add_flag("--amp", *amp, "Also the step under autocast (bf16 on the CPU), as train --amp");
                       app.add_option("--demo-batch", *demo_batch, "Batch of the demo network's step (the demo's)")
                           ->capture_default_str();
                       app.add_option("--demo-threads", *demo_threads, "Threads of the demo network's step (the demo's)")
@@ -97,34 +156,8 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                       app.add_option("--trace", *trace, "Chrome trace (chrome://tracing) of the demo network's timed steps");
                       return std::function<int()>([=] {
                         const torch::Device d = parse_device(*device);
-                        if (!*skip_base) {
-                          ModelConfig base = preset("tulip_base", {16, 1024}, {64, 1024});
-                          StepTimes s = time_steps(base, *batch, *repeat, d);
-                          std::printf("train tulip_base 16x1024->64x1024 batch %d on %s: median %.2f s/step (min "
-                                      "%.2f), %.2f samples/s, %d threads\n",
-                                      *batch, device->c_str(), s.median, s.min, *batch / s.median,
-                                      torch::get_num_threads());
-                          print_phases(s);
-                          StepTimes l = time_steps(base, *batch, *repeat, d, /*libtorch_ops=*/true);
-                          std::printf("  with LibTorch's bmm and AdamW: median %.2f s/step (tulip's kernels %.2fx)\n",
-                                      l.median, l.median / s.median);
-                          print_phases(l);
-                        }
-                        // The demo's network on its 256-column crops, as the demo trains it.
-                        const ModelConfig demo = demo_model(16, 256);
-                        const int threads = torch::get_num_threads();
-                        if (*demo_threads > 0) torch::set_num_threads(*demo_threads);
-                        StepTimes s = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, false, *trace);
-                        std::printf("train demo network (C=16) on 256-column crops, batch %d, %d threads, on %s: median "
-                                    "%.4f s/step (min %.4f), %.1f samples/s\n",
-                                    *demo_batch, torch::get_num_threads(), device->c_str(), s.median, s.min,
-                                    *demo_batch / s.median);
-                        print_phases(s);
-                        StepTimes l = time_steps(demo, *demo_batch, std::max(*repeat, 20), d, /*libtorch_ops=*/true);
-                        std::printf("  with LibTorch's bmm and AdamW: median %.4f s/step (tulip's kernels %.2fx)\n",
-                                    l.median, l.median / s.median);
-                        print_phases(l);
-                        torch::set_num_threads(threads);
+                        if (!*skip_base) bench_base(*batch, *repeat, d, *amp);
+                        bench_demo(*demo_batch, *demo_threads, *repeat, d, *amp, *trace);
                         return 0;
                       });
                     }});

@@ -1,6 +1,7 @@
 #include "model/small_matmul.h"
 
 #include <ATen/Parallel.h>
+#include <ATen/autocast_mode.h>
 
 #include <atomic>
 #include <vector>
@@ -147,11 +148,20 @@ bool applies(const torch::Tensor& a, const torch::Tensor& b) {
 
 std::atomic<bool> g_enabled{true};
 
+// Under CPU autocast the products' operands arrive in bf16; they are small,
+// so they run here in fp32 (and the softmax between them too) rather than
+// as one bf16 GEMM call per matrix.
+bool autocast_bf16(const torch::Tensor& a, const torch::Tensor& b) {
+  return at::autocast::is_cpu_enabled() && a.device().is_cpu() && b.device().is_cpu() &&
+         (a.scalar_type() == torch::kBFloat16 || b.scalar_type() == torch::kBFloat16);
+}
+
 }  // namespace
 
 void set_small_matmul_enabled(bool on) { g_enabled = on; }
 
 torch::Tensor small_matmul(const torch::Tensor& a, const torch::Tensor& b) {
+  if (g_enabled && autocast_bf16(a, b)) return small_matmul(a.to(torch::kFloat32), b.to(torch::kFloat32));
   if (!g_enabled || !applies(a, b)) return torch::matmul(a, b);
   return SmallMatmul::apply(a, b);
 }

@@ -1,25 +1,21 @@
 #include "train/step.h"
 
-#include <ATen/autocast_mode.h>
-
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "train/autocast.h"
 #include "util/error.h"
 
 namespace tulip {
 
-TrainStep::TrainStep(Network& net, FlatAdamW& optimizer, LossScaler& scaler, Distributed& dist, int accum_iter)
-    : net_(net), optimizer_(optimizer), scaler_(scaler), dist_(dist), accum_iter_(accum_iter) {}
+TrainStep::TrainStep(Network& net, FlatAdamW& optimizer, LossScaler& scaler, Distributed& dist, int accum_iter,
+                     bool autocast)
+    : net_(net), optimizer_(optimizer), scaler_(scaler), dist_(dist), accum_iter_(accum_iter), autocast_(autocast) {}
 
 torch::Tensor TrainStep::loss_of(const torch::Tensor& input, const torch::Tensor& target) {
-  if (!scaler_.enabled) return net_->training_loss(input, target);
-  at::autocast::set_enabled(true);
-  torch::Tensor loss = net_->training_loss(input, target);
-  at::autocast::clear_cache();
-  at::autocast::set_enabled(false);
-  return loss;
+  AutocastScope scope(input.device(), autocast_);
+  return net_->training_loss(input, target);
 }
 
 void TrainStep::optimizer_step() {

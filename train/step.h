@@ -1,5 +1,5 @@
-// One micro-step of training: the loss (under autocast when loss scaling is
-// on), its backward pass, and at each accumulation boundary the ranks' mean
+// One micro-step of training: the loss (under autocast when asked), its
+// backward pass, and at each accumulation boundary the ranks' mean
 // gradient, the unscaling and the optimizer step.
 #pragma once
 #include <torch/torch.h>
@@ -20,7 +20,9 @@ struct StepOutcome {
 
 class TrainStep {
  public:
-  TrainStep(Network& net, FlatAdamW& optimizer, LossScaler& scaler, Distributed& dist, int accum_iter);
+  // autocast: the loss under autocast on the input's device (fp16 on CUDA,
+  // with the scaler's loss scaling; bf16 on the CPU).
+  TrainStep(Network& net, FlatAdamW& optimizer, LossScaler& scaler, Distributed& dist, int accum_iter, bool autocast);
 
   // Micro-step `index` of the epoch (a boundary when index + 1 is a multiple
   // of accum_iter). DataError when the loss is not finite.
@@ -35,6 +37,7 @@ class TrainStep {
   LossScaler& scaler_;
   Distributed& dist_;
   int accum_iter_;
+  bool autocast_;
 };
 
 }  // namespace tulip

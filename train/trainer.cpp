@@ -93,6 +93,11 @@ void set_lr(torch::optim::AdamW& optim, double lr) {
   for (auto& g : optim.param_groups()) static_cast<torch::optim::AdamWOptions&>(g.options()).lr(lr);
 }
 
+// Mixed precision: fp16 on CUDA unless turned off, bf16 on the CPU when asked.
+bool autocast_on(const TrainOptions& opt, const torch::Device& device) {
+  return device.is_cuda() ? opt.amp : opt.cpu_amp;
+}
+
 void write_run_json(const TrainOptions& opt, const Distributed& dist, bool amp) {
   fs::create_directories(opt.out);
   const nlohmann::json run = {{"data", opt.data},
@@ -209,7 +214,7 @@ Trainer::Trainer(const TrainOptions& opt, Distributed& dist, const torch::Device
   dist_.broadcast(params);
   restore();
   flat_ = std::make_unique<FlatAdamW>(optim_);  // after the restore: it moves the restored state into its buffers
-  if (main_) write_run_json(opt_, dist_, st_.scaler.enabled);
+  if (main_) write_run_json(opt_, dist_, autocast_on(opt_, device_));
   loader_ = std::make_unique<Loader>(*data_.train, loader_options(opt_, dist_));
   if (loader_->batches() == 0) throw DataError(opt_.data + ": no full batch per rank; lower the batch size");
   report_ = std::make_unique<TrainReport>(opt_, stop_, main_, loader_->batches());
@@ -247,7 +252,7 @@ double Trainer::schedule_position() const {
 }
 
 Trainer::EpochEnd Trainer::run_epoch() {
-  TrainStep step(net_, *flat_, st_.scaler, dist_, opt_.accum_iter);
+  TrainStep step(net_, *flat_, st_.scaler, dist_, opt_.accum_iter, autocast_on(opt_, device_));
   Batch batch;
   while (loader_->next(batch)) {
     const int64_t it = st_.step_in_epoch;

@@ -32,7 +32,8 @@ struct TrainOptions {
   bool roll = false;
   uint64_t seed = 0;
   std::string device = "cpu";
-  bool amp = true;              // fp16 autocast + loss scaling (CUDA only)
+  bool amp = true;              // fp16 autocast + loss scaling on CUDA
+  bool cpu_amp = false;         // bf16 autocast on the CPU, fp32 master weights
   int workers = 2;
   int threads = 0;              // intra-op threads per process during the run (0 = default); the caller's come back after
   int eval_every = 1;           // validation every K epochs (0 = never)

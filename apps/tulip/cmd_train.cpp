@@ -179,7 +179,11 @@ void add_run_options(CLI::App& app, Args& a) {
   auto& o = a.o;
   app.add_option("--seed", o.seed)->capture_default_str();
   cli::add_device(app, o.device);
-  app.add_flag("--no-amp", a.no_amp, "No fp16 autocast on CUDA");
+  auto* no_amp = app.add_flag("--no-amp", a.no_amp, "No fp16 autocast on CUDA");
+  app.add_flag("--amp", o.cpu_amp,
+               "Mixed precision on the CPU too: bf16 autocast, fp32 master weights (fast where the CPU has native "
+               "bf16; on CUDA fp16 autocast is on by default)")
+      ->excludes(no_amp);
   app.add_option("--workers", o.workers, "Data loading threads")->capture_default_str();
   cli::add_threads(app, o.threads, "Compute threads per process")->capture_default_str();
   app.add_option("--eval-every", o.eval_every, "Validate every K epochs (0 = never)")->capture_default_str();

@@ -84,6 +84,40 @@ TEST(Train, LossFallsAndCheckpointsAreWritten) {
   EXPECT_EQ(ck.config->embed_dim, 8);
 }
 
+TEST(Train, AmpOnTheCpuTrainsInBf16KeepsFp32WeightsAndResumesExactly) {
+  auto dir = scratch("amp");
+  const std::string cfg = tiny_config(dir);
+  auto full = base_args(cfg, dir / "full");
+  full.insert(full.end(), {"--epochs", "4", "--eval-every", "0", "--amp"});
+  ASSERT_EQ(run_tulip(full, (dir / "a.txt").string()), 0) << slurp((dir / "a.txt").string());
+  auto epochs = log_lines(dir / "full", "epoch");
+  ASSERT_EQ(epochs.size(), 4u);
+  EXPECT_LT(epochs.back()["train_loss"].get<double>(), 0.7 * epochs.front()["train_loss"].get<double>());
+  EXPECT_EQ(nlohmann::json::parse(slurp((dir / "full" / "run.json").string()))["amp"], true);
+  for (auto& [name, t] : weights(dir / "full" / "last.pth"))
+    if (t.is_floating_point()) EXPECT_EQ(t.scalar_type(), torch::kFloat32) << name;
+
+  // Not the fp32 run: the same options without --amp end elsewhere.
+  auto fp32 = base_args(cfg, dir / "fp32");
+  fp32.insert(fp32.end(), {"--epochs", "4", "--eval-every", "0"});
+  ASSERT_EQ(run_tulip(fp32, (dir / "b.txt").string()), 0) << slurp((dir / "b.txt").string());
+  EXPECT_GT(max_diff(weights(dir / "full" / "last.pth"), weights(dir / "fp32" / "last.pth")), 0.0);
+  EXPECT_EQ(nlohmann::json::parse(slurp((dir / "fp32" / "run.json").string()))["amp"], false);
+
+  auto part = base_args(cfg, dir / "part");
+  part.insert(part.end(), {"--epochs", "4", "--eval-every", "0", "--amp", "--max-steps", "6"});
+  ASSERT_EQ(run_tulip(part, (dir / "c.txt").string()), 0) << slurp((dir / "c.txt").string());
+  auto resumed = base_args(cfg, dir / "part");
+  resumed.insert(resumed.end(), {"--epochs", "4", "--eval-every", "0", "--amp", "--resume", (dir / "part").string()});
+  ASSERT_EQ(run_tulip(resumed, (dir / "d.txt").string()), 0) << slurp((dir / "d.txt").string());
+  EXPECT_EQ(max_diff(weights(dir / "full" / "last.pth"), weights(dir / "part" / "last.pth")), 0.0);
+
+  auto both = base_args(cfg, dir / "both");
+  both.insert(both.end(), {"--amp", "--no-amp"});
+  EXPECT_EQ(run_tulip(both, (dir / "e.txt").string()), 2) << slurp((dir / "e.txt").string());
+  fs::remove_all(dir);
+}
+
 TEST(Train, YamlRunConfigFillsTheOptionsAndIsWrittenBack) {
   auto dir = scratch("yaml");
   const auto cfg = tiny_config(dir);
