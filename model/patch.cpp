@@ -77,9 +77,14 @@ PixelShuffleHeadImpl::PixelShuffleHeadImpl(int64_t dim, Size2 factors) : r_(fact
                                            torch::nn::LeakyReLU(torch::nn::LeakyReLUOptions().negative_slope(kSlope))));
 }
 
-torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x) {
-  auto y = torch::leaky_relu(conv1x1_tokens(*conv_expand[0]->as<torch::nn::Conv2d>(), x), kSlope);
-  return pixel_shuffle_tokens(y, r_[0], r_[1], /*channels_first=*/true);
+torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x, const torch::Tensor& pred_weight) {
+  // In place: the head's largest tensor, not allocated (and page-faulted in) twice.
+  auto y = conv1x1_tokens(*conv_expand[0]->as<torch::nn::Conv2d>(), x);
+  torch::leaky_relu_(y, kSlope);
+  // y's channels are (c, i) for sub-pixel i; spread[(c, i), j] = w[c] if i == j.
+  const int64_t c = pred_weight.size(1), r = r_[0] * r_[1];
+  auto spread = (pred_weight.reshape({c, 1, 1}) * torch::eye(r, pred_weight.options()).unsqueeze(0)).reshape({c * r, r});
+  return pixel_shuffle_tokens(torch::matmul(y, spread), r_[0], r_[1], /*channels_first=*/true);
 }
 
 FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps) : r_(factors) {
@@ -88,8 +93,9 @@ FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double ep
   norm = register_module("norm", layer_norm(dim, eps));
 }
 
-torch::Tensor FinalPatchExpandImpl::forward(const torch::Tensor& x) {
-  return norm(expand_rearrange(expand(x), r_[0], r_[1])).permute({0, 3, 1, 2});
+torch::Tensor FinalPatchExpandImpl::forward(const torch::Tensor& x, const torch::Tensor& pred_weight) {
+  auto y = norm(expand_rearrange(expand(x), r_[0], r_[1]));
+  return torch::linear(y, pred_weight.flatten(1)).permute({0, 3, 1, 2});
 }
 
 }  // namespace tulip

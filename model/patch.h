@@ -52,11 +52,16 @@ class PatchUpImpl : public torch::nn::Module {
 };
 TORCH_MODULE(PatchUp);
 
-// Pixel-shuffle head: B x H x W x C -> B x C x rh*H x rw*W.
+// The heads end in decoder_pred, a 1x1 convolution to one channel; they take
+// its weight (1 x C x 1 x 1) and apply it to each token before the shuffle:
+// the full-resolution C-channel image is never built, and the product is a
+// GEMM, not a one-output convolution (slow in LibTorch 1.13, in bf16 most).
+
+// Pixel-shuffle head: B x H x W x C -> B x 1 x rh*H x rw*W.
 class PixelShuffleHeadImpl : public torch::nn::Module {
  public:
   PixelShuffleHeadImpl(int64_t dim, Size2 factors);
-  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& pred_weight);
   torch::nn::Sequential conv_expand{nullptr};
 
  private:
@@ -68,7 +73,7 @@ TORCH_MODULE(PixelShuffleHead);
 class FinalPatchExpandImpl : public torch::nn::Module {
  public:
   FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps);
-  torch::Tensor forward(const torch::Tensor& x);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& pred_weight);
   torch::nn::Linear expand{nullptr};
   torch::nn::LayerNorm norm{nullptr};
 

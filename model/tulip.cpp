@@ -85,8 +85,7 @@ torch::Tensor TulipNetImpl::forward(torch::Tensor x) {
     x = layers_up[j]->as<SwinStage>()->forward(x);
   }
   x = norm_up(x);
-  x = ps_head ? ps_head(x) : final_patch_expanding(x);
-  return decoder_pred(x);
+  return ps_head ? ps_head(x, decoder_pred->weight) : final_patch_expanding(x, decoder_pred->weight);
 }
 
 void TulipNetImpl::set_mc_dropout(bool on) {
