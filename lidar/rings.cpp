@@ -163,9 +163,10 @@ size_t sharpen(const Sweep& s, size_t a, size_t j, size_t c) {
 // rings' elevations drift with azimuth (beams start off-centre, so near
 // surfaces lift them) by as much as two rings are apart, so only a local step
 // tells them apart; one under half the rings' spacing leaves the boundary.
-size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a, size_t b, size_t c, double window) {
+// ea, eb: the two rings' core elevations.
+size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a, size_t b, size_t c, double window,
+                       float ea, float eb) {
   constexpr size_t kStep = kMaxSpan;
-  const float ea = core_elevation(s, rho, a, b, window), eb = core_elevation(s, rho, b, c, window);
   if (!(std::fabs(ea - eb) > 0.f)) return b;  // NaN or equal: no evidence
   const float sign = eb > ea ? 1.f : -1.f;
   size_t lo = b, hi = b;
@@ -190,6 +191,26 @@ size_t refine_boundary(const Sweep& s, const std::vector<double>& rho, size_t a,
   return found ? sharpen(s, a, best, c) : b;
 }
 
+// Whether moving a boundary from b to b2 left both rings' cores as they were.
+bool core_unchanged(const std::vector<double>& rho, size_t b, size_t b2, double window) {
+  for (size_t i = std::min(b, b2); i < std::max(b, b2); ++i)
+    if (rho[i] >= window && rho[i] <= 360.0 - window) return false;
+  return true;
+}
+
+// Each boundary refined in turn; a ring's core elevation is computed once
+// and carried to the next boundary unless the refinement moved core points.
+void refine_boundaries(const Sweep& s, const std::vector<double>& rho, std::vector<size_t>& starts, double window) {
+  if (starts.size() < 3) return;
+  float ea = core_elevation(s, rho, starts[0], starts[1], window);
+  for (size_t k = 1; k + 1 < starts.size(); ++k) {
+    const size_t b = starts[k];
+    const float eb = core_elevation(s, rho, b, starts[k + 1], window);
+    starts[k] = refine_boundary(s, rho, starts[k - 1], b, starts[k + 1], window, ea, eb);
+    ea = core_unchanged(rho, b, starts[k], window) ? eb : core_elevation(s, rho, starts[k], starts[k + 1], window);
+  }
+}
+
 }  // namespace
 
 RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt) {
@@ -207,8 +228,7 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
   std::vector<size_t> starts = seam_jumps(rho, opt.min_jump_deg);
   starts.push_back(rho.size());
   const double window = std::min(90.0, std::fabs(arc) / 2 + 5.0);
-  for (size_t k = 1; k + 1 < starts.size(); ++k)
-    starts[k] = refine_boundary(s, rho, starts[k - 1], starts[k], starts[k + 1], window);
+  refine_boundaries(s, rho, starts, window);
   out.rings = int(starts.size()) - 1;
   for (int k = 0; opt.elevations && k < out.rings; ++k)
     out.elevation.push_back(span_median(s, starts[size_t(k)], starts[size_t(k) + 1]));
