@@ -12,6 +12,7 @@
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/shared_options.h"
+#include "infer/kernels/gemm.h"
 #include "infer/shipped_models.h"
 #include "lidar/profile.h"
 #include "model/checkpoint.h"
@@ -256,6 +257,17 @@ void print_result(const TrainResult& r) {
   std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
 }
 
+// bf16 autocast on the CPU: its products go through oneDNN, which needs
+// AVX-512 for bf16 (and emulates it there without AVX512_BF16 or AMX).
+void check_cpu_bf16() {
+  if (!kernels::bf16_supported())
+    throw UsageError("--amp on the CPU needs AVX-512 for bf16 (this CPU dispatches to " + kernels::cpu_isa() +
+                     "); train without --amp");
+  if (!kernels::bf16_native())
+    std::cerr << "note: this CPU has no native bf16 (" << kernels::cpu_isa()
+              << "): --amp emulates it and is likely slower than fp32\n";
+}
+
 int run(CLI::App& app, Args& a) {
   auto& o = a.o;
   apply_run_config(app, a);  // first: it may set any option below
@@ -265,6 +277,7 @@ int run(CLI::App& app, Args& a) {
   if (!o.init.empty()) o.init = resolve_checkpoint(o.init);
   choose_network(app, a, low, high);
   o.amp = !a.no_amp;
+  if (o.cpu_amp && o.device == "cpu") check_cpu_bf16();
   if (o.device == "cuda" && env.world_size > 1) o.device = "cuda:" + std::to_string(env.local_rank);
   install_stop_handlers();
   Distributed dist(env, torch::Device(o.device.rfind("cuda", 0) == 0 ? torch::kCUDA : torch::kCPU));

@@ -115,6 +115,16 @@ TEST(Train, AmpOnTheCpuTrainsInBf16KeepsFp32WeightsAndResumesExactly) {
   auto both = base_args(cfg, dir / "both");
   both.insert(both.end(), {"--amp", "--no-amp"});
   EXPECT_EQ(run_tulip(both, (dir / "e.txt").string()), 2) << slurp((dir / "e.txt").string());
+  // A CPU without AVX-512 (oneDNN held to AVX2 here): a usage error, before any work.
+  auto avx2 = base_args(cfg, dir / "avx2");
+  avx2.insert(avx2.end(), {"--epochs", "1", "--amp"});
+  ::setenv("ONEDNN_MAX_CPU_ISA", "AVX2", 1);
+  const int rc = run_tulip(avx2, (dir / "f.txt").string());
+  ::unsetenv("ONEDNN_MAX_CPU_ISA");
+  EXPECT_EQ(rc, 2) << slurp((dir / "f.txt").string());
+  EXPECT_NE(slurp((dir / "f.txt").string()).find("needs AVX-512 for bf16"), std::string::npos)
+      << slurp((dir / "f.txt").string());
+  EXPECT_FALSE(fs::exists(dir / "avx2" / "last.pth"));
   fs::remove_all(dir);
 }
 
