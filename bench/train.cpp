@@ -11,6 +11,7 @@
 
 #include "apps/tulip/bench.h"
 #include "apps/tulip/demo_model.h"
+#include "apps/tulip/options.h"
 #include "model/config.h"
 #include "model/device.h"
 #include "model/small_matmul.h"
@@ -42,7 +43,6 @@ struct StepSetup {
 StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch::Device& device,
                      const StepSetup& setup = {}) {
   const bool libtorch_ops = setup.libtorch_ops;
-  const std::string& trace = setup.trace;
   set_small_matmul_enabled(!libtorch_ops);
   TulipNet net = make_tulip(cfg, 0);
   net->to(device);
@@ -63,7 +63,8 @@ StepTimes time_steps(const ModelConfig& cfg, int batch, int repeat, const torch:
   // Only the timed steps are traced: the warm-up allocates.
   std::unique_ptr<torch::autograd::profiler::RecordProfile> profile;
   for (int i = 0; i < repeat + 1; ++i) {
-    if (i == 1 && !trace.empty()) profile = std::make_unique<torch::autograd::profiler::RecordProfile>(trace);
+    if (i == 1 && !setup.trace.empty())
+      profile = std::make_unique<torch::autograd::profiler::RecordProfile>(setup.trace);
     const auto t0 = mark();
     flat ? flat->zero_grad() : optim.zero_grad();
     torch::Tensor loss;
@@ -92,19 +93,22 @@ void print_phases(const StepTimes& s) {
 }
 
 // The other ways of running the same step, each against `base` (measured in
-// this run): LibTorch's own kernels, and with --amp bf16 autocast.
+// this run): LibTorch's own kernels, and with --amp autocast; `digits` of
+// the seconds.
 void print_variants(const ModelConfig& cfg, int batch, int repeat, const torch::Device& d, bool amp,
-                    const StepTimes& base, const char* fmt) {
+                    const StepTimes& base, int digits) {
   StepSetup libtorch;
   libtorch.libtorch_ops = true;
   StepTimes l = time_steps(cfg, batch, repeat, d, libtorch);
-  std::printf(fmt, "with LibTorch's bmm and AdamW", l.median, l.median / base.median);
+  std::printf("  with LibTorch's bmm and AdamW: median %.*f s/step (tulip's kernels %.2fx)\n", digits, l.median,
+              l.median / base.median);
   print_phases(l);
   if (!amp) return;
   StepSetup autocast;
   autocast.amp = true;
   StepTimes a = time_steps(cfg, batch, repeat, d, autocast);
-  std::printf(fmt, d.is_cuda() ? "fp16 autocast" : "bf16 autocast (--amp)", a.median, base.median / a.median);
+  std::printf("  %s: median %.*f s/step (%.2fx the fp32 step's speed)\n",
+              d.is_cuda() ? "fp16 autocast" : "bf16 autocast (--amp)", digits, a.median, base.median / a.median);
   print_phases(a);
 }
 
@@ -115,7 +119,7 @@ void bench_base(int batch, int repeat, const torch::Device& d, bool amp) {
               "threads\n",
               batch, d.str().c_str(), s.median, s.min, batch / s.median, torch::get_num_threads());
   print_phases(s);
-  print_variants(base, batch, repeat, d, amp, s, "  %s: median %.2f s/step (fp32 tulip / this %.2fx)\n");
+  print_variants(base, batch, repeat, d, amp, s, 2);
 }
 
 // The demo's network on its 256-column crops, as the demo trains it.
@@ -131,7 +135,7 @@ void bench_demo(int batch, int threads, int repeat, const torch::Device& d, bool
               "%.4f), %.1f samples/s\n",
               batch, torch::get_num_threads(), d.str().c_str(), s.median, s.min, batch / s.median);
   print_phases(s);
-  print_variants(demo, batch, repeat, d, amp, s, "  %s: median %.4f s/step (fp32 tulip / this %.2fx)\n");
+  print_variants(demo, batch, repeat, d, amp, s, 4);
   torch::set_num_threads(caller_threads);
 }
 
@@ -156,6 +160,7 @@ BenchRegistrar reg({"train", "Training step time: tulip_base 16x1024->64x1024 an
                       app.add_option("--trace", *trace, "Chrome trace (chrome://tracing) of the demo network's timed steps");
                       return std::function<int()>([=] {
                         const torch::Device d = parse_device(*device);
+                        if (*amp && d.is_cpu()) check_cpu_bf16();
                         if (!*skip_base) bench_base(*batch, *repeat, d, *amp);
                         bench_demo(*demo_batch, *demo_threads, *repeat, d, *amp, *trace);
                         return 0;

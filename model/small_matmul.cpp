@@ -135,15 +135,19 @@ struct SmallMatmul : torch::autograd::Function<SmallMatmul> {
   }
 };
 
-bool applies(const torch::Tensor& a, const torch::Tensor& b) {
-  if (!a.device().is_cpu() || !b.device().is_cpu() || a.scalar_type() != torch::kFloat32 ||
-      b.scalar_type() != torch::kFloat32 || a.dim() != b.dim() || (a.dim() != 3 && a.dim() != 4))
-    return false;
+// The kernel's shapes, any dtype.
+bool shapes_apply(const torch::Tensor& a, const torch::Tensor& b) {
+  if (a.dim() != b.dim() || (a.dim() != 3 && a.dim() != 4)) return false;
   const int64_t d = a.dim();
   for (int64_t i = 0; i < d - 2; ++i)
     if (a.size(i) != b.size(i)) return false;
   return a.size(d - 1) == b.size(d - 2) && a.size(d - 2) <= 64 && a.size(d - 1) <= 64 && b.size(d - 1) <= 64 &&
          a.numel() > 0 && b.numel() > 0;
+}
+
+bool applies(const torch::Tensor& a, const torch::Tensor& b) {
+  return a.device().is_cpu() && b.device().is_cpu() && a.scalar_type() == torch::kFloat32 &&
+         b.scalar_type() == torch::kFloat32 && shapes_apply(a, b);
 }
 
 std::atomic<bool> g_enabled{true};
@@ -161,8 +165,9 @@ bool autocast_bf16(const torch::Tensor& a, const torch::Tensor& b) {
 void set_small_matmul_enabled(bool on) { g_enabled = on; }
 
 torch::Tensor small_matmul(const torch::Tensor& a, const torch::Tensor& b) {
-  if (g_enabled && autocast_bf16(a, b)) return small_matmul(a.to(torch::kFloat32), b.to(torch::kFloat32));
-  if (!g_enabled || !applies(a, b)) return torch::matmul(a, b);
+  if (!g_enabled) return torch::matmul(a, b);
+  if (autocast_bf16(a, b) && shapes_apply(a, b)) return SmallMatmul::apply(a.to(torch::kFloat32), b.to(torch::kFloat32));
+  if (!applies(a, b)) return torch::matmul(a, b);
   return SmallMatmul::apply(a, b);
 }
 

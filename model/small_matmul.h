@@ -11,7 +11,8 @@ namespace tulip {
 // a: [..., m, k] @ b: [..., k, n] -> [..., m, n] for 3-D or 4-D tensors of
 // the same leading sizes, any strides, with autograd. Runs torch::matmul
 // instead off the CPU, for dtypes other than float32 and for sides over 64;
-// under CPU autocast, bf16 operands are multiplied in fp32 (an fp32 result).
+// under CPU autocast, bf16 operands of the kernel's sizes are multiplied in
+// fp32 (an fp32 result).
 torch::Tensor small_matmul(const torch::Tensor& a, const torch::Tensor& b);
 
 // Off: small_matmul is torch::matmul everywhere (benchmarks compare both in

@@ -12,7 +12,7 @@
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/shared_options.h"
-#include "infer/kernels/gemm.h"
+#include "apps/tulip/options.h"
 #include "infer/shipped_models.h"
 #include "lidar/profile.h"
 #include "model/checkpoint.h"
@@ -255,17 +255,6 @@ void print_result(const TrainResult& r) {
   if (r.step_seconds > 0) std::cout << "; " << r.step_seconds << " s a step (median)";
   if (r.best_val_mae_m >= 0) std::cout << "; best val MAE " << r.best_val_mae_m << " m";
   std::cout << "\ncheckpoint: " << r.last_checkpoint << "\n";
-}
-
-// bf16 autocast on the CPU: its products go through oneDNN, which needs
-// AVX-512 for bf16 (and emulates it there without AVX512_BF16 or AMX).
-void check_cpu_bf16() {
-  if (!kernels::bf16_supported())
-    throw UsageError("--amp on the CPU needs AVX-512 for bf16 (this CPU dispatches to " + kernels::cpu_isa() +
-                     "); train without --amp");
-  if (!kernels::bf16_native())
-    std::cerr << "note: this CPU has no native bf16 (" << kernels::cpu_isa()
-              << "): --amp emulates it and is likely slower than fp32\n";
 }
 
 int run(CLI::App& app, Args& a) {

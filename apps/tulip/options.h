@@ -1,14 +1,29 @@
 // Options of the commands that run a model, declared once (the others are in shared_options.h).
 #pragma once
 #include <CLI/CLI.hpp>
+#include <iostream>
 #include <string>
 #include <vector>
 
 #include "infer/fast_tulip.h"
+#include "infer/kernels/gemm.h"
 #include "infer/upsampler.h"
 #include "apps/tulip/shared_options.h"
+#include "util/error.h"
 
 namespace tulip::cli {
+
+// --amp on the CPU (bf16 autocast of training): its products go through
+// oneDNN, which needs AVX-512 for bf16 (and emulates it there without
+// AVX512_BF16 or AMX). UsageError where it cannot run; a note where emulated.
+inline void check_cpu_bf16() {
+  if (!kernels::bf16_supported())
+    throw UsageError("--amp on the CPU needs AVX-512 for bf16 (this CPU dispatches to " + kernels::cpu_isa() +
+                     "); run without --amp");
+  if (!kernels::bf16_native())
+    std::cerr << "note: this CPU has no native bf16 (" << kernels::cpu_isa()
+              << "): --amp emulates it and is likely slower than fp32\n";
+}
 
 // --precision auto|fp32|bf16 of the network's GEMMs (infer/fast_tulip.h).
 inline CLI::Option* add_precision(CLI::App& app, Precision& p) {

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <ATen/autocast_mode.h>
+
 #include "model/small_matmul.h"
 
 using tulip::small_matmul;
@@ -78,4 +80,19 @@ TEST(SmallMatmul, RowsThatStartAnywhereInMemory) {
     auto b = buf_b.narrow(0, 1, 4 * 16 * n).view({4, 16, n});
     EXPECT_LT((small_matmul(a, b) - torch::matmul(a, b)).abs().max().item<double>(), 1e-4) << "n=" << n;
   }
+}
+
+TEST(SmallMatmul, UnderCpuAutocastMultipliesBf16OperandsOfItsSizesInFp32) {
+  torch::manual_seed(5);
+  auto q = torch::randn({6, 2, 16, 8}), k = torch::randn({6, 2, 16, 8});
+  auto big = torch::randn({2, 80, 8}), big_t = torch::randn({2, 8, 80});
+  at::autocast::set_autocast_cpu_dtype(at::kBFloat16);
+  at::autocast::set_cpu_enabled(true);
+  const auto small = small_matmul(q.to(torch::kBFloat16), k.transpose(-2, -1));  // one bf16, one fp32 operand
+  const auto large = small_matmul(big.to(torch::kBFloat16), big_t.to(torch::kBFloat16));
+  at::autocast::set_cpu_enabled(false);
+  EXPECT_EQ(small.scalar_type(), torch::kFloat32);
+  const auto ref = torch::matmul(q.to(torch::kBFloat16).to(torch::kFloat32), k.transpose(-2, -1));
+  EXPECT_LT((small - ref).abs().max().item<double>(), 1e-4);
+  EXPECT_EQ(large.scalar_type(), torch::kBFloat16);  // over 64: autocast's own bf16 product
 }
