@@ -121,7 +121,7 @@ else()
 endif()
 # The fast engine and its GEMM compile on their own, with or without oneDNN:
 # their private types belong to their own files.
-set_source_files_properties(infer/fast_tulip.cpp infer/fast_iln.cpp infer/kernels/gemm.cpp infer/kernels/attention.cpp
+set_source_files_properties(infer/fast_tulip.cpp infer/fast_iln.cpp infer/kernels/gemm.cpp infer/kernels/attention.cpp infer/kernels/norm.cpp
   infer/kernels/dropout.cpp
   PROPERTIES SKIP_UNITY_BUILD_INCLUSION ON)
 # Shipped models and the demo's real scan are found in the source tree too

@@ -14,6 +14,7 @@
 #include "infer/kernels/activation.h"
 #include "infer/kernels/attention.h"
 #include "infer/kernels/gemm.h"
+#include "infer/kernels/norm.h"
 #include "util/error.h"
 #include "model/window_geometry.h"
 
@@ -158,6 +159,8 @@ struct FastTulip::Impl {
   Tensor skip(const Tensor& x, const Tensor& from_encoder, const FStage& st) const;
   Tensor head(Tensor x, int64_t batch) const;
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
+  struct BlockRows;
+  void block_bf16(const BlockRows& r, const FBlock& b, const FLevel& lv) const;
 };
 
 
@@ -461,6 +464,83 @@ void add_residual(Tensor& x, const Tensor& y, const Tensor& scale) {
 
 }  // namespace
 
+// The rows of whole windows one bf16 block pass works on, with the MC draws
+// that fall on them (null when inactive).
+struct FastTulip::Impl::BlockRows {
+  float* x;            // rows x C, updated in place
+  int64_t rows, w0;    // w0: global index of the first window
+  const float* drop;   // attention dropout keep mask of these windows
+  const float* keep1;  // DropPath scale per row, attention branch
+  const float* keep2;  // DropPath scale per row, MLP branch
+};
+
+namespace {
+
+// x[r] += keep[r] * y[r] for rows of c values.
+void add_kept_rows(float* x, const float* y, const float* keep, int64_t rows, int64_t c) {
+  for (int64_t r = 0; r < rows; ++r) {
+    const float k = keep[r];
+    if (k == 0.f) continue;
+    for (int64_t j = 0; j < c; ++j) x[r * c + j] += k * y[r * c + j];
+  }
+}
+
+// The bf16 product of a residual branch added into x: in the product's own
+// pass, or through `tmp` when DropPath scales the branch per row.
+void add_branch(const GemmWeight& w, const Tensor& bias, const uint16_t* in, float* x, const float* keep,
+                int64_t rows, float* tmp) {
+  kernels::Bf16Epilogue e;
+  e.bias = bias.defined() ? bias.data_ptr<float>() : nullptr;
+  if (!keep) {
+    e.accumulate = true;
+    w.bf16->multiply(rows, in, x, e);
+    return;
+  }
+  w.bf16->multiply(rows, in, tmp, e);
+  add_kept_rows(x, tmp, keep, rows, w.cols());
+}
+
+template <class T>
+T* sized(std::vector<T>& v, int64_t n) {
+  v.resize(static_cast<size_t>(n));
+  return v.data();
+}
+
+}  // namespace
+
+// One Swin block in bf16: LayerNorms write bf16 rows, each product applies
+// its bias, GELU or residual add itself; attention runs in fp32. Inner loops
+// run threaded unless the caller is already one of the threads.
+void FastTulip::Impl::block_bf16(const BlockRows& r, const FBlock& b, const FLevel& lv) const {
+  const int64_t c = b.dim, n = lv.n, windows = r.rows / n;
+  const float eps = static_cast<float>(cfg.layer_norm_eps);
+  thread_local std::vector<uint16_t> in16, hidden16;
+  thread_local std::vector<float> qkv, att;
+  uint16_t* a16 = sized(in16, r.rows * c);
+  float* q = sized(qkv, r.rows * 3 * c);
+  float* o = sized(att, r.rows * c);
+  auto norm = [&](const Tensor& w, const Tensor& bias) {
+    const kernels::NormArgs na{r.x, c, w.data_ptr<float>(), bias.data_ptr<float>(), eps};
+    at::parallel_for(0, r.rows, 64, [&](int64_t lo, int64_t hi) { kernels::layer_norm_rows_bf16(na, lo, hi, a16); });
+  };
+  norm(b.ln1_w, b.ln1_b);
+  kernels::Bf16Epilogue qe;
+  qe.bias = b.qkv_b.defined() ? b.qkv_b.data_ptr<float>() : nullptr;
+  b.qkv_wt.bf16->multiply(r.rows, a16, q, qe);
+  const AttnArgs a{q, b.bias.data_ptr<float>(), b.shifted ? lv.mask.data_ptr<float>() : nullptr, r.drop,
+                   static_cast<float>(1.0 / (1.0 - cfg.attn_drop_rate)), o, n, c, b.heads, c / b.heads, lv.nw, r.w0};
+  at::parallel_for(0, windows * b.heads, 8, [&](int64_t lo, int64_t hi) { run_attention(a, lo, hi); });
+  at::parallel_for(0, r.rows, 64, [&](int64_t lo, int64_t hi) { kernels::to_bf16(o + lo * c, a16 + lo * c, (hi - lo) * c); });
+  add_branch(b.proj_wt, b.proj_b, a16, r.x, r.keep1, r.rows, o);
+  norm(b.ln2_w, b.ln2_b);
+  uint16_t* h16 = sized(hidden16, r.rows * b.hidden);
+  kernels::Bf16Epilogue fe;
+  fe.bias = b.fc1_b.data_ptr<float>();
+  fe.gelu = true;
+  b.fc1_wt.bf16->multiply(r.rows, a16, h16, fe);
+  add_branch(b.fc2_wt, b.fc2_b, h16, r.x, r.keep2, r.rows, o);
+}
+
 void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc) {
   const double eps = cfg.layer_norm_eps;
   const int64_t rows = x.size(0), c = b.dim, n = lv.n, windows = rows / n;
@@ -473,7 +553,7 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
   // weight matrix is read once rather than once per small chunk.
   const bool whole = dropout || rows < whole_rows * threads;
   Tensor s1, s2;
-  if (!whole) {
+  if (!whole || (!dropout && precision == Precision::bf16)) {
     s1 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
     s2 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
   }
@@ -516,6 +596,23 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
     y = linear(gelu_(linear(y, b.fc1_wt, b.fc1_b)), b.fc2_wt, b.fc2_b);
     add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
   };
+  if (!dropout && precision == Precision::bf16) {
+    // Raw row pointers: the per-row scales must be materialized (batch 1 is an expanded view).
+    if (s1.defined()) s1 = s1.contiguous();
+    if (s2.defined()) s2 = s2.contiguous();
+    auto rows_of = [&](int64_t w0, int64_t w1) {
+      auto ptr = [&](const Tensor& t, int64_t per_window) {
+        return t.defined() ? t.data_ptr<float>() + w0 * per_window : nullptr;
+      };
+      return BlockRows{x.data_ptr<float>() + w0 * n * c, (w1 - w0) * n, w0, ptr(drop, b.heads * n * n),
+                       ptr(s1, n), ptr(s2, n)};
+    };
+    if (whole) return block_bf16(rows_of(0, windows), b, lv);
+    at::parallel_for(0, chunks, 1, [&](int64_t lo, int64_t hi) {
+      for (int64_t ch = lo; ch < hi; ++ch) block_bf16(rows_of(ch * per, std::min(windows, (ch + 1) * per)), b, lv);
+    });
+    return;
+  }
   if (whole) {
     chunk(0, windows, true);
     return;

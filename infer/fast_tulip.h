@@ -23,7 +23,9 @@
 // Precision: fp32 (the default; equal to the plain path to float rounding),
 // or bf16 GEMMs with fp32 accumulation (weights rounded to bf16 once, the
 // GEMM inputs per call); LayerNorm, softmax, GELU, attention, residuals,
-// the patch embedding and the head stay fp32. set_precision(auto) picks bf16 where the CPU
+// the patch embedding and the head stay fp32. In bf16 a Swin block's
+// LayerNorms write bf16 rows straight for the next product, and the
+// products add their bias, apply GELU or add the residual in their own pass. set_precision(auto) picks bf16 where the CPU
 // has native bf16 (AVX512_BF16, AMX) and this build has oneDNN.
 //
 // The weights are a snapshot taken at construction (refresh() re-reads them).

@@ -5,6 +5,8 @@
 #include <immintrin.h>
 #endif
 #include <map>
+#include <tuple>
+#include <unordered_map>
 #include <mutex>
 #include <utility>
 #include <vector>
@@ -116,21 +118,22 @@ std::string cpu_isa() {
   }
 }
 
-// One matmul primitive per (rows, accumulate), each with the weights in the
-// layout it asked for (reordered once; plans that ask for the same layout
-// share it: a plain K x N layout would be re-packed on every call). The
-// scratchpad is the caller's (per thread), so concurrent calls share nothing
-// mutable.
+// One matmul primitive per (rows, epilogue, output type), each with the
+// weights in the layout it asked for (reordered once; plans that ask for the
+// same layout share it: a plain K x N layout would be re-packed on every
+// call). The scratchpad is the caller's (per thread), so concurrent calls
+// share nothing mutable.
 struct Bf16Matrix::Impl {
   struct Plan {
     dnnl::matmul prim;
-    dnnl::memory::desc src, dst, scratch;
+    dnnl::memory::desc src, dst, bias, scratch;
     dnnl::memory weights;
   };
+  using Key = std::tuple<int64_t, bool, bool, bool, bool>;  // m, bias, gelu, accumulate, bf16 out
   std::vector<uint16_t> w;  // K x N, plain
   std::vector<dnnl::memory> packed;
   std::mutex mu;
-  std::map<std::pair<int64_t, bool>, Plan> plans;
+  std::map<Key, Plan> plans;
 
   dnnl::memory packed_weights(const dnnl::memory::desc& want, int64_t k, int64_t n) {
     for (const auto& m : packed)
@@ -144,27 +147,33 @@ struct Bf16Matrix::Impl {
     return out;
   }
 
-  const Plan& plan(int64_t m, int64_t k, int64_t n, bool accumulate) {
-    std::lock_guard<std::mutex> lock(mu);
-    auto key = std::make_pair(m, accumulate);
-    auto it = plans.find(key);
-    if (it != plans.end()) return it->second;
-    dnnl::memory::desc src({m, k}, dt::bf16, tag::ab), dst({m, n}, dt::f32, tag::ab), wany({k, n}, dt::bf16, tag::any);
+  static dnnl::primitive_attr attributes(const Bf16Epilogue& e) {
     dnnl::primitive_attr attr;
     attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
-    if (accumulate) {
-      dnnl::post_ops ops;
-      ops.append_sum(1.0f);
-      attr.set_post_ops(ops);
-    }
+    dnnl::post_ops ops;
+    if (e.gelu) ops.append_eltwise(1.0f, dnnl::algorithm::eltwise_gelu_erf, 0.f, 0.f);
+    if (e.accumulate) ops.append_sum(1.0f);
+    attr.set_post_ops(ops);
+    return attr;
+  }
+
+  const Plan& plan(int64_t m, int64_t k, int64_t n, const Bf16Epilogue& e, bool bf16_out) {
+    std::lock_guard<std::mutex> lock(mu);
+    const Key key{m, e.bias != nullptr, e.gelu, e.accumulate, bf16_out};
+    auto it = plans.find(key);
+    if (it != plans.end()) return it->second;
+    dnnl::memory::desc src({m, k}, dt::bf16, tag::ab), dst({m, n}, bf16_out ? dt::bf16 : dt::f32, tag::ab),
+        wany({k, n}, dt::bf16, tag::any), bias;
+    if (e.bias) bias = dnnl::memory::desc({1, n}, dt::f32, tag::ab);
     dnnl::matmul::primitive_desc pd;
     try {
-      pd = dnnl::matmul::primitive_desc(dnnl::matmul::desc(src, wany, dst), attr, cpu_engine());
-    } catch (const dnnl::error& e) {
+      const auto d = e.bias ? dnnl::matmul::desc(src, wany, bias, dst) : dnnl::matmul::desc(src, wany, dst);
+      pd = dnnl::matmul::primitive_desc(d, attributes(e), cpu_engine());
+    } catch (const dnnl::error& err) {
       throw DataError("fast inference: oneDNN has no bf16 matmul for " + std::to_string(m) + " x " +
-                      std::to_string(k) + " x " + std::to_string(n) + " on " + cpu_isa() + ": " + e.what());
+                      std::to_string(k) + " x " + std::to_string(n) + " on " + cpu_isa() + ": " + err.what());
     }
-    Plan p{dnnl::matmul(pd), src, dst, pd.scratchpad_desc(), packed_weights(pd.weights_desc(), k, n)};
+    Plan p{dnnl::matmul(pd), src, dst, bias, pd.scratchpad_desc(), packed_weights(pd.weights_desc(), k, n)};
     return plans.emplace(key, std::move(p)).first->second;
   }
 };
@@ -179,22 +188,38 @@ Bf16Matrix::Bf16Matrix(const float* w, int64_t k, int64_t n) : k_(k), n_(n), imp
 
 Bf16Matrix::~Bf16Matrix() = default;
 
-void Bf16Matrix::multiply(int64_t m, const float* x, float* out, float beta) const {
+void Bf16Matrix::run(int64_t m, const uint16_t* x, void* out, bool bf16_out, const Bf16Epilogue& e) const {
   if (m <= 0) return;
-  const Impl::Plan& p = impl_->plan(m, k_, n_, beta != 0.0f);
-  thread_local std::vector<uint16_t> xb;
+  if (e.accumulate && bf16_out) throw UsageError("bf16 product: accumulating needs an fp32 output");
+  const Impl::Plan& p = impl_->plan(m, k_, n_, e, bf16_out);
   thread_local std::vector<uint8_t> scratch;
   thread_local dnnl::stream stream(cpu_engine());
+  scratch.resize(std::max<size_t>(1, p.scratch.get_size()));
+  dnnl::memory src(p.src, cpu_engine(), const_cast<uint16_t*>(x)), dst(p.dst, cpu_engine(), out),
+      pad(p.scratch, cpu_engine(), scratch.data());
+  std::unordered_map<int, dnnl::memory> args{
+      {DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, p.weights}, {DNNL_ARG_DST, dst}, {DNNL_ARG_SCRATCHPAD, pad}};
+  if (e.bias) args.emplace(DNNL_ARG_BIAS, dnnl::memory(p.bias, cpu_engine(), const_cast<float*>(e.bias)));
+  p.prim.execute(stream, args);
+  stream.wait();
+}
+
+void Bf16Matrix::multiply(int64_t m, const uint16_t* x, float* out, const Bf16Epilogue& e) const {
+  run(m, x, out, false, e);
+}
+
+void Bf16Matrix::multiply(int64_t m, const uint16_t* x, uint16_t* out, const Bf16Epilogue& e) const {
+  run(m, x, out, true, e);
+}
+
+void Bf16Matrix::multiply(int64_t m, const float* x, float* out, float beta) const {
+  if (m <= 0) return;
+  thread_local std::vector<uint16_t> xb;
   xb.resize(static_cast<size_t>(m * k_));
   to_bf16(x, xb.data(), m * k_);
-  scratch.resize(std::max<size_t>(1, p.scratch.get_size()));
-  dnnl::memory src(p.src, cpu_engine(), xb.data()), dst(p.dst, cpu_engine(), out),
-      pad(p.scratch, cpu_engine(), scratch.data());
-  p.prim.execute(stream, {{DNNL_ARG_SRC, src},
-                          {DNNL_ARG_WEIGHTS, p.weights},
-                          {DNNL_ARG_DST, dst},
-                          {DNNL_ARG_SCRATCHPAD, pad}});
-  stream.wait();
+  Bf16Epilogue e;
+  e.accumulate = beta != 0.0f;
+  run(m, xb.data(), out, false, e);
 }
 
 #else
@@ -212,6 +237,9 @@ Bf16Matrix::Bf16Matrix(const float*, int64_t k, int64_t n) : k_(k), n_(n) {
 Bf16Matrix::~Bf16Matrix() = default;
 
 void Bf16Matrix::multiply(int64_t, const float*, float*, float) const {}
+void Bf16Matrix::multiply(int64_t, const uint16_t*, float*, const Bf16Epilogue&) const {}
+void Bf16Matrix::multiply(int64_t, const uint16_t*, uint16_t*, const Bf16Epilogue&) const {}
+void Bf16Matrix::run(int64_t, const uint16_t*, void*, bool, const Bf16Epilogue&) const {}
 
 #endif
 

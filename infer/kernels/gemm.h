@@ -21,8 +21,19 @@ std::string cpu_isa();
 void to_bf16(const float* src, uint16_t* dst, int64_t n);
 float bf16_to_float(uint16_t b);
 
+// What a bf16 product does to its fp32 result before storing it:
+// act(x @ W + bias), added to the output's old values when `accumulate`.
+struct Bf16Epilogue {
+  const float* bias = nullptr;  // n values, or null
+  bool gelu = false;            // GELU, erf form, after the bias
+  bool accumulate = false;      // fp32 outputs only
+};
+
 // A k x n weight matrix converted to bf16 once. multiply() rounds x to bf16
 // and accumulates in fp32: out (m x n) = bf16(x) @ W + beta * out, beta 0 or 1.
+// The bf16-input forms take x already rounded and apply the epilogue in
+// the product's own pass (so a residual, bias or GELU costs no extra pass);
+// a bf16 output is the fp32 result rounded to nearest even.
 // Safe to call from several threads at once.
 class Bf16Matrix {
  public:
@@ -32,11 +43,14 @@ class Bf16Matrix {
   Bf16Matrix& operator=(const Bf16Matrix&) = delete;
 
   void multiply(int64_t m, const float* x, float* out, float beta) const;
+  void multiply(int64_t m, const uint16_t* x, float* out, const Bf16Epilogue& e) const;
+  void multiply(int64_t m, const uint16_t* x, uint16_t* out, const Bf16Epilogue& e) const;
   int64_t rows() const { return k_; }
   int64_t cols() const { return n_; }
 
  private:
   struct Impl;
+  void run(int64_t m, const uint16_t* x, void* out, bool bf16_out, const Bf16Epilogue& e) const;
   int64_t k_, n_;
   std::unique_ptr<Impl> impl_;
 };

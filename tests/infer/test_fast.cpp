@@ -288,6 +288,36 @@ TEST(FastTulip, Bf16ReferenceFixtureStaysWithinBf16Error) {
   EXPECT_LT((got - want).abs().mean().item<double>(), 0.003 * want.abs().mean().item<double>());
 }
 
+// Monte-Carlo passes in bf16 draw DropPath and attention dropout in the
+// fp32 path's order: with one seed both give nearly the same passes, which
+// differ across the batch and from the eval pass. tulip_base's head width,
+// batch 8 and batch 1 (whose per-row DropPath scale is a broadcast view).
+TEST(FastTulip, Bf16McSamplesLikeFp32WithTheSameSeed) {
+  auto c = head32();
+  c.drop_path_rate = 0.5;
+  c.attn_drop_rate = 0.2;
+  FastTulip fast(random_net(c, 33));
+  if (!kernels::bf16_supported()) return;  // refused, as the tests above assert
+  fast.set_mc(true);
+  const auto one = random_input(c, 1, 34);
+  for (const int64_t batch : {8, 1}) {
+    auto x = one.expand({batch, -1, -1, -1}).contiguous();
+    fast.set_precision(Precision::fp32);
+    torch::manual_seed(78);
+    auto fp32 = fast.forward(x);
+    fast.set_precision(Precision::bf16);
+    torch::manual_seed(78);
+    auto bf16 = fast.forward(x);
+    const double scale = fp32.abs().max().item<double>();
+    EXPECT_GT(max_diff(bf16, fp32), 0.0) << batch;
+    EXPECT_LT((bf16 - fp32).abs().mean().item<double>(), 0.01 * fp32.abs().mean().item<double>()) << batch;
+    if (batch > 1) EXPECT_GT((bf16[0] - bf16[1]).abs().max().item<double>(), 0.05 * scale);
+    fast.set_mc(false);
+    EXPECT_GT(max_diff(bf16, fast.forward(x)), 0.05 * scale) << batch;
+    fast.set_mc(true);
+  }
+}
+
 TEST(FastTulip, PrecisionNamesAndAuto) {
   EXPECT_EQ(parse_precision("auto"), Precision::automatic);
   EXPECT_EQ(parse_precision("fp32"), Precision::fp32);

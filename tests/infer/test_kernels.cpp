@@ -13,6 +13,7 @@
 #include "infer/kernels/activation.h"
 #include "infer/kernels/attention.h"
 #include "infer/kernels/gemm.h"
+#include "infer/kernels/norm.h"
 #include "infer/mc_dropout.h"
 #include "util/error.h"
 
@@ -117,6 +118,40 @@ TEST(Bf16, MatrixProductIsTheRoundedOperandsProductInFp32) {
   }
 }
 
+// The bf16-input products apply bias, GELU and accumulation in their own
+// pass, and round a bf16 output from the fp32 result.
+TEST(Bf16, EpilogueAddsBiasAppliesGeluAccumulatesAndRoundsBf16Outputs) {
+  if (!bf16_runs_here()) return;
+  const int64_t m = 70, k = 96, n = 48;
+  auto x = random_values(size_t(m * k), 40), w = random_values(size_t(k * n), 41), bias = random_values(size_t(n), 42);
+  std::vector<uint16_t> xb(x.size());
+  to_bf16(x.data(), xb.data(), int64_t(x.size()));
+  const auto prod = rounded_product(x, w, m, k, n);
+  Bf16Matrix b(w.data(), k, n);
+  Bf16Epilogue plain, biased, gelu, acc;
+  biased.bias = gelu.bias = acc.bias = bias.data();
+  gelu.gelu = true;
+  acc.accumulate = true;
+  std::vector<float> o_plain(size_t(m * n)), o_bias(o_plain.size()), o_gelu(o_plain.size()), o_acc(o_plain.size(), 2.5f);
+  std::vector<uint16_t> o16(o_plain.size());
+  b.multiply(m, xb.data(), o_plain.data(), plain);
+  b.multiply(m, xb.data(), o_bias.data(), biased);
+  b.multiply(m, xb.data(), o_gelu.data(), gelu);
+  b.multiply(m, xb.data(), o_acc.data(), acc);
+  b.multiply(m, xb.data(), o16.data(), gelu);
+  const double tol = 1e-5 * double(k);
+  for (int64_t i = 0; i < m * n; ++i) {
+    const double v = prod[size_t(i)] + bias[size_t(i % n)];
+    const double g = 0.5 * v * (1.0 + std::erf(v / std::sqrt(2.0)));
+    ASSERT_NEAR(o_plain[size_t(i)], prod[size_t(i)], tol) << i;
+    ASSERT_NEAR(o_bias[size_t(i)], v, tol) << i;
+    ASSERT_NEAR(o_gelu[size_t(i)], g, tol) << i;
+    ASSERT_NEAR(o_acc[size_t(i)], v + 2.5, tol) << i;
+    ASSERT_NEAR(bf16_to_float(o16[size_t(i)]), g, std::abs(g) / 256 + tol) << i;
+  }
+  EXPECT_THROW(b.multiply(m, xb.data(), o16.data(), acc), UsageError);  // accumulating into bf16
+}
+
 TEST(Bf16, ConcurrentProductsAgree) {
   if (!bf16_runs_here()) return;
   const int64_t m = 64, k = 96, n = 192;
@@ -160,6 +195,35 @@ TEST(Activation, GeluAndErfMatchTheLibrary) {
   }
   for (float v : {-80.f, -20.f, -1.f, -0.001f, 0.f})
     ASSERT_NEAR(exp_nonpositive(v), std::exp(v), 2e-7f * std::exp(v) + 1e-38f) << v;
+}
+
+// LayerNorm rows against the formula in double: the vectorized widths
+// (multiples of 16) and others, fp32 and bf16 outputs, any row range.
+TEST(Norm, LayerNormRowsMatchTheFormulaInFp32AndBf16) {
+  for (const int64_t c : {96, 48, 20, 7}) {
+    const int64_t rows = 37;
+    auto x = random_values(size_t(rows * c), 50), w = random_values(size_t(c), 51), b = random_values(size_t(c), 52);
+    for (int64_t i = 0; i < rows * c; ++i) x[size_t(i)] = x[size_t(i)] * 3.0f + 5.0f;  // a mean far from 0
+    const NormArgs a{x.data(), c, w.data(), b.data(), 1e-5f};
+    std::vector<float> out(x.size(), -1.f);
+    std::vector<uint16_t> out16(x.size(), 0);
+    layer_norm_rows(a, 0, 20, out.data());
+    layer_norm_rows(a, 20, rows, out.data());
+    layer_norm_rows_bf16(a, 0, rows, out16.data());
+    for (int64_t r = 0; r < rows; ++r) {
+      double mean = 0, var = 0;
+      for (int64_t j = 0; j < c; ++j) mean += x[size_t(r * c + j)];
+      mean /= double(c);
+      for (int64_t j = 0; j < c; ++j) var += std::pow(x[size_t(r * c + j)] - mean, 2);
+      var /= double(c);
+      for (int64_t j = 0; j < c; ++j) {
+        const size_t i = size_t(r * c + j);
+        const double want = (x[i] - mean) / std::sqrt(var + 1e-5) * w[size_t(j)] + b[size_t(j)];
+        ASSERT_NEAR(out[i], want, 1e-5 * (1 + std::abs(want))) << "c " << c << " at " << i;
+        ASSERT_NEAR(bf16_to_float(out16[i]), want, std::abs(want) / 256 + 1e-5) << "c " << c << " at " << i;
+      }
+    }
+  }
 }
 
 // softmax(q k^T + bias + mask) (dropped, rescaled) v per (window, head), in double.
