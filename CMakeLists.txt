@@ -97,6 +97,10 @@ target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
 file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS serialize/*.cpp model/*.cpp train/*.cpp infer/*.cpp infer/kernels/*.cpp)
 add_library(tulip STATIC ${TULIP_TORCH_SRC})
 target_link_libraries(tulip PUBLIC tulip_base ${TORCH_LIBRARIES} ZLIB::ZLIB)
+# at::parallel_for is an inline template whose `omp parallel` compiles in our
+# own sources: without OpenMP there, every loop it splits runs on one thread.
+find_package(OpenMP REQUIRED)
+target_link_libraries(tulip PUBLIC OpenMP::OpenMP_CXX)
 target_precompile_headers(tulip PRIVATE <torch/torch.h>)
 tulip_unity(tulip 9)
 # oneDNN's sgemm and bf16 matmul for the fast CPU path (Debian: libdnnl-dev;

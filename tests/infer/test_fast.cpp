@@ -311,7 +311,9 @@ TEST(FastTulip, Bf16McSamplesLikeFp32WithTheSameSeed) {
     const double scale = fp32.abs().max().item<double>();
     EXPECT_GT(max_diff(bf16, fp32), 0.0) << batch;
     EXPECT_LT((bf16 - fp32).abs().mean().item<double>(), 0.01 * fp32.abs().mean().item<double>()) << batch;
-    if (batch > 1) EXPECT_GT((bf16[0] - bf16[1]).abs().max().item<double>(), 0.05 * scale);
+    if (batch > 1) {
+      EXPECT_GT((bf16[0] - bf16[1]).abs().max().item<double>(), 0.05 * scale);
+    }
     fast.set_mc(false);
     EXPECT_GT(max_diff(bf16, fast.forward(x)), 0.05 * scale) << batch;
     fast.set_mc(true);
