@@ -160,6 +160,11 @@ struct FastTulip::Impl {
   Tensor head(Tensor x, int64_t batch) const;
   void run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc);
   struct BlockRows;
+  // A block's MC draws (undefined when inactive): attention dropout, DropPath per row.
+  struct McDraws {
+    Tensor drop, keep1, keep2;
+  };
+  void run_block_bf16(Tensor& x, const FBlock& b, const FLevel& lv, const McDraws& d, int64_t per) const;
   void block_bf16(const BlockRows& r, const FBlock& b, const FLevel& lv) const;
 };
 
@@ -541,6 +546,27 @@ void FastTulip::Impl::block_bf16(const BlockRows& r, const FBlock& b, const FLev
   add_branch(b.fc2_wt, b.fc2_b, h16, r.x, r.keep2, r.rows, o);
 }
 
+// The bf16 block over x in passes of `per` windows, threaded across passes
+// (one pass: threaded inside it).
+void FastTulip::Impl::run_block_bf16(Tensor& x, const FBlock& b, const FLevel& lv, const McDraws& d,
+                                     int64_t per) const {
+  const int64_t n = lv.n, c = b.dim, windows = x.size(0) / n, passes = (windows + per - 1) / per;
+  // Raw row pointers: the per-row scales must be materialized (batch 1 is an expanded view).
+  const Tensor keep1 = d.keep1.defined() ? d.keep1.contiguous() : d.keep1;
+  const Tensor keep2 = d.keep2.defined() ? d.keep2.contiguous() : d.keep2;
+  auto rows_of = [&](int64_t w0, int64_t w1) {
+    auto ptr = [&](const Tensor& t, int64_t per_window) {
+      return t.defined() ? t.data_ptr<float>() + w0 * per_window : nullptr;
+    };
+    return BlockRows{x.data_ptr<float>() + w0 * n * c, (w1 - w0) * n, w0, ptr(d.drop, b.heads * n * n),
+                     ptr(keep1, n), ptr(keep2, n)};
+  };
+  if (passes == 1) return block_bf16(rows_of(0, windows), b, lv);
+  at::parallel_for(0, passes, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t p = lo; p < hi; ++p) block_bf16(rows_of(p * per, std::min(windows, (p + 1) * per)), b, lv);
+  });
+}
+
 void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, int64_t batch, bool mc) {
   const double eps = cfg.layer_norm_eps;
   const int64_t rows = x.size(0), c = b.dim, n = lv.n, windows = rows / n;
@@ -596,23 +622,7 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
     y = linear(gelu_(linear(y, b.fc1_wt, b.fc1_b)), b.fc2_wt, b.fc2_b);
     add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
   };
-  if (!dropout && precision == Precision::bf16) {
-    // Raw row pointers: the per-row scales must be materialized (batch 1 is an expanded view).
-    if (s1.defined()) s1 = s1.contiguous();
-    if (s2.defined()) s2 = s2.contiguous();
-    auto rows_of = [&](int64_t w0, int64_t w1) {
-      auto ptr = [&](const Tensor& t, int64_t per_window) {
-        return t.defined() ? t.data_ptr<float>() + w0 * per_window : nullptr;
-      };
-      return BlockRows{x.data_ptr<float>() + w0 * n * c, (w1 - w0) * n, w0, ptr(drop, b.heads * n * n),
-                       ptr(s1, n), ptr(s2, n)};
-    };
-    if (whole) return block_bf16(rows_of(0, windows), b, lv);
-    at::parallel_for(0, chunks, 1, [&](int64_t lo, int64_t hi) {
-      for (int64_t ch = lo; ch < hi; ++ch) block_bf16(rows_of(ch * per, std::min(windows, (ch + 1) * per)), b, lv);
-    });
-    return;
-  }
+  if (!dropout && precision == Precision::bf16) return run_block_bf16(x, b, lv, {drop, s1, s2}, whole ? windows : per);
   if (whole) {
     chunk(0, windows, true);
     return;
