@@ -578,8 +578,10 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
   // Few rows (the deep stages): whole-matrix ops with threaded BLAS, so each
   // weight matrix is read once rather than once per small chunk.
   const bool whole = dropout || rows < whole_rows * threads;
+  // bf16 without Dropout: the fused block (its DropPath draws are taken up front).
+  const bool fused = !dropout && precision == Precision::bf16;
   Tensor s1, s2;
-  if (!whole || (!dropout && precision == Precision::bf16)) {
+  if (!whole || fused) {
     s1 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
     s2 = drop_path_rows(b.drop_path, mc, batch, rows / batch);
   }
@@ -622,7 +624,7 @@ void FastTulip::Impl::run_block(Tensor& x, const FBlock& b, const FLevel& lv, in
     y = linear(gelu_(linear(y, b.fc1_wt, b.fc1_b)), b.fc2_wt, b.fc2_b);
     add_residual(xc, y, s2.defined() ? s2.slice(0, w0 * n, w1 * n) : s2);
   };
-  if (!dropout && precision == Precision::bf16) return run_block_bf16(x, b, lv, {drop, s1, s2}, whole ? windows : per);
+  if (fused) return run_block_bf16(x, b, lv, {drop, s1, s2}, whole ? windows : per);
   if (whole) {
     chunk(0, windows, true);
     return;

@@ -1,6 +1,6 @@
 #include "infer/kernels/activation.h"
 
-#include <climits>
+#include <cstdint>
 
 namespace tulip::kernels {
 namespace {

@@ -52,15 +52,6 @@ __attribute__((target("avx512f"), always_inline)) inline __m512 norm16(const Nor
 }
 
 // Rows of a multiple of 16 values, AVX-512.
-__attribute__((target("avx512f"))) void norm_rows16_f32(const NormArgs& a, int64_t lo, int64_t hi, float* out) {
-  for (int64_t r = lo; r < hi; ++r) {
-    const float* x = a.x + r * a.c;
-    const Moments m = row_moments16(x, a.c, a.eps);
-    const __m512 mean = _mm512_set1_ps(m.mean), rstd = _mm512_set1_ps(m.rstd);
-    for (int64_t i = 0; i < a.c; i += 16) _mm512_storeu_ps(out + r * a.c + i, norm16(a, x, i, mean, rstd));
-  }
-}
-
 __attribute__((target("avx512f,avx512bf16,avx512vl"))) void norm_rows16_bf16(const NormArgs& a, int64_t lo,
                                                                             int64_t hi, uint16_t* out) {
   for (int64_t r = lo; r < hi; ++r) {
@@ -74,10 +65,6 @@ __attribute__((target("avx512f,avx512bf16,avx512vl"))) void norm_rows16_bf16(con
   }
 }
 
-bool has_avx512() {
-  static const bool yes = __builtin_cpu_supports("avx512f");
-  return yes;
-}
 bool has_avx512_bf16() {
   static const bool yes = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bf16");
   return yes;
@@ -85,13 +72,6 @@ bool has_avx512_bf16() {
 #endif
 
 }  // namespace
-
-void layer_norm_rows(const NormArgs& a, int64_t lo, int64_t hi, float* out) {
-#if defined(__x86_64__)
-  if (has_avx512() && a.c % 16 == 0) return norm_rows16_f32(a, lo, hi, out);
-#endif
-  for (int64_t r = lo; r < hi; ++r) norm_row(a, a.x + r * a.c, out + r * a.c);
-}
 
 void layer_norm_rows_bf16(const NormArgs& a, int64_t lo, int64_t hi, uint16_t* out) {
 #if defined(__x86_64__)

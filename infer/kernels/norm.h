@@ -1,7 +1,7 @@
 // LayerNorm over rows of a row-major matrix on raw buffers, the fast
 // engine's form of torch::layer_norm over the last dimension (biased
-// variance, eps inside the square root). The bf16 form writes what the next
-// bf16 product reads, so the normalized rows are never stored in fp32.
+// variance, eps inside the square root), written in bf16 for the next bf16
+// product to read, so the normalized rows are never stored in fp32.
 #pragma once
 #include <cstdint>
 
@@ -15,9 +15,8 @@ struct NormArgs {
   float eps;
 };
 
-// Rows [lo, hi) of a.x normalized into out (same layout).
-void layer_norm_rows(const NormArgs& a, int64_t lo, int64_t hi, float* out);
-// The same, rounded to bf16 (nearest even).
+// Rows [lo, hi) of a.x normalized into out (same layout), rounded to bf16
+// (nearest even).
 void layer_norm_rows_bf16(const NormArgs& a, int64_t lo, int64_t hi, uint16_t* out);
 
 }  // namespace tulip::kernels

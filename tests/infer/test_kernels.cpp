@@ -198,18 +198,16 @@ TEST(Activation, GeluAndErfMatchTheLibrary) {
 }
 
 // LayerNorm rows against the formula in double: the vectorized widths
-// (multiples of 16) and others, fp32 and bf16 outputs, any row range.
-TEST(Norm, LayerNormRowsMatchTheFormulaInFp32AndBf16) {
+// (multiples of 16) and others, rounded to bf16, any row range.
+TEST(Norm, LayerNormRowsMatchTheFormulaRoundedToBf16) {
   for (const int64_t c : {96, 48, 20, 7}) {
     const int64_t rows = 37;
     auto x = random_values(size_t(rows * c), 50), w = random_values(size_t(c), 51), b = random_values(size_t(c), 52);
     for (int64_t i = 0; i < rows * c; ++i) x[size_t(i)] = x[size_t(i)] * 3.0f + 5.0f;  // a mean far from 0
     const NormArgs a{x.data(), c, w.data(), b.data(), 1e-5f};
-    std::vector<float> out(x.size(), -1.f);
     std::vector<uint16_t> out16(x.size(), 0);
-    layer_norm_rows(a, 0, 20, out.data());
-    layer_norm_rows(a, 20, rows, out.data());
-    layer_norm_rows_bf16(a, 0, rows, out16.data());
+    layer_norm_rows_bf16(a, 0, 20, out16.data());
+    layer_norm_rows_bf16(a, 20, rows, out16.data());
     for (int64_t r = 0; r < rows; ++r) {
       double mean = 0, var = 0;
       for (int64_t j = 0; j < c; ++j) mean += x[size_t(r * c + j)];
@@ -219,7 +217,6 @@ TEST(Norm, LayerNormRowsMatchTheFormulaInFp32AndBf16) {
       for (int64_t j = 0; j < c; ++j) {
         const size_t i = size_t(r * c + j);
         const double want = (x[i] - mean) / std::sqrt(var + 1e-5) * w[size_t(j)] + b[size_t(j)];
-        ASSERT_NEAR(out[i], want, 1e-5 * (1 + std::abs(want))) << "c " << c << " at " << i;
         ASSERT_NEAR(bf16_to_float(out16[i]), want, std::abs(want) / 256 + 1e-5) << "c " << c << " at " << i;
       }
     }
