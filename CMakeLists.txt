@@ -92,6 +92,11 @@ find_path(PCAP_INCLUDE_DIR pcap/pcap.h REQUIRED)
 target_include_directories(tulip_base PRIVATE ${PCAP_INCLUDE_DIR})
 target_link_libraries(tulip_base PUBLIC Threads::Threads PNG::PNG nlohmann_json::nlohmann_json yaml-cpp ${PCAP_LIBRARY})
 target_compile_definitions(tulip_base PUBLIC TULIP_VERSION="${PROJECT_VERSION}")
+# Projection and metrics round every float32 product as the reference's numpy
+# does: no fused multiply-add, also in the vectorized clones (target_clones)
+# and in builds for a newer -march. Math without errno or trapping changes no
+# value; it lets loops with sqrt, floor and selects vectorize.
+target_compile_options(tulip_base PRIVATE -ffp-contract=off -fno-math-errno -fno-trapping-math)
 
 # tulip: the network, training and inference (LibTorch).
 file(GLOB TULIP_TORCH_SRC CONFIGURE_DEPENDS serialize/*.cpp model/*.cpp train/*.cpp infer/*.cpp infer/kernels/*.cpp)

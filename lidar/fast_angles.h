@@ -7,8 +7,10 @@
 
 namespace tulip {
 
-// Odd minimax polynomial on [0, 1] and octant folding.
-inline float fast_atan2(float y, float x) {
+// Odd minimax polynomial on [0, 1] and octant folding. Always inlined: loops
+// over it are compiled per instruction set (target_clones), and a call would
+// stop them from vectorizing.
+__attribute__((always_inline)) inline float fast_atan2(float y, float x) {
   const float ax = std::fabs(x), ay = std::fabs(y);
   const float mx = std::max(ax, ay), mn = std::min(ax, ay);
   const float t = mx > 0.f ? mn / mx : 0.f, t2 = t * t;
@@ -19,6 +21,6 @@ inline float fast_atan2(float y, float x) {
 }
 
 // The same in degrees.
-inline float fast_atan2_deg(float y, float x) { return fast_atan2(y, x) * (180.f / 3.14159265f); }
+__attribute__((always_inline)) inline float fast_atan2_deg(float y, float x) { return fast_atan2(y, x) * (180.f / 3.14159265f); }
 
 }  // namespace tulip

@@ -12,6 +12,7 @@
 
 #include "lidar/fast_angles.h"
 #include "util/error.h"
+#include "util/simd.h"
 
 namespace tulip {
 
@@ -253,23 +254,44 @@ inline int kitti_row_exact(const Point& q, const SensorProfile& p) {
 // result is always the exact rule's.
 constexpr float kEdge = 0.02f;  // in bins; the approximation errs by < 1e-3 bins
 
-inline int kitti_column(const Point& q, int W) {
+// kNearEdge: the exact rule decides (within kEdge of a bin edge, or not
+// finite). Bitwise | and & below: branches would stop loops over these from
+// vectorizing.
+constexpr int kNearEdge = -2;
+
+__attribute__((always_inline)) inline int kitti_fast_col(const Point& q, int W) {
   const float colc = (fast_atan2(q.x, q.y) * (180.f / kPiF) - 90.f) * (float(W) / 360.f);
   const float cf = colc - std::floor(colc);
-  if (cf < kEdge || cf > 1.f - kEdge || !(std::fabs(colc) < 1e6f)) return kitti_col_exact(q, W);
-  int col = -int(std::trunc(colc)) + W / 2;
-  if (col >= W) col -= W;
-  return col >= 0 && col < W ? col : -1;
+  const bool exact = (cf < kEdge) | (cf > 1.f - kEdge) | !(std::fabs(colc) < 1e6f);
+  int col = -int(std::trunc(exact ? 0.f : colc)) + W / 2;
+  col = col >= W ? col - W : col;
+  return exact ? kNearEdge : (col >= 0) & (col < W) ? col : -1;
 }
 
-inline int kitti_row(const Point& q, const SensorProfile& p, float& range) {
-  const float xy2 = q.x * q.x + q.y * q.y;
-  range = std::sqrt(xy2 + q.z * q.z);
-  const float rowc = (fast_atan2(q.z, std::sqrt(xy2)) * (180.f / kPiF) + 24.8f) * (float(p.full_rows - 1) / 26.8f);
+__attribute__((always_inline)) inline int kitti_fast_row(const Point& q, int full_rows) {
+  const float xy = std::sqrt(q.x * q.x + q.y * q.y);
+  const float rowc = (fast_atan2(q.z, xy) * (180.f / kPiF) + 24.8f) * (float(full_rows - 1) / 26.8f);
   const float rf = rowc - std::floor(rowc);
-  if (std::fabs(rf - 0.5f) < kEdge || !(std::fabs(rowc) < 1e6f)) return kitti_row_exact(q, p);
-  const int row = int(std::floor(rowc + 0.5f));
-  return row >= 0 && row < p.full_rows ? row : -1;
+  const bool exact = (std::fabs(rf - 0.5f) < kEdge) | !(std::fabs(rowc) < 1e6f);
+  const int row = int(std::floor((exact ? 0.f : rowc) + 0.5f));
+  return exact ? kNearEdge : (row >= 0) & (row < full_rows) ? row : -1;
+}
+
+inline int kitti_column(const Point& q, int W) {
+  const int col = kitti_fast_col(q, W);
+  return col == kNearEdge ? kitti_col_exact(q, W) : col;
+}
+
+// Fast rows and columns (or kNearEdge) and float32 ranges of every point, in
+// one pass the compiler vectorizes: most of a scan's projection. (The library
+// is built without FMA contraction, clones included: ranges as the reference.)
+TULIP_CLONES
+void kitti_fast_bins(const Point* q, size_t n, int W, int full_rows, int* row, int* col, float* range) {
+  for (size_t i = 0; i < n; ++i) {
+    range[i] = std::sqrt(q[i].x * q[i].x + q[i].y * q[i].y + q[i].z * q[i].z);
+    row[i] = kitti_fast_row(q[i], full_rows);
+    col[i] = kitti_fast_col(q[i], W);
+  }
 }
 
 // Column of the profile's unprojection nearest to the point's azimuth
@@ -319,11 +341,6 @@ inline int azimuth_column(const Point& q, const SensorProfile& p) {
   }
 }
 
-// Row by elevation (full grid, -1 outside).
-inline int elevation_row(const Point& q, const SensorProfile& p, const BeamTable& t, float& range) {
-  if (p.model == BeamModel::Kitti) return kitti_row(q, p, range);
-  return nearest_row(t.full_elev, point_elevation(q, p, range));
-}
 
 void store(RangeImage& img, std::vector<char>& written, ProjectStats& st, size_t pix, float range, float intensity,
            const SensorProfile& p) {
@@ -435,24 +452,56 @@ void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std:
   }
 }
 
+// Per point: full-grid row by elevation (-1 outside), range, and for KITTI
+// the column from the fast angle (kNearEdge: the exact rule decides; other
+// models: empty, the column computed for the points kept).
+struct Bins {
+  std::vector<int> row, col;
+  std::vector<float> range;
+};
+
+Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
+  const size_t n = cloud.size();
+  Bins b;
+  b.row.resize(n);
+  b.range.resize(n);
+  if (p.model != BeamModel::Kitti) {
+    for (size_t i = 0; i < n; ++i) b.row[i] = nearest_row(t.full_elev, point_elevation(cloud.points[i], p, b.range[i]));
+    return b;
+  }
+  b.col.resize(n);
+  kitti_fast_bins(cloud.points.data(), n, p.cols, p.full_rows, b.row.data(), b.col.data(), b.range.data());
+  for (size_t i = 0; i < n; ++i)
+    if (b.row[i] == kNearEdge) b.row[i] = finite(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
+  return b;
+}
+
+// This grid's row of each full-grid row, -1 off it (rows 0, f, 2f, ... kept).
+std::vector<int> grid_rows(const SensorProfile& p) {
+  std::vector<int> g(size_t(p.full_rows), -1);
+  for (int r = 0; r < p.rows && r * p.row_stride < p.full_rows; ++r) g[size_t(r * p.row_stride)] = r;
+  return g;
+}
+
 void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t, RangeImage& img,
                           ProjectStats& st) {
   std::vector<char> written(img.size(), 0);
-  for (const Point& q : cloud.points) {
+  const Bins b = elevation_bins(cloud, p, t);
+  const std::vector<int> grid = grid_rows(p);
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const Point& q = cloud.points[i];
     if (!finite(q)) {
       ++st.non_finite;
       continue;
     }
-    float range;
-    const int full_row = elevation_row(q, p, t, range);
-    // The column only for rows on this grid: a low-res grid skips most points.
-    const bool on_grid = full_row >= 0 && full_row % p.row_stride == 0 && full_row / p.row_stride < p.rows;
-    const int col = on_grid ? azimuth_column(q, p) : -1;
+    const int row = b.row[i] < 0 ? -1 : grid[size_t(b.row[i])];
+    int col = -1;
+    if (row >= 0) col = b.col.empty() ? azimuth_column(q, p) : b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
     if (col < 0) {
       ++st.out_of_view;
       continue;
     }
-    store(img, written, st, size_t(full_row / p.row_stride) * p.cols + col, range, q.intensity, p);
+    store(img, written, st, size_t(row) * p.cols + col, b.range[i], q.intensity, p);
   }
 }
 

@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "lidar/fast_angles.h"
 #include "util/error.h"
+#include "util/simd.h"
 
 namespace tulip {
 
@@ -26,31 +28,61 @@ double mod360(double d) {
   return d < 0 ? d + 360.0 : d;
 }
 
-bool has_return(const Point& q) {
-  return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z) && (q.x != 0.f || q.y != 0.f || q.z != 0.f);
+// Finite and away from the origin. Bitwise & and |: loops over it vectorize.
+__attribute__((always_inline)) inline bool has_return(const Point& q) {
+  constexpr float kMax = std::numeric_limits<float>::max();
+  return (std::fabs(q.x) <= kMax) & (std::fabs(q.y) <= kMax) & (std::fabs(q.z) <= kMax) &
+         ((q.x != 0.f) | (q.y != 0.f) | (q.z != 0.f));
 }
 
-float elevation_deg(const Point& q) { return fast_atan2_deg(q.z, std::sqrt(q.x * q.x + q.y * q.y)); }
+__attribute__((always_inline)) inline float elevation_deg(const Point& q) {
+  return fast_atan2_deg(q.z, std::sqrt(q.x * q.x + q.y * q.y));
+}
 
-// The points with a return, in storage order, with their angles.
+// The azimuth and whether it has a return, and the elevation, of every
+// point, in passes the compiler vectorizes (most of the time of ring
+// recovery on a full scan).
+TULIP_CLONES
+void azimuths_deg(const Point* q, size_t n, float* az, uint8_t* ret) {
+  for (size_t i = 0; i < n; ++i) {
+    az[i] = fast_atan2_deg(q[i].y, q[i].x);
+    ret[i] = has_return(q[i]);
+  }
+}
+
+TULIP_CLONES
+void elevations_deg(const Point* q, size_t n, float* out) {
+  for (size_t i = 0; i < n; ++i) out[i] = elevation_deg(q[i]);
+}
+
+// The points with a return, in storage order, with their angles (elevations
+// only when asked).
 struct Sweep {
   std::vector<size_t> index;
   std::vector<double> azimuth;  // degrees
   std::vector<float> elevation;
 };
 
-Sweep sweep_of(const PointCloud& cloud) {
+Sweep sweep_of(const PointCloud& cloud, bool with_elevation) {
+  const size_t n = cloud.size();
+  std::vector<float> az(n), el(with_elevation ? n : 0);
+  std::vector<uint8_t> ret(n);
+  azimuths_deg(cloud.points.data(), n, az.data(), ret.data());
+  if (with_elevation) elevations_deg(cloud.points.data(), n, el.data());
   Sweep s;
-  s.index.reserve(cloud.size());
-  s.azimuth.reserve(cloud.size());
-  s.elevation.reserve(cloud.size());
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    const Point& q = cloud.points[i];
-    if (!has_return(q)) continue;
-    s.index.push_back(i);
-    s.azimuth.push_back(fast_atan2_deg(q.y, q.x));
-    s.elevation.push_back(elevation_deg(q));
+  s.index.resize(n);
+  s.azimuth.resize(n);
+  s.elevation.resize(el.size());
+  size_t m = 0;  // written unconditionally, kept where the point has a return: no branch to mispredict
+  for (size_t i = 0; i < n; ++i) {
+    s.index[m] = i;
+    s.azimuth[m] = az[i];
+    if (with_elevation) s.elevation[m] = el[i];
+    m += ret[i];
   }
+  s.index.resize(m);
+  s.azimuth.resize(m);
+  if (with_elevation) s.elevation.resize(m);
   return s;
 }
 
@@ -215,7 +247,7 @@ void refine_boundaries(const Sweep& s, const std::vector<double>& rho, std::vect
 
 RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt) {
   RingOrder out;
-  const Sweep s = sweep_of(cloud);
+  const Sweep s = sweep_of(cloud, opt.per_point);
   const int dir = rotation(s.azimuth);
   if (s.index.size() < 2 || dir == 0) return out;
   // The seam: halfway between where the last ring ends and the first one
@@ -227,9 +259,12 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
   for (size_t i = 0; i < rho.size(); ++i) rho[i] = mod360(dir * (s.azimuth[i] - seam));
   std::vector<size_t> starts = seam_jumps(rho, opt.min_jump_deg);
   starts.push_back(rho.size());
+  out.rings = int(starts.size()) - 1;
+  out.ring_major = out.rings >= 2 && out.rings <= opt.max_rings &&
+                   double(s.index.size()) / out.rings >= opt.min_points_per_ring;
+  if (!opt.per_point) return out;
   const double window = std::min(90.0, std::fabs(arc) / 2 + 5.0);
   refine_boundaries(s, rho, starts, window);
-  out.rings = int(starts.size()) - 1;
   for (int k = 0; opt.elevations && k < out.rings; ++k)
     out.elevation.push_back(span_median(s, starts[size_t(k)], starts[size_t(k) + 1]));
   out.ring.assign(cloud.size(), 0);
@@ -242,8 +277,6 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
     }
     out.ring[i] = ring;
   }
-  out.ring_major = out.rings >= 2 && out.rings <= opt.max_rings &&
-                   double(s.index.size()) / out.rings >= opt.min_points_per_ring;
   return out;
 }
 
@@ -330,11 +363,16 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   const bool ouster_frame = low.model == BeamModel::Ouster && !scan.has_ring() &&
                             (scan.size() == size_t(low.full_rows) * low.cols || scan.size() == size_t(low.rows) * low.cols);
   RingOrder order;
-  // Ring elevations are needed only for a scan of low.rows rings: asked for
-  // up front when the scan is that small, else computed if it turns out so.
+  // Each point's ring and the rings' elevations are needed only for a scan of
+  // low.rows rings: asked for up front when the scan is that small; a larger
+  // one is most likely a full scan, for which the count is enough (a large
+  // scan of low.rows rings, as dual returns give, is then recovered in full).
   RingOrderOptions ro;
-  ro.elevations = scan.size() <= 2 * size_t(low.rows) * size_t(low.cols);
-  if (!scan.has_ring() && !ouster_frame) order = rings_from_order(scan, ro);
+  ro.per_point = ro.elevations = scan.size() <= 2 * size_t(low.rows) * size_t(low.cols);
+  if (!scan.has_ring() && !ouster_frame) {
+    order = rings_from_order(scan, ro);
+    if (!ro.per_point && order.ring_major && order.rings == low.rows) order = rings_from_order(scan);
+  }
   if (!scan.has_ring() && !order.ring_major) {
     LowResProjection out;
     out.image = project(scan, low, &out.stats);
@@ -349,7 +387,7 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   const int n = scan.has_ring() ? int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }))
                                 : order.rings;
   if (n == low.rows) {
-    if (!scan.has_ring()) elev = order.elevation.empty() ? ring_elevations(scan, ids) : order.elevation;
+    if (!scan.has_ring()) elev = order.elevation;
     LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);
     out.rings = n;
     return out;

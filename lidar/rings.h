@@ -19,13 +19,18 @@ struct RingOrderOptions {
   // taken as not ring by ring (columns, shuffled points).
   double min_points_per_ring = 64;
   int max_rings = 512;
-  // RingOrder::elevation: a median per ring (about 0.5 of 4.7 ms on a 64-ring
-  // scan here); a caller that needs only the rings leaves it empty.
+  // RingOrder::elevation: a median per ring; a caller that needs only the
+  // rings leaves it empty.
   bool elevations = true;
+  // false: only RingOrder::rings and ring_major (`ring` and `elevation` left
+  // empty), from the seams alone, without the boundary refinement (which
+  // moves boundaries but never adds or removes a ring): a full scan's count
+  // of rings at a fraction of the cost.
+  bool per_point = true;
 };
 
 struct RingOrder {
-  std::vector<int> ring;    // per point: 0 = the first ring in storage order
+  std::vector<int> ring;    // per point: 0 = the first ring in storage order (empty if not asked)
   std::vector<float> elevation;  // per ring: median elevation (degrees) of its returns (empty if not asked)
   int rings = 0;
   bool ring_major = false;  // the order looked ring by ring (else `ring` is meaningless)

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "infer/kernels/activation.h"
+#include "util/simd.h"
 
 namespace tulip::kernels {
 namespace {
@@ -33,10 +34,8 @@ inline AttnUnit attn_unit(const AttnArgs& a, int64_t u) {
 }
 
 // Window attention for (window, head) units [lo, hi): softmax(q k^T + bias
-// + mask) v, q already scaled. Compiled for AVX2+FMA and a generic target.
-#if TULIP_X86
-__attribute__((target_clones("arch=haswell", "default")))
-#endif
+// + mask) v, q already scaled. Compiled per instruction set (util/simd.h).
+TULIP_CLONES
 void attention_units(const AttnArgs& a, int64_t lo, int64_t hi) {
   const int64_t n = a.n, hd = a.hd, c3 = 3 * a.c;
   std::vector<float> kt(static_cast<size_t>(hd * n)), logits(static_cast<size_t>(n * n)), acc(static_cast<size_t>(hd));
@@ -177,9 +176,7 @@ __attribute__((target("avx2,fma"))) void attention_units_16x32(const AttnArgs& a
 
 // The same for 4 tokens of 8-wide heads (ILN's neighbours): fixed sizes, so
 // every loop unrolls and no scratch is allocated.
-#if TULIP_X86
-__attribute__((target_clones("arch=haswell", "default")))
-#endif
+TULIP_CLONES
 void attention_units_4x8(const AttnArgs& a, int64_t lo, int64_t hi) {
   constexpr int N = 4, HD = 8;
   const int64_t c3 = 3 * a.c;

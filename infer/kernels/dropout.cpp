@@ -3,6 +3,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "util/simd.h"
+
 namespace tulip::kernels {
 
 namespace {
@@ -36,12 +38,12 @@ uint64_t keep_threshold(double keep) {
   return uint64_t(std::ldexp(keep, 32));
 }
 
-__attribute__((target_clones("arch=skylake-avx512", "arch=haswell", "default")))
+TULIP_CLONES
 void dropout_f32(float* x, int64_t lo, int64_t hi, uint64_t seed, uint64_t threshold, float scale) {
   for (int64_t i = lo; i < hi; ++i) x[i] = draw(seed, uint64_t(i)) < threshold ? x[i] * scale : 0.f;
 }
 
-__attribute__((target_clones("arch=skylake-avx512", "arch=haswell", "default")))
+TULIP_CLONES
 void dropout_bf16(uint16_t* x, int64_t lo, int64_t hi, uint64_t seed, uint64_t threshold, float scale) {
   for (int64_t i = lo; i < hi; ++i)
     x[i] = draw(seed, uint64_t(i)) < threshold ? float_to_bf16_bits(bf16_bits_to_float(x[i]) * scale) : 0;

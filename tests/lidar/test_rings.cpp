@@ -62,6 +62,34 @@ PointCloud every_nth_ring(const PointCloud& c, int step, int offset = 0) {
   return out;
 }
 
+// Each of the 16 rings of `sub` (every 4th ring of `spec`'s scan) on the
+// low-res row nearest its elevation, one ring a row.
+void expect_rings_on_nearest_rows(const PointCloud& sub, const RingMajorSpec& spec) {
+  const SensorProfile low = builtin_profile("kitti", 16);
+  const LowResProjection lp = project_low_res(sub, low);
+  EXPECT_EQ(lp.rings, 16);
+  EXPECT_NE(lp.rows_from.find("ring order"), std::string::npos) << lp.rows_from;
+  EXPECT_EQ(lp.stats.rows_from, RowSource::Ring);
+  int filled_rows = 0;
+  std::set<int> used;
+  for (int r = 0; r < 16; ++r) {
+    std::set<float> rings_in_row;
+    size_t filled = 0;
+    for (int u = 0; u < 1024; ++u)
+      if (lp.image.at(r, u) > 0.f) rings_in_row.insert(lp.image.intensity[size_t(r) * 1024 + u]), ++filled;
+    if (rings_in_row.empty()) continue;
+    ASSERT_EQ(rings_in_row.size(), 1u) << "row " << r;
+    const int k = int(*rings_in_row.begin());
+    EXPECT_TRUE(used.insert(k).second) << "ring " << k << " on two rows";
+    const double d = std::fabs(low.elevation_of_row(r) - spec.elevation[size_t(k)]);
+    for (int other = 0; other < 16; ++other)
+      EXPECT_LE(d, std::fabs(low.elevation_of_row(other) - spec.elevation[size_t(k)]) + 1e-6) << "ring " << k;
+    EXPECT_GT(filled, 900u);
+    ++filled_rows;
+  }
+  EXPECT_GE(filled_rows, 12);
+}
+
 }  // namespace
 
 TEST(Rings, RecoveredFromARingMajorOrder) {
@@ -89,7 +117,21 @@ TEST(Rings, RecoveredFromARingMajorOrder) {
       EXPECT_EQ(r.ring, o.ring);
       EXPECT_EQ(r.rings, o.rings);
       EXPECT_TRUE(r.elevation.empty());
+      // The count alone (a full scan's case): the same rings, nothing per point.
+      RingOrderOptions count_only;
+      count_only.per_point = false;
+      const RingOrder n = rings_from_order(c, count_only);
+      EXPECT_EQ(n.rings, o.rings);
+      EXPECT_TRUE(n.ring_major);
+      EXPECT_TRUE(n.ring.empty());
+      EXPECT_TRUE(n.elevation.empty());
     }
+  // Not ring by ring, counted alone: still not ring-major.
+  PointCloud shuffled = ring_major(spec);
+  std::shuffle(shuffled.points.begin(), shuffled.points.end(), std::mt19937(5));
+  RingOrderOptions count_only;
+  count_only.per_point = false;
+  EXPECT_FALSE(rings_from_order(shuffled, count_only).ring_major);
 }
 
 TEST(Rings, AzimuthJitterAtTheSeamStartsNoRing) {
@@ -151,38 +193,29 @@ TEST(Rings, RowsNearestElevation) {
 
 TEST(Rings, SixteenRingsOfAKittiScanGoToTheRowsNearestTheirElevations) {
   // Keeping every 4th ring of a real-like HDL-64E scan: its beams do not sit
-  // on rows 0, 4, 8, ... of the reference's uniform bins, so binning by
-  // elevation scatters them (and leaves rows empty); each ring goes on the
-  // low-res row nearest its own elevation (within half a row spacing), one
-  // ring a row: where the truth's rows 0, 4, 8, ... of that elevation are.
+  // on rows 0, 4, 8, ... of the reference's uniform bins; each ring goes on
+  // the low-res row nearest its own elevation (within half a row spacing),
+  // one ring a row: where the truth's rows 0, 4, 8, ... of that elevation are.
+  // Twice as many points a ring as columns, and four times (more points than
+  // a small scan has: dual returns, a finer azimuth step); the larger scan's
+  // rings are first only counted, as a full scan's, then recovered in full.
+  for (int steps : {1024 * 2, 1024 * 4}) {
+    SCOPED_TRACE(steps);
+    RingMajorSpec spec;
+    spec.elevation = hdl64_like();
+    spec.steps = steps;
+    expect_rings_on_nearest_rows(every_nth_ring(ring_major(spec), 4), spec);
+  }
+}
+
+TEST(Rings, ElevationBinsLeaveSixteenRingsOfAKittiScanScattered) {
+  // Why rings are placed by their own elevation: the reference's uniform
+  // bins of the 64-row grid scatter them and leave rows empty.
   RingMajorSpec spec;
   spec.elevation = hdl64_like();
   spec.steps = 1024 * 2;
-  const PointCloud full = ring_major(spec);
-  const PointCloud sub = every_nth_ring(full, 4);
+  const PointCloud sub = every_nth_ring(ring_major(spec), 4);
   const SensorProfile low = builtin_profile("kitti", 16);
-  const LowResProjection lp = project_low_res(sub, low);
-  EXPECT_EQ(lp.rings, 16);
-  EXPECT_NE(lp.rows_from.find("ring order"), std::string::npos) << lp.rows_from;
-  EXPECT_EQ(lp.stats.rows_from, RowSource::Ring);
-  int filled_rows = 0;
-  std::set<int> used;
-  for (int r = 0; r < 16; ++r) {
-    std::set<float> rings_in_row;
-    size_t filled = 0;
-    for (int u = 0; u < 1024; ++u)
-      if (lp.image.at(r, u) > 0.f) rings_in_row.insert(lp.image.intensity[size_t(r) * 1024 + u]), ++filled;
-    if (rings_in_row.empty()) continue;
-    ASSERT_EQ(rings_in_row.size(), 1u) << "row " << r;
-    const int k = int(*rings_in_row.begin());
-    EXPECT_TRUE(used.insert(k).second) << "ring " << k << " on two rows";
-    const double d = std::fabs(low.elevation_of_row(r) - spec.elevation[size_t(k)]);
-    for (int other = 0; other < 16; ++other)
-      EXPECT_LE(d, std::fabs(low.elevation_of_row(other) - spec.elevation[size_t(k)]) + 1e-6) << "ring " << k;
-    EXPECT_GT(filled, 900u);
-    ++filled_rows;
-  }
-  EXPECT_GE(filled_rows, 12);
   size_t empty_rows = 0;  // the old way: bins of the 64-row grid
   const RangeImage binned = project(sub, low);
   for (int r = 0; r < 16; ++r) {
