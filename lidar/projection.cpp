@@ -430,12 +430,51 @@ inline float point_range(const Point& q, const SensorProfile& p) {
   return range;
 }
 
+// Per point, from the fast angles: the full-grid row by elevation (-1
+// outside), the column (kNearEdge: the exact rule decides; empty: computed
+// from the azimuth for the points kept, as other models' are) and the range.
+struct Bins {
+  std::vector<int> row, col;
+  std::vector<float> range;
+};
+
+Bins kitti_bins(const PointCloud& cloud, const SensorProfile& p) {
+  const size_t n = cloud.size();
+  Bins b;
+  b.row.resize(n);
+  b.col.resize(n);
+  b.range.resize(n);
+  kitti_fast_bins(cloud.points.data(), n, p.cols, p.full_rows, b.row.data(), b.col.data(), b.range.data());
+  return b;
+}
+
+int column_of(const Bins& b, size_t i, const Point& q, const SensorProfile& p) {
+  if (b.col.empty()) return azimuth_column(q, p);
+  return b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
+}
+
+Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
+  if (p.model == BeamModel::Kitti) {
+    Bins b = kitti_bins(cloud, p);
+    for (size_t i = 0; i < cloud.size(); ++i)
+      if (b.row[i] == kNearEdge) b.row[i] = finite(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
+    return b;
+  }
+  Bins b;
+  b.row.resize(cloud.size());
+  b.range.resize(cloud.size());
+  for (size_t i = 0; i < cloud.size(); ++i)
+    b.row[i] = nearest_row(t.full_elev, point_elevation(cloud.points[i], p, b.range[i]));
+  return b;
+}
+
 void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std::vector<int>& ring_rows, RangeImage& img,
                      ProjectStats& st) {
   if (cloud.ring.size() != cloud.size())
     throw DataError("the ring field has " + std::to_string(cloud.ring.size()) + " entries for " +
                     std::to_string(cloud.size()) + " points");
   std::vector<char> written(img.size(), 0);
+  const Bins b = p.model == BeamModel::Kitti ? kitti_bins(cloud, p) : Bins{};
   for (size_t i = 0; i < cloud.size(); ++i) {
     const Point& q = cloud.points[i];
     const int row = ring_row(cloud.ring[i], i, p, ring_rows);
@@ -443,37 +482,13 @@ void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std:
       ++st.non_finite;
       continue;
     }
-    const int col = row < 0 ? -1 : azimuth_column(q, p);
+    const int col = row < 0 ? -1 : column_of(b, i, q, p);
     if (col < 0) {
       ++st.out_of_view;
       continue;
     }
-    store(img, written, st, size_t(row) * p.cols + col, point_range(q, p), q.intensity, p);
+    store(img, written, st, size_t(row) * p.cols + col, b.range.empty() ? point_range(q, p) : b.range[i], q.intensity, p);
   }
-}
-
-// Per point: full-grid row by elevation (-1 outside), range, and for KITTI
-// the column from the fast angle (kNearEdge: the exact rule decides; other
-// models: empty, the column computed for the points kept).
-struct Bins {
-  std::vector<int> row, col;
-  std::vector<float> range;
-};
-
-Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
-  const size_t n = cloud.size();
-  Bins b;
-  b.row.resize(n);
-  b.range.resize(n);
-  if (p.model != BeamModel::Kitti) {
-    for (size_t i = 0; i < n; ++i) b.row[i] = nearest_row(t.full_elev, point_elevation(cloud.points[i], p, b.range[i]));
-    return b;
-  }
-  b.col.resize(n);
-  kitti_fast_bins(cloud.points.data(), n, p.cols, p.full_rows, b.row.data(), b.col.data(), b.range.data());
-  for (size_t i = 0; i < n; ++i)
-    if (b.row[i] == kNearEdge) b.row[i] = finite(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
-  return b;
 }
 
 // This grid's row of each full-grid row, -1 off it (rows 0, f, 2f, ... kept).
@@ -495,8 +510,7 @@ void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const
       continue;
     }
     const int row = b.row[i] < 0 ? -1 : grid[size_t(b.row[i])];
-    int col = -1;
-    if (row >= 0) col = b.col.empty() ? azimuth_column(q, p) : b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
+    const int col = row < 0 ? -1 : column_of(b, i, q, p);
     if (col < 0) {
       ++st.out_of_view;
       continue;
