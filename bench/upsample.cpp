@@ -5,7 +5,9 @@
 // written to a scratch folder, so it needs no data.
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -31,7 +33,7 @@ namespace fs = std::filesystem;
 
 struct Options {
   std::string checkpoint, profile = "kitti";
-  int frames = 20, batch = 1, threads = 2;
+  int frames = 20, batch = 1, threads = 2, rounds = 3;
   double sensor_hz = 10;
   Precision precision = Precision::automatic;
 };
@@ -116,26 +118,44 @@ StreamStats overlapped(Upsampler& up, const std::vector<std::string>& files, con
       [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
 }
 
-// The three ways on the same files, side by side.
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+// The three ways on the same files, side by side; the network alone and
+// overlapped in alternating rounds, each round's ratio on the same few
+// seconds of a shared machine.
 void measure(Upsampler& up, const std::vector<std::string>& files, const fs::path& dir, const Options& o) {
   std::string rows_from;
   up.read_input(files[0], &rows_from);
   std::printf("  rows: %s\n", rows_from.c_str());
-  const double network = network_only(up, files, o.batch);
+  const double n = double(files.size());
   const SerialTimes t = one_after_another(up, files, dir, o.batch);
-  const StreamStats s = overlapped(up, files, dir, o.batch);
-  const double n = double(files.size()), stream = s.wall_s / n;
-  std::printf("  network only      %7.1f ms a frame  %6.2f frames/s\n", 1e3 * network, 1 / network);
+  std::vector<double> network, stream, ratio;
+  StreamStats s;
+  for (int r = 0; r < o.rounds; ++r) {
+    network.push_back(network_only(up, files, o.batch));
+    s = overlapped(up, files, dir, o.batch);
+    stream.push_back(s.wall_s / n);
+    ratio.push_back(network.back() / stream.back());
+  }
+  const double net = median(network), str = median(stream);
+  std::string rounds;
+  for (double q : ratio) rounds += (rounds.empty() ? "" : ", ") + std::to_string(int(std::lround(100 * q))) + "%";
+  std::printf("  network only      %7.1f ms a frame  %6.2f frames/s  (median of %d rounds)\n", 1e3 * net, 1 / net,
+              o.rounds);
   std::printf("  one after another %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate\n", 1e3 * t.all,
-              1 / t.all, 100 * network / t.all);
+              1 / t.all, 100 * net / t.all);
   std::printf("    per frame: read+project %.1f ms, network %.1f ms, unproject %.1f ms, write %.1f ms\n", 1e3 * t.read,
               1e3 * t.network, 1e3 * t.finish, 1e3 * t.write);
-  std::printf("  overlapped        %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate\n", 1e3 * stream,
-              1 / stream, 100 * network / stream);
-  std::printf("    busy per frame (sharing the cores): read+project %.1f ms, network %.1f ms, unproject+write %.1f ms\n",
+  std::printf("  overlapped        %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate (rounds: %s)\n",
+              1e3 * str, 1 / str, 100 * median(ratio), rounds.c_str());
+  std::printf("    busy per frame (last round, sharing the cores): read+project %.1f ms, network %.1f ms, "
+              "unproject+write %.1f ms\n",
               1e3 * s.read_s / n, 1e3 * s.network_s / n, 1e3 * s.write_s / n);
   std::printf("  a %.0f Hz sensor: %s (%.2f frames/s overlapped)\n", o.sensor_hz,
-              1 / stream >= o.sensor_hz ? "real time" : "NOT real time", 1 / stream);
+              1 / str >= o.sensor_hz ? "real time" : "NOT real time", 1 / str);
 }
 
 int run(const Options& o) {
@@ -171,6 +191,8 @@ BenchRegistrar reg(
        cli::add_profile(app, o->profile, "of the simulated scans")->capture_default_str();
        app.add_option("--frames", o->frames, "Simulated scans to upsample")->capture_default_str();
        app.add_option("--batch", o->batch, "Frames per network call")->capture_default_str();
+       app.add_option("--rounds", o->rounds, "Alternating rounds of the network alone and overlapped")
+           ->capture_default_str();
        app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();
        app.add_option("--sensor-hz", o->sensor_hz, "Frame rate to compare with")->capture_default_str();
        add_precision(app, o->precision);
@@ -179,6 +201,7 @@ BenchRegistrar reg(
          v.frames = std::max(1, v.frames);
          v.batch = std::max(1, v.batch);
          v.threads = std::max(1, v.threads);
+         v.rounds = std::max(1, v.rounds);
          return run(v);
        };
      }});
