@@ -53,11 +53,16 @@ __attribute__((target("avx512f"), always_inline)) inline __m512 gelu16(__m512 v)
   return _mm512_fmadd_ps(half_x, erf, half_x);
 }
 
+// GCC 12 warns that the intrinsics' own undefined operands (_mm512_undefined_*)
+// may be used uninitialized where they are inlined (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 __attribute__((target("avx512f"))) void gelu_avx512(float* x, int64_t n) {
   int64_t i = 0;
   for (; i + 16 <= n; i += 16) _mm512_storeu_ps(x + i, gelu16(_mm512_loadu_ps(x + i)));
   for (; i < n; ++i) x[i] = gelu(x[i]);
 }
+#pragma GCC diagnostic pop
 
 #endif
 

@@ -31,6 +31,10 @@ void norm_row(const NormArgs& a, const float* x, float* out) {
 }
 
 #if defined(__x86_64__)
+// GCC 12 warns that the intrinsics' own undefined operands (_mm512_undefined_*)
+// may be used uninitialized where they are inlined (GCC bug 105593).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 __attribute__((target("avx512f"))) Moments row_moments16(const float* x, int64_t c, float eps) {
   __m512 s = _mm512_setzero_ps();
   for (int64_t i = 0; i < c; i += 16) s = _mm512_add_ps(s, _mm512_loadu_ps(x + i));
@@ -43,6 +47,7 @@ __attribute__((target("avx512f"))) Moments row_moments16(const float* x, int64_t
   }
   return {mean, 1.0f / std::sqrt(_mm512_reduce_add_ps(v) / float(c) + eps)};
 }
+#pragma GCC diagnostic pop
 
 // 16 normalized values of a row at `i`.
 __attribute__((target("avx512f"), always_inline)) inline __m512 norm16(const NormArgs& a, const float* x, int64_t i,

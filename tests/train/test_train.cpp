@@ -95,7 +95,9 @@ TEST(Train, AmpOnTheCpuTrainsInBf16KeepsFp32WeightsAndResumesExactly) {
   EXPECT_LT(epochs.back()["train_loss"].get<double>(), 0.7 * epochs.front()["train_loss"].get<double>());
   EXPECT_EQ(nlohmann::json::parse(slurp((dir / "full" / "run.json").string()))["amp"], true);
   for (auto& [name, t] : weights(dir / "full" / "last.pth"))
-    if (t.is_floating_point()) EXPECT_EQ(t.scalar_type(), torch::kFloat32) << name;
+    if (t.is_floating_point()) {
+      EXPECT_EQ(t.scalar_type(), torch::kFloat32) << name;
+    }
 
   // Not the fp32 run: the same options without --amp end elsewhere.
   auto fp32 = base_args(cfg, dir / "fp32");
