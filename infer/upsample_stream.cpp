@@ -42,17 +42,19 @@ struct Shared {
   }
 };
 
-void read_stage(const Upsampler& up, size_t frames, int batch, const std::function<RangeImage(size_t)>& read,
+void read_stage(const Upsampler& up, int batch, const std::function<std::optional<RangeImage>(size_t)>& next,
                 Shared& sh, BoundedQueue<Batch>& out) {
   try {
-    for (size_t first = 0; first < frames; first += size_t(batch)) {
+    bool more = true;
+    for (size_t i = 0; more;) {
       const auto t0 = Clock::now();
       Batch b;
-      for (size_t i = first; i < std::min(frames, first + size_t(batch)); ++i) {
+      for (const size_t end = i + size_t(batch); more && i < end; ++i) {
         try {
-          RangeImage low = read(i);
-          b.inputs.push_back(up.network_input(low));
-          b.lows.push_back(std::move(low));
+          std::optional<RangeImage> low = next(i);
+          if (!(more = low.has_value())) break;
+          b.inputs.push_back(up.network_input(*low));
+          b.lows.push_back(std::move(*low));
           b.ids.push_back(i);
         } catch (const DataError& e) {
           sh.fail(i, e.what());
@@ -103,12 +105,21 @@ StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<Ra
                             const std::function<void(size_t, const UpsampleResult&)>& write,
                             const std::function<void(size_t, const std::string&)>& on_error,
                             const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt) {
+  return upsample_stream(
+      up, [&](size_t i) { return i < frames ? std::optional<RangeImage>(read(i)) : std::nullopt; }, write, on_error,
+      progress, opt);
+}
+
+StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<RangeImage>(size_t)>& next,
+                            const std::function<void(size_t, const UpsampleResult&)>& write,
+                            const std::function<void(size_t, const std::string&)>& on_error,
+                            const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt) {
   if (opt.batch < 1) throw UsageError("batch must be >= 1, got " + std::to_string(opt.batch));
   if (opt.depth < 1) throw UsageError("queue depth must be >= 1, got " + std::to_string(opt.depth));
   const auto start = Clock::now();
   Shared sh{{}, {}, nullptr, on_error};
   BoundedQueue<Batch> to_network(size_t(opt.depth)), to_writer(size_t(opt.depth));
-  std::thread reader([&] { read_stage(up, frames, opt.batch, read, sh, to_network); });
+  std::thread reader([&] { read_stage(up, opt.batch, next, sh, to_network); });
   std::thread writer([&] { write_stage(up, write, progress, sh, to_writer, start); });
   try {
     while (auto b = to_network.pop()) {

@@ -10,6 +10,7 @@
 #pragma once
 #include <cstddef>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "infer/upsampler.h"
@@ -35,6 +36,14 @@ struct StreamStats {
 // batch. read runs on the reader thread and write on the writer thread (so
 // the two run at the same time); on_error and progress run under one lock.
 StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<RangeImage(size_t)>& read,
+                            const std::function<void(size_t, const UpsampleResult&)>& write,
+                            const std::function<void(size_t, const std::string&)>& on_error,
+                            const std::function<void(const StreamStats&)>& progress = {},
+                            const StreamOptions& opt = {});
+
+// The same for a stream of frames of unknown length (a capture decoded as it
+// is read): next(i) gives frame i's low-res image, or nothing after the last.
+StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<RangeImage>(size_t)>& next,
                             const std::function<void(size_t, const UpsampleResult&)>& write,
                             const std::function<void(size_t, const std::string&)>& on_error,
                             const std::function<void(const StreamStats&)>& progress = {},

@@ -103,11 +103,7 @@ Registrar reg({"prepare", "Build a train/val dataset of range images from raw KI
                      ->capture_default_str()
                      ->check(CLI::NonNegativeNumber);
                  scans->add_option("--fields", a->fields, "raw .bin record layout (xyzi, xyzir, ...; default by name)");
-                 scans->add_option("--meta", a->capture.meta, "Ouster capture: the sensor's metadata JSON");
-                 scans->add_option("--sensor", a->capture.sensor, "Velodyne capture: vlp16, vlp32c, hdl32 or hdl64");
-                 scans->add_option("--return", a->capture.echo, "Velodyne dual-return captures: strongest or last");
-                 scans->add_option("--calibration", a->capture.calibration, "Velodyne per-laser table (JSON)");
-                 scans->add_option("--port", a->capture.port, "UDP port of the lidar packets");
+                 add_capture_reader_options(*scans, a->capture);
                  app.require_subcommand(1);
                  return [a, kitti, durlar, scans]() -> int {
                    if (scans->parsed()) return run_scans(*a);

@@ -7,14 +7,18 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <thread>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/convert_capture.h"
 #include "apps/tulip/options.h"
 #include "infer/shipped_models.h"
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
 #include "lidar/npy.h"
 #include "lidar/scan_io.h"
+#include "util/bounded_queue.h"
 #include "util/error.h"
 #include "util/png.h"
 #include "util/progress.h"
@@ -27,6 +31,7 @@ namespace fs = std::filesystem;
 struct Args {
   UpsamplerOptions up;
   ReadOptions read;
+  cli::CaptureConvertArgs capture;
   std::string input, output, format;
   bool range_image = false, sigma = false, quiet = false;
   int batch = 8;
@@ -156,6 +161,82 @@ int run_folder(const Args& a, Upsampler& up) {
   return 0;
 }
 
+// A capture's complete frames, decoded on a thread of their own as the
+// stream asks for them, to <out>/000000.<fmt>, ...: written to a hidden
+// folder first, so a capture damaged halfway leaves nothing; a frame that
+// cannot be placed is skipped and counted, as a folder's files are.
+int run_capture(const Args& a, Upsampler& up) {
+  const std::string fmt = a.format.empty() ? "ply" : a.format;
+  if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
+  const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
+  const fs::path target = cli::folder_target(a.output), staging = cli::staging_folder(target);
+  BoundedQueue<PointCloud> clouds(2);
+  std::exception_ptr read_error;
+  std::thread decoder([&] {
+    try {
+      read_capture(a.input, opt, [&](CaptureFrame& f) { return clouds.push(std::move(f.cloud)); });
+    } catch (...) {
+      read_error = std::current_exception();
+    }
+    clouds.close();
+  });
+  std::map<std::string, size_t> rows_from;
+  Progress line;
+  StreamStats st;
+  auto next = [&](size_t i) -> std::optional<RangeImage> {
+    std::optional<PointCloud> c = clouds.pop();
+    if (!c) return std::nullopt;
+    std::string how;
+    RangeImage low = up.low_image(*c, a.input + " frame " + std::to_string(i), &how);
+    ++rows_from[how];  // only the reader thread calls next
+    return low;
+  };
+  auto name = [&](size_t i) {
+    char n[32];
+    std::snprintf(n, sizeof n, "%06zu.", i);
+    return staging / (n + fmt);
+  };
+  try {
+    fs::create_directories(staging);
+    StreamOptions so;
+    so.batch = a.batch;
+    st = upsample_stream(
+        up, next, [&](size_t i, const UpsampleResult& r) { write_outputs(a, up, r, name(i)); },
+        [&](size_t, const std::string& why) {
+          line.finish();
+          std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
+        },
+        [&](const StreamStats& s) {
+          if (!a.quiet)
+            line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
+                                  s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
+        },
+        so);
+  } catch (...) {
+    clouds.close();  // the decoder's next push fails: it stops
+    decoder.join();
+    std::error_code ec;
+    fs::remove_all(staging, ec);
+    throw;
+  }
+  decoder.join();
+  line.finish();
+  std::error_code ec;
+  if (read_error || st.frames == 0) fs::remove_all(staging, ec);
+  if (read_error) std::rethrow_exception(read_error);
+  if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
+  cli::publish_folder(staging, target);
+  for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu frames\n", how.c_str(), n);
+  std::printf("upsampled %zu of %zu complete frames of %s to %s/ (%s, %.2f frames/s)\n", st.frames,
+              st.frames + st.failed, a.input.c_str(), target.string().c_str(), fmt.c_str(),
+              st.wall_s > 0 ? double(st.frames) / st.wall_s : 0.0);
+  if (st.failed) {
+    std::fprintf(stderr, "error: %zu of %zu frames failed\n", st.failed, st.frames + st.failed);
+    return 1;
+  }
+  return 0;
+}
+
 int run(Args& a) {
   if (a.batch < 1) throw UsageError("--batch must be >= 1");
   if (a.sigma && a.up.mc_passes == 0) throw UsageError("--sigma needs Monte-Carlo dropout (--mc N)");
@@ -165,7 +246,11 @@ int run(Args& a) {
     a.up.checkpoint = require_shipped_model(a.up.profile, "--checkpoint");
     std::printf("model: %s (shipped for profile %s)\n", a.up.checkpoint.c_str(), a.up.profile.c_str());
   }
+  const bool capture = a.capture.given() || is_capture_path(a.input);
+  if (capture && !a.capture.given())
+    throw UsageError(a.input + " is a capture: give --meta META.json (Ouster) or --sensor MODEL (Velodyne)");
   Upsampler up(a.up);
+  if (capture) return run_capture(a, up);
   return fs::is_directory(a.input, ec) ? run_folder(a, up) : run_file(a, up);
 }
 
@@ -176,9 +261,12 @@ cli::Registrar reg(
        cli::add_model_options(app, a->up);
        app.add_option("--input", a->input,
                       "A scan (.bin .pcd .ply .npy points), a range image in metres (.npy H x W[x2], .rimg; "
-                      "low-res, or full-res whose rows 0, f, 2f, ... are used), or a folder of them")
+                      "low-res, or full-res whose rows 0, f, 2f, ... are used), a folder of them, or a "
+                      "capture (.pcap with --meta or --sensor: its complete frames)")
            ->required();
-       cli::add_output(app, a->output, "Output cloud file, or folder when --input is a folder")->required();
+       cli::add_output(app, a->output, "Output cloud file, or folder when --input is a folder or a capture")
+           ->required();
+       cli::add_capture_reader_options(app, a->capture);
        app.add_option("--fields", a->read.bin_fields,
                       "Raw .bin record layout, e.g. xyzi, xyzir, xyzirt (default: by name: KITTI xyzi, nuScenes "
                       "*.pcd.bin xyzir)");
@@ -189,7 +277,8 @@ cli::Registrar reg(
        app.add_flag("--range-image", a->range_image,
                     "Also write the predicted range image, <output>_range.npy (H x W x 2, m) and .png");
        app.add_flag("--sigma", a->sigma, "Also write the MC sigma map, <output>_sigma.npy (H x W, m; needs --mc)");
-       app.add_option("--batch", a->batch, "Frames per network call for folders (without MC)")->capture_default_str();
+       app.add_option("--batch", a->batch, "Frames per network call for folders and captures (without MC)")
+           ->capture_default_str();
        cli::add_quiet(app, a->quiet);
        return [a] { return run(*a); };
      }});

@@ -77,18 +77,6 @@ int to_file(const CaptureConvertArgs& a, const CaptureOptions& opt, const std::s
   return 0;
 }
 
-// Moves the staged frames into `out` (a rename when `out` is new).
-void publish(const fs::path& staging, const fs::path& out) {
-  std::error_code ec;
-  if (!fs::exists(out, ec)) {
-    fs::rename(staging, out);
-    return;
-  }
-  if (!fs::is_directory(out)) throw file_error(out.string(), "exists and is not a folder");
-  for (const auto& e : fs::directory_iterator(staging)) fs::rename(e.path(), out / e.path().filename());
-  fs::remove(staging);
-}
-
 // Every frame goes to a hidden folder beside `out` first, so a capture that
 // turns out damaged halfway leaves nothing behind.
 int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std::string& in, const std::string& out,
@@ -96,9 +84,7 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
   if (a.frame >= 0) throw UsageError("--frame picks one frame for a file output; " + out + " is a folder");
   const std::string ext = "." + a.format;
   check_output("x" + ext, wo);
-  fs::path target = fs::path(out);
-  if (!target.has_filename()) target = target.parent_path();
-  const fs::path staging = target.parent_path() / ("." + target.filename().string() + ".partial-" + std::to_string(::getpid()));
+  const fs::path target = folder_target(out), staging = staging_folder(target);
   size_t n = 0;
   uint64_t first_id = 0, last_id = 0;
   try {
@@ -112,7 +98,7 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
       return true;
     });
     if (n == 0) throw file_error(in, no_frame(st));
-    publish(staging, target);
+    publish_folder(staging, target);
     char last[32];
     std::snprintf(last, sizeof last, "%06zu", n - 1);
     std::cout << in << " -> " << target.string() << "/: " << n << " frames, 000000" << ext << " to " << last << ext
@@ -131,6 +117,27 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
 
 }  // namespace convert_capture_impl
 
+std::filesystem::path folder_target(const std::string& out) {
+  std::filesystem::path target(out);
+  return target.has_filename() ? target : target.parent_path();
+}
+
+std::filesystem::path staging_folder(const std::filesystem::path& target) {
+  return target.parent_path() / ("." + target.filename().string() + ".partial-" + std::to_string(::getpid()));
+}
+
+void publish_folder(const std::filesystem::path& staging, const std::filesystem::path& out) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::exists(out, ec)) {
+    fs::rename(staging, out);
+    return;
+  }
+  if (!fs::is_directory(out)) throw file_error(out.string(), "exists and is not a folder");
+  for (const auto& e : fs::directory_iterator(staging)) fs::rename(e.path(), out / e.path().filename());
+  fs::remove(staging);
+}
+
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols) {
   if (!is_capture_path(in))
     throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
@@ -144,16 +151,20 @@ CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& i
   return o;
 }
 
-void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
+void add_capture_reader_options(CLI::App& app, CaptureConvertArgs& a) {
   app.add_option("--meta", a.meta, "Ouster capture (.pcap): the sensor's metadata JSON");
   app.add_option("--sensor", a.sensor, "Velodyne capture (.pcap): vlp16, vlp32c, hdl32 or hdl64");
-  app.add_option("--frame", a.frame, "capture to one file: the K-th complete frame (0, the default, = the first)");
-  app.add_option("--format", a.format, "capture to a folder: npy (range images, default), rimg, bin, pcd or ply");
   app.add_option("--return", a.echo, "Velodyne dual-return captures: strongest (default) or last");
   app.add_option("--calibration", a.calibration,
                  "Velodyne per-laser table (JSON: elevation_deg, azimuth_offset_deg, distance_offset_m); "
                  "HDL-64E units need their own");
   app.add_option("--port", a.port, "UDP port of the lidar packets (default: the metadata's, Velodyne 2368)");
+}
+
+void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
+  add_capture_reader_options(app, a);
+  app.add_option("--frame", a.frame, "capture to one file: the K-th complete frame (0, the default, = the first)");
+  app.add_option("--format", a.format, "capture to a folder: npy (range images, default), rimg, bin, pcd or ply");
 }
 
 int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,

@@ -4,6 +4,7 @@
 // to a folder (written whole or not at all).
 #pragma once
 #include <CLI/CLI.hpp>
+#include <filesystem>
 #include <string>
 
 #include "lidar/formats/capture.h"  // is_capture_path
@@ -17,7 +18,17 @@ struct CaptureConvertArgs {
   bool given() const { return !meta.empty() || !sensor.empty(); }
 };
 
+// --meta, --sensor, --return, --calibration, --port: what reading a capture takes.
+void add_capture_reader_options(CLI::App& app, CaptureConvertArgs& a);
+// Those and convert's --frame and --format.
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a);
+
+// A folder output written whole or not at all: into staging_folder(target)
+// (hidden, beside it) first, then publish_folder moves it there (a rename
+// when `target` is new). folder_target: `out` without a trailing slash.
+std::filesystem::path folder_target(const std::string& out);
+std::filesystem::path staging_folder(const std::filesystem::path& target);
+void publish_folder(const std::filesystem::path& staging, const std::filesystem::path& target);
 
 // The reader's options of a capture input `in` (UsageError for what does not fit).
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols);

@@ -181,3 +181,39 @@ TEST(CliCapture, PrepareScansFromACaptureAndAFolder) {
   EXPECT_NE(r.out.find(dir / "cut.pcap"), std::string::npos) << r.out;
   EXPECT_TRUE(!fs::exists(dir / "x") || fs::is_empty(dir / "x"));
 }
+
+TEST(CliCapture, UpsampleACaptureAsItsFramesInFiles) {
+  // A VLP-16 capture of two complete turns, upsampled with the shipped KITTI
+  // model: the same clouds as its frames converted to files and upsampled
+  // as a folder.
+  Scratch dir;
+  VeloSpec s;
+  s.model = VelodyneModel::Vlp16, s.mode = 0x37, s.step = 40, s.start = 30000;
+  s.packets = (6000 + 2 * 36000 + 9000) / s.step / 12;
+  PcapBuilder b;
+  for (int p = 0; p < s.packets; ++p) b.datagram(velodyne_packet(s, p), 2368, 1000);
+  write_bytes(dir / "v.pcap", b.bytes);
+  CliRun r = tulip_cli("convert " + (dir / "v.pcap") + " " + (dir / "frames/") + " --sensor vlp16 --format pcd");
+  ASSERT_EQ(r.code, 0) << r.out;
+  ASSERT_TRUE(fs::exists(dir / "frames/000001.pcd")) << r.out;
+  ASSERT_FALSE(fs::exists(dir / "frames/000002.pcd")) << r.out;
+  r = tulip_cli("upsample --input " + (dir / "frames") + " --out " + (dir / "from_files") + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = tulip_cli("upsample --input " + (dir / "v.pcap") + " --sensor vlp16 --out " + (dir / "from_capture") + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("upsampled 2 of 2 complete frames"), std::string::npos) << r.out;
+  for (const std::string f : {"/000000.ply", "/000001.ply"}) {
+    ASSERT_TRUE(fs::exists(dir / "from_capture" + f)) << f;
+    EXPECT_EQ(read_file(dir / "from_capture" + f), read_file(dir / "from_files" + f)) << f;
+  }
+  // A capture cut short: an error naming it, no output folder, no staging left.
+  write_bytes(dir / "cut.pcap", b.bytes.substr(0, b.bytes.size() - 300));
+  r = tulip_cli("upsample --input " + (dir / "cut.pcap") + " --sensor vlp16 --out " + (dir / "cut") + " --quiet");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(dir / "cut.pcap"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "cut"));
+  for (const auto& e : fs::directory_iterator(dir.str()))
+    EXPECT_EQ(e.path().filename().string().find(".cut.partial"), std::string::npos) << e.path();
+  // A capture without its sensor is a usage error.
+  EXPECT_EQ(tulip_cli("upsample --input " + (dir / "v.pcap") + " --out " + (dir / "x")).code, 2);
+}
