@@ -1,6 +1,7 @@
 // upsample_stream (infer/upsample_stream.h): the overlapped stages give what
 // upsample() gives, frame by frame and in order; a bad frame is counted and
-// skipped; an unexpected error stops the stream and comes back out.
+// skipped; an unexpected error stops the stream and comes back out; a stream
+// of unknown length ends at its last frame.
 #include <gtest/gtest.h>
 
 #include <stdexcept>
@@ -111,4 +112,30 @@ TEST(UpsampleStream, UnexpectedErrorsStopTheStreamAndAreRethrown) {
                std::logic_error);
   EXPECT_THROW(upsample_stream(up, 1, frame_image, [](size_t, const UpsampleResult&) {}, {}, {}, StreamOptions{0, 1}),
                UsageError);
+}
+
+TEST(UpsampleStream, AStreamOfUnknownLengthEndsAtItsLastFrame) {
+  // A capture's frames: next(i) until it has none; a bad frame is skipped.
+  Upsampler up = stream_upsampler();
+  std::vector<size_t> asked, written, failed;
+  StreamOptions o;
+  o.batch = 2;
+  const StreamStats s = upsample_stream(
+      up,
+      [&](size_t i) -> std::optional<RangeImage> {
+        asked.push_back(i);
+        if (i == 5) return std::nullopt;
+        if (i == 2) throw DataError("frame two cannot be placed");
+        return frame_image(i);
+      },
+      [&](size_t i, const UpsampleResult& r) {
+        written.push_back(i);
+        EXPECT_EQ(r.image.range, up.upsample(std::vector<RangeImage>{frame_image(i)}, 1)[0].image.range) << i;
+      },
+      [&](size_t i, const std::string&) { failed.push_back(i); }, {}, o);
+  EXPECT_EQ(s.frames, 4u);
+  EXPECT_EQ(s.failed, 1u);
+  EXPECT_EQ(asked, (std::vector<size_t>{0, 1, 2, 3, 4, 5}));  // not asked again after the end
+  EXPECT_EQ(written, (std::vector<size_t>{0, 1, 3, 4}));
+  EXPECT_EQ(failed, (std::vector<size_t>{2}));
 }
