@@ -255,26 +255,26 @@ inline int kitti_row_exact(const Point& q, const SensorProfile& p) {
 constexpr float kEdge = 0.02f;  // in bins; the approximation errs by < 1e-3 bins
 
 // kNearEdge: the exact rule decides (within kEdge of a bin edge, or not
-// finite). Bitwise | and & below: branches would stop loops over these from
-// vectorizing.
+// finite). Bitwise | and & on ints below: branches (|| &&) would stop loops
+// over these from vectorizing.
 constexpr int kNearEdge = -2;
 
 __attribute__((always_inline)) inline int kitti_fast_col(const Point& q, int W) {
   const float colc = (fast_atan2(q.x, q.y) * (180.f / kPiF) - 90.f) * (float(W) / 360.f);
   const float cf = colc - std::floor(colc);
-  const bool exact = (cf < kEdge) | (cf > 1.f - kEdge) | !(std::fabs(colc) < 1e6f);
+  const int exact = int(cf < kEdge) | int(cf > 1.f - kEdge) | int(!(std::fabs(colc) < 1e6f));
   int col = -int(std::trunc(exact ? 0.f : colc)) + W / 2;
   col = col >= W ? col - W : col;
-  return exact ? kNearEdge : (col >= 0) & (col < W) ? col : -1;
+  return exact ? kNearEdge : (int(col >= 0) & int(col < W)) ? col : -1;
 }
 
 __attribute__((always_inline)) inline int kitti_fast_row(const Point& q, int full_rows) {
   const float xy = std::sqrt(q.x * q.x + q.y * q.y);
   const float rowc = (fast_atan2(q.z, xy) * (180.f / kPiF) + 24.8f) * (float(full_rows - 1) / 26.8f);
   const float rf = rowc - std::floor(rowc);
-  const bool exact = (std::fabs(rf - 0.5f) < kEdge) | !(std::fabs(rowc) < 1e6f);
+  const int exact = int(std::fabs(rf - 0.5f) < kEdge) | int(!(std::fabs(rowc) < 1e6f));
   const int row = int(std::floor((exact ? 0.f : rowc) + 0.5f));
-  return exact ? kNearEdge : (row >= 0) & (row < full_rows) ? row : -1;
+  return exact ? kNearEdge : (int(row >= 0) & int(row < full_rows)) ? row : -1;
 }
 
 inline int kitti_column(const Point& q, int W) {

@@ -28,11 +28,13 @@ double mod360(double d) {
   return d < 0 ? d + 360.0 : d;
 }
 
-// Finite and away from the origin. Bitwise & and |: loops over it vectorize.
+// Finite and away from the origin. Bitwise & and | on ints: branches (&& ||)
+// would stop loops over it from vectorizing.
 __attribute__((always_inline)) inline bool has_return(const Point& q) {
   constexpr float kMax = std::numeric_limits<float>::max();
-  return (std::fabs(q.x) <= kMax) & (std::fabs(q.y) <= kMax) & (std::fabs(q.z) <= kMax) &
-         ((q.x != 0.f) | (q.y != 0.f) | (q.z != 0.f));
+  const int finite = int(std::fabs(q.x) <= kMax) & int(std::fabs(q.y) <= kMax) & int(std::fabs(q.z) <= kMax);
+  const int away = int(q.x != 0.f) | int(q.y != 0.f) | int(q.z != 0.f);
+  return (finite & away) != 0;
 }
 
 __attribute__((always_inline)) inline float elevation_deg(const Point& q) {
