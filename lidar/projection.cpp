@@ -277,11 +277,6 @@ __attribute__((always_inline)) inline int kitti_fast_row(const Point& q, int ful
   return exact ? kNearEdge : (int(row >= 0) & int(row < full_rows)) ? row : -1;
 }
 
-inline int kitti_column(const Point& q, int W) {
-  const int col = kitti_fast_col(q, W);
-  return col == kNearEdge ? kitti_col_exact(q, W) : col;
-}
-
 // Fast rows and columns (or kNearEdge) and float32 ranges of every point, in
 // one pass the compiler vectorizes: most of a scan's projection. (The library
 // is built without FMA contraction, clones included: ranges as the reference.)
@@ -332,15 +327,6 @@ inline float point_elevation(const Point& q, const SensorProfile& p, float& rang
   range = static_cast<float>(std::sqrt(xy * xy + double(q.z) * q.z));
   return static_cast<float>(std::atan2(double(q.z), xy) * 180.0 / kPi);
 }
-
-inline int azimuth_column(const Point& q, const SensorProfile& p) {
-  switch (p.model) {
-    case BeamModel::Kitti: return kitti_column(q, p.cols);
-    case BeamModel::Ouster: return ouster_column(q, p);
-    default: return geometric_column(q, p);
-  }
-}
-
 
 void store(RangeImage& img, std::vector<char>& written, ProjectStats& st, size_t pix, float range, float intensity,
            const SensorProfile& p) {
@@ -430,9 +416,9 @@ inline float point_range(const Point& q, const SensorProfile& p) {
   return range;
 }
 
-// Per point, from the fast angles: the full-grid row by elevation (-1
-// outside), the column (kNearEdge: the exact rule decides; empty: computed
-// from the azimuth for the points kept, as other models' are) and the range.
+// Per point: the full-grid row by elevation (-1 outside), the range, and for
+// KITTI the column from the fast angle (kNearEdge: the exact rule decides;
+// other models' columns are computed for the points kept).
 struct Bins {
   std::vector<int> row, col;
   std::vector<float> range;
@@ -448,9 +434,13 @@ Bins kitti_bins(const PointCloud& cloud, const SensorProfile& p) {
   return b;
 }
 
+// Point i's column by the profile's rule; KITTI's from its bins.
 int column_of(const Bins& b, size_t i, const Point& q, const SensorProfile& p) {
-  if (b.col.empty()) return azimuth_column(q, p);
-  return b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
+  switch (p.model) {
+    case BeamModel::Kitti: return b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
+    case BeamModel::Ouster: return ouster_column(q, p);
+    default: return geometric_column(q, p);
+  }
 }
 
 Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
