@@ -161,8 +161,38 @@ int run_folder(const Args& a, Upsampler& up) {
   return 0;
 }
 
-// A capture's complete frames, decoded on a thread of their own as the
-// stream asks for them, to <out>/000000.<fmt>, ...: written to a hidden
+// A capture's clouds, decoded on a thread of their own two frames ahead of
+// the stream; the thread stops (and is joined) with this object.
+class CaptureFeed {
+ public:
+  CaptureFeed(const std::string& path, const CaptureOptions& opt)
+      : thread_([this, path, opt] {
+          try {
+            read_capture(path, opt, [&](CaptureFrame& f) { return clouds_.push(std::move(f.cloud)); });
+          } catch (...) {
+            error_ = std::current_exception();
+          }
+          clouds_.close();
+        }) {}
+  ~CaptureFeed() { stop(); }
+  std::optional<PointCloud> next() { return clouds_.pop(); }
+  // After the last frame: what the decoder failed with, if anything.
+  void finish() {
+    stop();
+    if (error_) std::rethrow_exception(error_);
+  }
+
+ private:
+  void stop() {
+    clouds_.close();  // a decoder still reading sees its next push fail
+    if (thread_.joinable()) thread_.join();
+  }
+  BoundedQueue<PointCloud> clouds_{2};
+  std::exception_ptr error_;
+  std::thread thread_;  // last: starts once the members it uses exist
+};
+
+// A capture's complete frames to <out>/000000.<fmt>, ...: written to a hidden
 // folder first, so a capture damaged halfway leaves nothing; a frame that
 // cannot be placed is skipped and counted, as a folder's files are.
 int run_capture(const Args& a, Upsampler& up) {
@@ -170,38 +200,25 @@ int run_capture(const Args& a, Upsampler& up) {
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
   const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
   const fs::path target = cli::folder_target(a.output), staging = cli::staging_folder(target);
-  BoundedQueue<PointCloud> clouds(2);
-  std::exception_ptr read_error;
-  std::thread decoder([&] {
-    try {
-      read_capture(a.input, opt, [&](CaptureFrame& f) { return clouds.push(std::move(f.cloud)); });
-    } catch (...) {
-      read_error = std::current_exception();
-    }
-    clouds.close();
-  });
-  std::map<std::string, size_t> rows_from;
+  std::map<std::string, size_t> rows_from;  // only the stream's reader thread adds to it
   Progress line;
   StreamStats st;
-  auto next = [&](size_t i) -> std::optional<RangeImage> {
-    std::optional<PointCloud> c = clouds.pop();
-    if (!c) return std::nullopt;
-    std::string how;
-    RangeImage low = up.low_image(*c, a.input + " frame " + std::to_string(i), &how);
-    ++rows_from[how];  // only the reader thread calls next
-    return low;
-  };
-  auto name = [&](size_t i) {
-    char n[32];
-    std::snprintf(n, sizeof n, "%06zu.", i);
-    return staging / (n + fmt);
-  };
+  StreamOptions so;
+  so.batch = a.batch;
   try {
+    CaptureFeed feed(a.input, opt);
     fs::create_directories(staging);
-    StreamOptions so;
-    so.batch = a.batch;
     st = upsample_stream(
-        up, next, [&](size_t i, const UpsampleResult& r) { write_outputs(a, up, r, name(i)); },
+        up,
+        [&](size_t i) -> std::optional<RangeImage> {
+          std::optional<PointCloud> c = feed.next();
+          if (!c) return std::nullopt;
+          std::string how;
+          RangeImage low = up.low_image(*c, a.input + " frame " + std::to_string(i), &how);
+          ++rows_from[how];
+          return low;
+        },
+        [&](size_t i, const UpsampleResult& r) { write_outputs(a, up, r, staging / (strprintf("%06zu.", i) + fmt)); },
         [&](size_t, const std::string& why) {
           line.finish();
           std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
@@ -212,29 +229,21 @@ int run_capture(const Args& a, Upsampler& up) {
                                   s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
         },
         so);
+    feed.finish();
+    if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
   } catch (...) {
-    clouds.close();  // the decoder's next push fails: it stops
-    decoder.join();
     std::error_code ec;
     fs::remove_all(staging, ec);
     throw;
   }
-  decoder.join();
-  line.finish();
-  std::error_code ec;
-  if (read_error || st.frames == 0) fs::remove_all(staging, ec);
-  if (read_error) std::rethrow_exception(read_error);
-  if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
   cli::publish_folder(staging, target);
+  line.finish();
   for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu frames\n", how.c_str(), n);
   std::printf("upsampled %zu of %zu complete frames of %s to %s/ (%s, %.2f frames/s)\n", st.frames,
               st.frames + st.failed, a.input.c_str(), target.string().c_str(), fmt.c_str(),
               st.wall_s > 0 ? double(st.frames) / st.wall_s : 0.0);
-  if (st.failed) {
-    std::fprintf(stderr, "error: %zu of %zu frames failed\n", st.failed, st.frames + st.failed);
-    return 1;
-  }
-  return 0;
+  if (st.failed) std::fprintf(stderr, "error: %zu of %zu frames failed\n", st.failed, st.frames + st.failed);
+  return st.failed ? 1 : 0;
 }
 
 int run(Args& a) {
