@@ -52,7 +52,10 @@ void read_stage(const Upsampler& up, int batch, const std::function<std::optiona
       for (const size_t end = i + size_t(batch); more && i < end; ++i) {
         try {
           std::optional<RangeImage> low = next(i);
-          if (!(more = low.has_value())) break;
+          if (!low) {
+            more = false;
+            break;
+          }
           b.inputs.push_back(up.network_input(*low));
           b.lows.push_back(std::move(*low));
           b.ids.push_back(i);
