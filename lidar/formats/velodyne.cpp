@@ -17,6 +17,16 @@ uint16_t le16(const uint8_t* p) { return uint16_t(p[0] | p[1] << 8); }
 uint32_t le32(const uint8_t* p) { return uint32_t(le16(p)) | uint32_t(le16(p + 2)) << 16; }
 
 constexpr double kPi = 3.14159265358979323846;
+
+// fmod(d, 360) moved into [0, 360), without fmod's cost where d is within a
+// turn of that (every point's azimuth).
+double degrees_0_360(double d) {
+  if (d >= 0 && d < 360) return d;
+  if (d >= 360 && d < 720) return d - 360;
+  if (d > -360 && d < 0) return d + 360;
+  d = std::fmod(d, 360.0);
+  return d < 0 ? d + 360 : d;
+}
 constexpr int kBlocks = 12, kBlockBytes = 100, kChannels = 32;
 constexpr uint16_t kUpperBlock = 0xeeff, kLowerBlock = 0xddff;  // bytes FF EE / FF DD, little-endian
 constexpr uint8_t kStrongest = 0x37, kLast = 0x38, kDual = 0x39;
@@ -182,6 +192,11 @@ VelodyneDecoder::VelodyneDecoder(VelodyneOptions opt, Sink sink) : opt_(std::mov
   });
   ring_of_.resize(size_t(n));
   for (int r = 0; r < n; ++r) ring_of_[order[r]] = r;
+  for (int l = 0; l < n; ++l) {
+    const double e = opt_.calibration.elevation_deg[size_t(l)] * kPi / 180;
+    cos_elev_.push_back(std::cos(e));
+    sin_elev_.push_back(std::sin(e));
+  }
   cols_ = opt_.image_cols > 0 ? opt_.image_cols : opt_.model == VelodyneModel::Vlp16 || opt_.model == VelodyneModel::Vlp32c ? 1800 : 2048;
 }
 
@@ -242,6 +257,10 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
   if (!active_) {
     active_ = true;
     frame_ = VelodyneFrame{};
+    // About as many points as the last frame: no regrowing as they come.
+    frame_.cloud.points.reserve(last_points_);
+    frame_.cloud.ring.reserve(last_points_);
+    frame_.cloud.time.reserve(last_points_);
     frame_.index = next_index_++;
     frame_.capture_time_ns = capture_time_ns;
     frame_.image = RangeImage(velodyne_lasers(opt_.model), cols_);
@@ -266,21 +285,19 @@ void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
       const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[laser];
       if (raw == 0 || dist <= 0) continue;
       const double t_in = seq * s.seq_us + channel_offset_us(opt_.model, ch);
-      double az = std::fmod((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser], 360.0);
-      if (az < 0) az += 360.0;
-      const double a = az * kPi / 180, e = cal.elevation_deg[laser] * kPi / 180;
+      const double az = degrees_0_360((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser]);
+      const double a = az * kPi / 180, ce = cos_elev_[size_t(laser)], se = sin_elev_[size_t(laser)];
       const double t_us = double(packet_us) + g.t_us + t_in;
       if (!have_time_) start_us_ = t_us, have_time_ = true;
       double rel = t_us - start_us_;
       if (rel < -kHourUs / 2) rel += kHourUs;  // the timestamp counts microseconds past the hour
       const int ring = ring_of_[laser];
       const float refl = float(p[2]);
-      frame_.cloud.points.push_back({float(dist * std::cos(e) * std::cos(a)), float(-dist * std::cos(e) * std::sin(a)),
-                                     float(dist * std::sin(e)), refl});
+      frame_.cloud.points.push_back({float(dist * ce * std::cos(a)), float(-dist * ce * std::sin(a)), float(dist * se), refl});
       frame_.cloud.ring.push_back(ring);
       frame_.cloud.time.push_back(float(rel * 1e-6));
       // A hair of tolerance: azimuths on a bin edge (common, steps divide 360) all fall forward.
-      const int col = std::min(cols_ - 1, int(std::fmod(az + 180.0, 360.0) / 360.0 * cols_ + 1e-6));
+      const int col = std::min(cols_ - 1, int(degrees_0_360(az + 180.0) / 360.0 * cols_ + 1e-6));
       const int row = frame_.image.rows - 1 - ring;
       float& r = frame_.image.range[size_t(row) * cols_ + col];
       if (r == 0 || float(dist) < r) r = float(dist), frame_.image.intensity[size_t(row) * cols_ + col] = refl;
@@ -289,6 +306,7 @@ void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
 
 void VelodyneDecoder::end_frame() {
   active_ = false;
+  last_points_ = frame_.cloud.size() + frame_.cloud.size() / 16;
   const double thr = firings_ ? 4 * 36000.0 / double(firings_) : 0;
   const bool complete =
       firings_ >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;

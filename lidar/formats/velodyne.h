@@ -93,13 +93,14 @@ class VelodyneDecoder {
   Sink sink_;
   VelodyneStats stats_;
   std::vector<int> ring_of_;
+  std::vector<double> cos_elev_, sin_elev_;  // per laser, once: every point of a laser shares them
   int cols_ = 0;
   // The frame being assembled.
   bool active_ = false;
   uint64_t next_index_ = 0;
   VelodyneFrame frame_;
   double first_az_ = 0, last_az_ = 0, max_gap_ = 0;
-  size_t firings_ = 0;
+  size_t firings_ = 0, last_points_ = 0;
   bool have_time_ = false;
   double start_us_ = 0;
 };
