@@ -282,17 +282,44 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
   return out;
 }
 
-std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<int>& ring) {
+namespace {
+
+// Point i's ring value, checked (DataError outside 0..65535).
+size_t checked_ring(const std::vector<int>& ring, size_t i) {
+  const int r = ring[i];
+  if (r < 0 || r > 65535)
+    throw DataError("point " + std::to_string(i) + " has ring " + std::to_string(r) + ", outside 0..65535");
+  return size_t(r);
+}
+
+void check_ring_field(const PointCloud& cloud, const std::vector<int>& ring) {
   if (ring.size() != cloud.size())
     throw DataError("the ring field has " + std::to_string(ring.size()) + " entries for " +
                     std::to_string(cloud.size()) + " points");
+}
+
+// Distinct ring values with a return (a full scan needs only their count).
+int rings_with_returns(const PointCloud& cloud, const std::vector<int>& ring) {
+  check_ring_field(cloud, ring);
+  std::vector<char> seen;
+  int n = 0;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const size_t r = checked_ring(ring, i);
+    if (r >= seen.size()) seen.resize(r + 1, 0);
+    if (!seen[r] && has_return(cloud.points[i])) seen[r] = 1, ++n;
+  }
+  return n;
+}
+
+}  // namespace
+
+std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<int>& ring) {
+  check_ring_field(cloud, ring);
   std::vector<std::vector<float>> per;
   for (size_t i = 0; i < cloud.size(); ++i) {
-    const int r = ring[i];
-    if (r < 0 || r > 65535)
-      throw DataError("point " + std::to_string(i) + " has ring " + std::to_string(r) + ", outside 0..65535");
-    if (size_t(r) >= per.size()) per.resize(size_t(r) + 1);
-    if (has_return(cloud.points[i])) per[size_t(r)].push_back(elevation_deg(cloud.points[i]));
+    const size_t r = checked_ring(ring, i);
+    if (r >= per.size()) per.resize(r + 1);
+    if (has_return(cloud.points[i])) per[r].push_back(elevation_deg(cloud.points[i]));
   }
   std::vector<float> med(per.size());
   for (size_t r = 0; r < per.size(); ++r) med[r] = median_of(std::move(per[r]));
@@ -384,12 +411,10 @@ LowResProjection project_low_res(const PointCloud& scan, const SensorProfile& lo
   }
   const std::vector<int>& ids = scan.has_ring() ? scan.ring : order.ring;
   const std::string kind = scan.has_ring() ? "ring field" : "ring order (azimuth wrap-arounds)";
-  std::vector<float> elev = scan.has_ring() ? ring_elevations(scan, ids) : std::vector<float>();
   // A recovered ring always has a return.
-  const int n = scan.has_ring() ? int(std::count_if(elev.begin(), elev.end(), [](float e) { return std::isfinite(e); }))
-                                : order.rings;
+  const int n = scan.has_ring() ? rings_with_returns(scan, ids) : order.rings;
   if (n == low.rows) {
-    if (!scan.has_ring()) elev = order.elevation;
+    const std::vector<float> elev = scan.has_ring() ? ring_elevations(scan, ids) : order.elevation;
     LowResProjection out = rings_on_rows(scan, ids, elev, low, kind);
     out.rings = n;
     return out;
