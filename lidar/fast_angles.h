@@ -1,6 +1,7 @@
-// atan2 in float to about 1e-5 rad, several times faster than std::atan2:
-// for angles that bin points (rows, columns, rings), where the error is far
-// below a bin. Exact binning rules keep their own path near bin edges.
+// Angle helpers of the scan code. atan2 in float to about 1e-5 rad, several
+// times faster than std::atan2: for angles that bin points (rows, columns,
+// rings), where the error is far below a bin. Exact binning rules keep their
+// own path near bin edges.
 #pragma once
 #include <algorithm>
 #include <cmath>
@@ -22,5 +23,15 @@ __attribute__((always_inline)) inline float fast_atan2(float y, float x) {
 
 // The same in degrees.
 __attribute__((always_inline)) inline float fast_atan2_deg(float y, float x) { return fast_atan2(y, x) * (180.f / 3.14159265f); }
+
+// Degrees into [0, 360) as fmod(d, 360) and a turn added to a negative rest
+// give them, without fmod's cost where d is within a turn of that range.
+inline double mod360(double d) {
+  if (d >= 0 && d < 360) return d;
+  if (d >= 360 && d < 720) return d - 360;
+  if (d > -360 && d < 0) return d + 360;
+  d = std::fmod(d, 360.0);
+  return d < 0 ? d + 360 : d;
+}
 
 }  // namespace tulip

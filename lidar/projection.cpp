@@ -482,7 +482,7 @@ void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std:
 }
 
 // This grid's row of each full-grid row, -1 off it (rows 0, f, 2f, ... kept).
-std::vector<int> grid_rows(const SensorProfile& p) {
+std::vector<int> grid_row_table(const SensorProfile& p) {
   std::vector<int> g(size_t(p.full_rows), -1);
   for (int r = 0; r < p.rows && r * p.row_stride < p.full_rows; ++r) g[size_t(r * p.row_stride)] = r;
   return g;
@@ -492,7 +492,7 @@ void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const
                           ProjectStats& st) {
   std::vector<char> written(img.size(), 0);
   const Bins b = elevation_bins(cloud, p, t);
-  const std::vector<int> grid = grid_rows(p);
+  const std::vector<int> grid = grid_row_table(p);
   for (size_t i = 0; i < cloud.size(); ++i) {
     const Point& q = cloud.points[i];
     if (!finite(q)) {

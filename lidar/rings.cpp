@@ -21,13 +21,6 @@ double wrap180(double d) {  // into [-180, 180)
   return (d < 0 ? d + 360.0 : d) - 180.0;
 }
 
-double mod360(double d) {
-  if (d >= 360.0 && d < 720.0) return d - 360.0;  // the usual cases without fmod, which is slow
-  if (d >= -360.0 && d < 360.0) return d < 0 ? d + 360.0 : d;
-  d = std::fmod(d, 360.0);
-  return d < 0 ? d + 360.0 : d;
-}
-
 // Finite and away from the origin. Bitwise & and | on ints: branches (&& ||)
 // would stop loops over it from vectorizing.
 __attribute__((always_inline)) inline bool has_return(const Point& q) {

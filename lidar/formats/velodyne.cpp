@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <numeric>
 
+#include "lidar/fast_angles.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
@@ -17,16 +18,6 @@ uint16_t le16(const uint8_t* p) { return uint16_t(p[0] | p[1] << 8); }
 uint32_t le32(const uint8_t* p) { return uint32_t(le16(p)) | uint32_t(le16(p + 2)) << 16; }
 
 constexpr double kPi = 3.14159265358979323846;
-
-// fmod(d, 360) moved into [0, 360), without fmod's cost where d is within a
-// turn of that (every point's azimuth).
-double degrees_0_360(double d) {
-  if (d >= 0 && d < 360) return d;
-  if (d >= 360 && d < 720) return d - 360;
-  if (d > -360 && d < 0) return d + 360;
-  d = std::fmod(d, 360.0);
-  return d < 0 ? d + 360 : d;
-}
 constexpr int kBlocks = 12, kBlockBytes = 100, kChannels = 32;
 constexpr uint16_t kUpperBlock = 0xeeff, kLowerBlock = 0xddff;  // bytes FF EE / FF DD, little-endian
 constexpr uint8_t kStrongest = 0x37, kLast = 0x38, kDual = 0x39;
@@ -285,7 +276,7 @@ void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
       const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[laser];
       if (raw == 0 || dist <= 0) continue;
       const double t_in = seq * s.seq_us + channel_offset_us(opt_.model, ch);
-      const double az = degrees_0_360((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser]);
+      const double az = mod360((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser]);
       const double a = az * kPi / 180, ce = cos_elev_[size_t(laser)], se = sin_elev_[size_t(laser)];
       const double t_us = double(packet_us) + g.t_us + t_in;
       if (!have_time_) start_us_ = t_us, have_time_ = true;
@@ -297,7 +288,7 @@ void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
       frame_.cloud.ring.push_back(ring);
       frame_.cloud.time.push_back(float(rel * 1e-6));
       // A hair of tolerance: azimuths on a bin edge (common, steps divide 360) all fall forward.
-      const int col = std::min(cols_ - 1, int(degrees_0_360(az + 180.0) / 360.0 * cols_ + 1e-6));
+      const int col = std::min(cols_ - 1, int(mod360(az + 180.0) / 360.0 * cols_ + 1e-6));
       const int row = frame_.image.rows - 1 - ring;
       float& r = frame_.image.range[size_t(row) * cols_ + col];
       if (r == 0 || float(dist) < r) r = float(dist), frame_.image.intensity[size_t(row) * cols_ + col] = refl;
