@@ -16,6 +16,11 @@ option(TULIP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 if(TULIP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
+  # GCC 12 under ASan warns of uninitialized members inside std::regex and
+  # c10 headers: false positives (the members are set) in code we do not own.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
 endif()
 set(TULIP_FIXTURES "${CMAKE_SOURCE_DIR}/tests/fixtures" CACHE PATH "Reference fixtures (produced by the reference implementation)")
 

@@ -1,6 +1,6 @@
 // The sensors the capture harness decodes for: a small Ouster (8 beams,
 // 512 columns, the low-data profile; metadata in memory as the tests
-// write it) and a VLP-16. The first input byte picks one.
+// write it) and the four Velodyne models. The first input byte picks one.
 #pragma once
 #include <string>
 
@@ -8,6 +8,9 @@
 #include "tests/lidar/capture_test_util.h"
 
 namespace tulip::fuzz {
+
+// Indexed by bits 1-2 of the first byte when bit 0 is set.
+inline constexpr const char* kVelodyneSensors[4] = {"vlp16", "vlp32c", "hdl32", "hdl64"};
 
 inline const std::string& ouster_metadata_path() {
   static const std::string path = [] {
