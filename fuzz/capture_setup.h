@@ -1,6 +1,7 @@
-// The sensors the capture harness decodes for: a small Ouster (8 beams,
+// The sensors the capture harnesses decode for: a small Ouster (8 beams,
 // 512 columns, the low-data profile; metadata in memory as the tests
-// write it) and the four Velodyne models. The first input byte picks one.
+// write it) and the four Velodyne models, with captures of each encoded by
+// the test suite's packet builder.
 #pragma once
 #include <string>
 
@@ -9,8 +10,10 @@
 
 namespace tulip::fuzz {
 
-// Indexed by bits 1-2 of the first byte when bit 0 is set.
+// Indexed by a model number 0-3 taken from the input.
 inline constexpr const char* kVelodyneSensors[4] = {"vlp16", "vlp32c", "hdl32", "hdl64"};
+inline constexpr VelodyneModel kVelodyneModels[4] = {VelodyneModel::Vlp16, VelodyneModel::Vlp32c, VelodyneModel::Hdl32e,
+                                                     VelodyneModel::Hdl64e};
 
 inline const std::string& ouster_metadata_path() {
   static const std::string path = [] {
@@ -18,6 +21,19 @@ inline const std::string& ouster_metadata_path() {
     return as_file(reinterpret_cast<const uint8_t*>(json.data()), json.size(), "meta.json");
   }();
   return path;
+}
+
+// A whole turn at 1 degree a firing where it fits in the harnesses' 64 KiB
+// (12 firings a packet); a few packets of the others (HDL-64E, dual return).
+inline std::string velodyne_capture(int model, bool dual) {
+  testing::VeloSpec v;
+  v.model = kVelodyneModels[model];
+  if (dual) v.mode = 0x39;
+  v.packets = 4;
+  if (testing::velo_firings_per_packet(v) == 12) v.step = 100, v.start = 0, v.packets = 30;
+  testing::PcapBuilder b;
+  for (int p = 0; p < v.packets; ++p) b.datagram(testing::velodyne_packet(v, p), 2368, uint64_t(p) * 1000000);
+  return b.bytes;
 }
 
 }  // namespace tulip::fuzz

@@ -55,6 +55,13 @@ put("fuzz_profile", "uniform.json", '{"name": "mine", "rows": 16, "cols": 512, "
     '"fov_up": 15, "fov_down": -15}')
 put("fuzz_profile", "table.json", '{"name": "t", "rows": 4, "cols": 8, "max_range": 50, '
     '"elevation_table": [-10, -3, 0, 5]}')
+# Velodyne tables: the first byte picks the model (0 vlp16, 1 vlp32c, 2 hdl32, 3 hdl64).
+for model, lasers in ((0, 16), (1, 32), (2, 32), (3, 64)):
+    elev = ", ".join("%g" % (-25 + i * 40.0 / lasers) for i in range(lasers))
+    az = ", ".join("%g" % ((i % 4 - 1.5) * 1.2) for i in range(lasers))
+    dist = ", ".join("%g" % (1.2 + 0.01 * i) for i in range(lasers))
+    put("fuzz_velodyne_calibration", "model%d.json" % model, chr(model) + '{"elevation_deg": [%s], '
+        '"azimuth_offset_deg": [%s], "distance_offset_m": [%s], "distance_unit_m": 0.002}' % (elev, az, dist))
 
 # A state dict {"w": tensor[2]} as torch.save writes it.
 torch = types.ModuleType("torch")
@@ -98,8 +105,8 @@ pkl = buf.getvalue()
 put("fuzz_pickle", "state_dict.pkl", pkl)
 zbuf = io.BytesIO()
 with zipfile.ZipFile(zbuf, "w", zipfile.ZIP_STORED) as z:
-    z.writestr("archive/data.pkl", pkl)
-    z.writestr("archive/byteorder", "little")
-    z.writestr("archive/data/0", struct.pack("<2f", 1.5, -2.0))
-    z.writestr("archive/version", "3\n")
+    # Fixed record times: the same bytes on every run.
+    for name, data in (("archive/data.pkl", pkl), ("archive/byteorder", "little"),
+                       ("archive/data/0", struct.pack("<2f", 1.5, -2.0)), ("archive/version", "3\n")):
+        z.writestr(zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0)), data)
 put("fuzz_archive", "state_dict.pth", zbuf.getvalue())

@@ -9,7 +9,7 @@ seconds="$2"
 root="$(cd "$(dirname "$0")/.." && pwd)"
 status=0
 export LSAN_OPTIONS="suppressions=$root/fuzz/lsan.supp:print_suppressions=0"
-printf '%-22s %12s %10s %9s\n' harness executions exec/s findings
+printf '%-26s %12s %10s %9s\n' harness executions exec/s findings
 for bin in "$build"/fuzz_*; do
   [ -x "$bin" ] || continue
   name="$(basename "$bin")"
@@ -25,7 +25,7 @@ for bin in "$build"/fuzz_*; do
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
   rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | grep -o '[0-9]*$' || echo 0)
   found=$(find "$findings" -type f | wc -l)
-  printf '%-22s %12s %10s %9s\n' "$name" "${execs:-0}" "${rate:-0}" "$found"
+  printf '%-26s %12s %10s %9s\n' "$name" "${execs:-0}" "${rate:-0}" "$found"
   if [ "$rc" -ne 0 ] || [ "$found" -ne 0 ]; then
     status=1
     echo "  $name: exit $rc; see $log" >&2

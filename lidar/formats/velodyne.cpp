@@ -79,9 +79,12 @@ void check_calibration(const VelodyneCalibration& c, int lasers, const std::stri
   if (c.distance_offset_m.size() != n) throw bad("distance_offset_m", "needs one entry per laser");
   for (double e : c.elevation_deg)
     if (!std::isfinite(e) || std::abs(e) > 90) throw bad("elevation_deg", "has an angle outside [-90, 90]");
-  for (size_t i = 0; i < n; ++i)
-    if (!std::isfinite(c.azimuth_offset_deg[i]) || !std::isfinite(c.distance_offset_m[i]))
-      throw bad("azimuth_offset_deg / distance_offset_m", "has a non-finite entry");
+  // Real corrections are a few degrees and centimetres; bounds keep every
+  // decoded point finite whatever a file holds.
+  for (size_t i = 0; i < n; ++i) {
+    if (!(std::abs(c.azimuth_offset_deg[i]) <= 180)) throw bad("azimuth_offset_deg", "has an entry outside [-180, 180]");
+    if (!(std::abs(c.distance_offset_m[i]) <= 10)) throw bad("distance_offset_m", "has an entry outside [-10, 10] m");
+  }
   if (!(c.distance_unit_m > 0 && c.distance_unit_m < 1)) throw bad("distance_unit_m", "must be in (0, 1) m");
 }
 

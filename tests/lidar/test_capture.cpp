@@ -615,6 +615,16 @@ TEST(VelodyneCalibration, TableFilesAndTheirErrors) {
                                      ", \"distance_unit_m\": 5}");
   expect_error([&] { read_velodyne_calibration(dir / "unit.json", VelodyneModel::Vlp16); }, dir / "unit.json",
                "`distance_unit_m`");
+  // Offsets no sensor has (a turn, a kilometre) are refused, not decoded into points.
+  const std::string sixteen = json_array(std::vector<double>(16, 1.0));
+  write_bytes(dir / "turn.json", "{\"elevation_deg\": " + sixteen + ", \"azimuth_offset_deg\": " +
+                                     json_array(std::vector<double>(16, 400.0)) + "}");
+  expect_error([&] { read_velodyne_calibration(dir / "turn.json", VelodyneModel::Vlp16); }, dir / "turn.json",
+               "`azimuth_offset_deg` has an entry outside [-180, 180]");
+  write_bytes(dir / "far.json", "{\"elevation_deg\": " + sixteen + ", \"distance_offset_m\": " +
+                                    json_array(std::vector<double>(16, -1e3)) + "}");
+  expect_error([&] { read_velodyne_calibration(dir / "far.json", VelodyneModel::Vlp16); }, dir / "far.json",
+               "`distance_offset_m` has an entry outside [-10, 10] m");
   // The nominal HDL-64E table is monotonic: ring order = laser order, lowest beam = ring 0.
   const VelodyneCalibration d = velodyne_default_calibration(VelodyneModel::Hdl64e);
   EXPECT_DOUBLE_EQ(d.elevation_deg.front(), 2.0);
