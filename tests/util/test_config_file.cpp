@@ -55,3 +55,41 @@ TEST(ConfigFile, YamlIntegersBeyond64BitsAreNumbers) {
   EXPECT_DOUBLE_EQ(j["neg"].get<double>(), -99999999999999999999.0);
   EXPECT_EQ(yaml_to_json("a: 9223372036854775807\n", "t.yaml")["a"], 9223372036854775807LL);
 }
+
+// Number forms are told apart as the YAML core schema does (quoted or not a
+// number: a string).
+TEST(ConfigFile, YamlNumberFormsAndWhatStaysAString) {
+  const auto j = yaml_to_json(
+      "a: 5\nb: +5\nc: -5\nd: 5.\ne: .5\nf: 1e5\ng: 1E+5\nh: -1.5e-3\n"
+      "s1: .\ns2: +\ns3: 1e\ns4: e5\ns5: 1.2.3\ns6: 0x10\ns7: 1_000\ns8: .inf\ns9: 12a\ns10: 1e5x\n",
+      "t.yaml");
+  for (const char* k : {"a", "b", "c"}) EXPECT_TRUE(j[k].is_number_integer()) << k;
+  EXPECT_EQ(j["b"], 5);
+  EXPECT_EQ(j["c"], -5);
+  for (const char* k : {"d", "e", "f", "g", "h"}) EXPECT_TRUE(j[k].is_number_float()) << k;
+  EXPECT_DOUBLE_EQ(j["e"].get<double>(), 0.5);
+  EXPECT_DOUBLE_EQ(j["g"].get<double>(), 1e5);
+  EXPECT_DOUBLE_EQ(j["h"].get<double>(), -1.5e-3);
+  for (const char* k : {"s1", "s2", "s3", "s4", "s5", "s6", "s7", "s8", "s9", "s10"}) EXPECT_TRUE(j[k].is_string()) << k;
+  EXPECT_EQ(j["s8"], ".inf");
+}
+
+// Found by fuzz_config: a scalar of 19,700 digits overflowed the stack (the
+// number patterns were matched with std::regex, which recurses per
+// character). A megabyte scalar reads; a number beyond a double's range is
+// an error naming the file, as in JSON.
+TEST(ConfigFile, LongYamlScalarsReadAndHugeNumbersAreErrors) {
+  const std::string mega(1 << 20, '7');
+  const auto j = yaml_to_json("word: " + std::string(1 << 20, 'x') + "\nfrac: 0." + mega + "\n", "t.yaml");
+  EXPECT_EQ(j["word"].get<std::string>().size(), size_t(1) << 20);
+  EXPECT_NEAR(j["frac"].get<double>(), 0.7777777, 1e-6);
+  for (const std::string& bad : {"n: " + mega + "\n", "n: 1e999\n", "n: -" + mega + ".5\n"}) {
+    try {
+      yaml_to_json(bad, "big.yaml");
+      FAIL() << "no error for " << bad.substr(0, 20);
+    } catch (const DataError& e) {
+      EXPECT_NE(std::string(e.what()).find("big.yaml"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("number out of range"), std::string::npos) << e.what();
+    }
+  }
+}
