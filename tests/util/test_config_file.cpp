@@ -83,7 +83,7 @@ TEST(ConfigFile, LongYamlScalarsReadAndHugeNumbersAreErrors) {
   const auto j = yaml_to_json("word: " + std::string(1 << 20, 'x') + "\nfrac: 0." + mega + "\n", "t.yaml");
   EXPECT_EQ(j["word"].get<std::string>().size(), size_t(1) << 20);
   EXPECT_NEAR(j["frac"].get<double>(), 0.7777777, 1e-6);
-  for (const std::string& bad : {"n: " + mega + "\n", "n: 1e999\n", "n: -" + mega + ".5\n"}) {
+  for (const std::string& bad : {"n: " + mega + "\n", std::string("n: 1e999\n"), "n: -" + mega + ".5\n"}) {
     try {
       yaml_to_json(bad, "big.yaml");
       FAIL() << "no error for " << bad.substr(0, 20);
