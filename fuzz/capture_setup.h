@@ -10,10 +10,8 @@
 
 namespace tulip::fuzz {
 
-// Indexed by a model number 0-3 taken from the input.
+// The names `--sensor` takes, indexed by a model number 0-3 from the input.
 inline constexpr const char* kVelodyneSensors[4] = {"vlp16", "vlp32c", "hdl32", "hdl64"};
-inline constexpr VelodyneModel kVelodyneModels[4] = {VelodyneModel::Vlp16, VelodyneModel::Vlp32c, VelodyneModel::Hdl32e,
-                                                     VelodyneModel::Hdl64e};
 
 inline const std::string& ouster_metadata_path() {
   static const std::string path = [] {
@@ -27,7 +25,7 @@ inline const std::string& ouster_metadata_path() {
 // (12 firings a packet); a few packets of the others (HDL-64E, dual return).
 inline std::string velodyne_capture(int model, bool dual) {
   testing::VeloSpec v;
-  v.model = kVelodyneModels[model];
+  v.model = velodyne_model_from_name(kVelodyneSensors[model]);
   if (dual) v.mode = 0x39;
   v.packets = 4;
   if (testing::velo_firings_per_packet(v) == 12) v.step = 100, v.start = 0, v.packets = 30;
