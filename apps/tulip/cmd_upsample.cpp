@@ -198,7 +198,8 @@ class CaptureFeed {
 int run_capture(const Args& a, Upsampler& up) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
-  const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
+  CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
+  opt.image = false;  // the stream projects the clouds with the model's profile
   const fs::path target = cli::folder_target(a.output), staging = cli::staging_folder(target);
   std::map<std::string, size_t> rows_from;  // only the stream's reader thread adds to it
   Progress line;

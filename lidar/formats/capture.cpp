@@ -91,6 +91,7 @@ CaptureStats read_velodyne(const std::string& path, const CaptureOptions& opt,
   vo.model = velodyne_model_from_name(opt.velodyne_sensor);
   vo.echo = opt.echo;
   vo.image_cols = opt.image_cols;
+  vo.image = opt.image;
   if (!opt.velodyne_calibration.empty()) vo.calibration = read_velodyne_calibration(opt.velodyne_calibration, vo.model);
   const int port = opt.udp_port > 0 ? opt.udp_port : kVelodyneDataPort;
   CaptureStats st;

@@ -19,6 +19,7 @@ struct CaptureOptions {
   std::string velodyne_calibration;  // optional per-laser table (JSON, see velodyne.h)
   VelodyneReturn echo = VelodyneReturn::Strongest;
   int image_cols = 0;                // Velodyne range-image width (0: the model's default)
+  bool image = true;                 // Velodyne: false = clouds only, CaptureFrame::image empty
   int udp_port = 0;                  // 0: the metadata's lidar port (Ouster) or 2368 (Velodyne)
 };
 

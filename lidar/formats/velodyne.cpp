@@ -9,6 +9,7 @@
 #include "lidar/fast_angles.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/simd.h"
 
 namespace tulip {
 
@@ -257,7 +258,7 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
     frame_.cloud.time.reserve(last_points_);
     frame_.index = next_index_++;
     frame_.capture_time_ns = capture_time_ns;
-    frame_.image = RangeImage(velodyne_lasers(opt_.model), cols_);
+    if (opt_.image) frame_.image = RangeImage(velodyne_lasers(opt_.model), cols_);
     first_az_ = last_az_ = az;
     max_gap_ = 0, firings_ = 0, have_time_ = false;
   }
@@ -266,36 +267,59 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
   ++firings_;
 }
 
+// sin and cos of every azimuth of a firing sequence, in one pass the compiler
+// vectorizes (per point, the one costly step of decoding).
+namespace {
+TULIP_CLONES
+void sincos_deg(const double* deg, int n, float* s, float* c) {
+  for (int i = 0; i < n; ++i) fast_sincos_deg(deg[i], s[i], c[i]);
+}
+}  // namespace
+
+double VelodyneDecoder::azimuth_deg(const Group& g, int laser, double t_in) const {
+  return mod360((g.az + g.rate * t_in) / 100.0 - opt_.calibration.azimuth_offset_deg[size_t(laser)]);
+}
+
 void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
   const Spec s = spec_of(opt_.model);
   const VelodyneCalibration& cal = opt_.calibration;
   const bool vlp16 = opt_.model == VelodyneModel::Vlp16;
   const int ch0 = vlp16 ? seq * 16 : 0, ch1 = vlp16 ? ch0 + 16 : kChannels;
+  auto laser_of = [&](int k, int ch) { return g.laser_base[k] + (vlp16 ? ch % 16 : ch); };
+  auto t_in_of = [&](int ch) { return seq * s.seq_us + channel_offset_us(opt_.model, ch); };
+  double az[2 * kChannels];
+  float sn[2 * kChannels], cs[2 * kChannels];
+  int n = 0;
   for (int k = 0; k < g.count; ++k)
-    for (int ch = ch0; ch < ch1; ++ch) {
+    for (int ch = ch0; ch < ch1; ++ch) az[n++] = azimuth_deg(g, laser_of(k, ch), t_in_of(ch));
+  sincos_deg(az, n, sn, cs);
+  for (int k = 0, i = 0; k < g.count; ++k)
+    for (int ch = ch0; ch < ch1; ++ch, ++i) {
       const uint8_t* p = g.block[k] + 4 + 3 * ch;
       const uint16_t raw = le16(p);
-      const int laser = g.laser_base[k] + (vlp16 ? ch % 16 : ch);
-      const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[laser];
+      const int laser = laser_of(k, ch);
+      const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[size_t(laser)];
       if (raw == 0 || dist <= 0) continue;
-      const double t_in = seq * s.seq_us + channel_offset_us(opt_.model, ch);
-      const double az = mod360((g.az + g.rate * t_in) / 100.0 - cal.azimuth_offset_deg[laser]);
-      const double a = az * kPi / 180, ce = cos_elev_[size_t(laser)], se = sin_elev_[size_t(laser)];
-      const double t_us = double(packet_us) + g.t_us + t_in;
+      const double t_us = double(packet_us) + g.t_us + t_in_of(ch);
       if (!have_time_) start_us_ = t_us, have_time_ = true;
       double rel = t_us - start_us_;
       if (rel < -kHourUs / 2) rel += kHourUs;  // the timestamp counts microseconds past the hour
-      const int ring = ring_of_[laser];
+      const double ce = cos_elev_[size_t(laser)], se = sin_elev_[size_t(laser)];
       const float refl = float(p[2]);
-      frame_.cloud.points.push_back({float(dist * ce * std::cos(a)), float(-dist * ce * std::sin(a)), float(dist * se), refl});
-      frame_.cloud.ring.push_back(ring);
+      frame_.cloud.points.push_back({float(dist * ce * cs[i]), float(-dist * ce * sn[i]), float(dist * se), refl});
+      frame_.cloud.ring.push_back(ring_of_[size_t(laser)]);
       frame_.cloud.time.push_back(float(rel * 1e-6));
-      // A hair of tolerance: azimuths on a bin edge (common, steps divide 360) all fall forward.
-      const int col = std::min(cols_ - 1, int(mod360(az + 180.0) / 360.0 * cols_ + 1e-6));
-      const int row = frame_.image.rows - 1 - ring;
-      float& r = frame_.image.range[size_t(row) * cols_ + col];
-      if (r == 0 || float(dist) < r) r = float(dist), frame_.image.intensity[size_t(row) * cols_ + col] = refl;
+      if (opt_.image) add_to_image(ring_of_[size_t(laser)], az[i], float(dist), refl);
     }
+}
+
+// A hair of tolerance in the column: azimuths on a bin edge (common, steps
+// divide 360) all fall forward. The nearest return keeps a pixel.
+void VelodyneDecoder::add_to_image(int ring, double az, float dist, float refl) {
+  const int col = std::min(cols_ - 1, int(mod360(az + 180.0) / 360.0 * cols_ + 1e-6));
+  const size_t at = size_t(frame_.image.rows - 1 - ring) * size_t(cols_) + size_t(col);
+  float& r = frame_.image.range[at];
+  if (r == 0 || dist < r) r = dist, frame_.image.intensity[at] = refl;
 }
 
 void VelodyneDecoder::end_frame() {

@@ -42,6 +42,7 @@ struct VelodyneOptions {
   VelodyneReturn echo = VelodyneReturn::Strongest;
   VelodyneCalibration calibration;  // empty elevation_deg: the model's default
   int image_cols = 0;               // range image width; 0: 1800 for VLP, 2048 for HDL
+  bool image = true;                // false: clouds only (the image is a pass more per point)
 };
 
 struct VelodyneFrame {
@@ -54,6 +55,7 @@ struct VelodyneFrame {
   // lasers x image_cols, row 0 = top beam, column = azimuth bin with the
   // rear at column 0 and forward at the centre, clockwise (as Ouster's);
   // the nearer return wins a shared pixel. Intensity = reflectivity 0-255.
+  // Empty when VelodyneOptions::image is false.
   RangeImage image;
 };
 
@@ -87,6 +89,8 @@ class VelodyneDecoder {
   bool packet_ok(const uint8_t* data);
   void advance(double azimuth_cdeg, uint64_t capture_time_ns);
   void emit_points(const Group& g, int seq, uint32_t packet_time_us);
+  double azimuth_deg(const Group& g, int laser, double t_in_us) const;
+  void add_to_image(int ring, double az_deg, float dist, float refl);
   void end_frame();
 
   VelodyneOptions opt_;

@@ -562,6 +562,18 @@ TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
     size_t differ = 0;
     for (size_t i = 0; i < img.size(); ++i) differ += std::abs(img.range[i] - f.image.range[i]) > 1e-4f;
     EXPECT_LE(differ, img.size() / 1000) << differ;
+    // Clouds only: the same points, no image.
+    opt.image = false;
+    const auto clouds = read_frames(dir / "v.pcap", opt);
+    ASSERT_EQ(clouds.size(), 1u);
+    EXPECT_EQ(clouds[0].image.size(), 0u);
+    ASSERT_EQ(clouds[0].cloud.size(), f.cloud.size());
+    for (size_t i = 0; i < f.cloud.size(); ++i) {
+      const Point &p = clouds[0].cloud.points[i], &q = f.cloud.points[i];
+      ASSERT_TRUE(p.x == q.x && p.y == q.y && p.z == q.z && p.intensity == q.intensity) << i;
+    }
+    EXPECT_EQ(clouds[0].cloud.ring, f.cloud.ring);
+    EXPECT_EQ(clouds[0].cloud.time, f.cloud.time);
   }
 }
 
