@@ -1,8 +1,10 @@
 // `tulip bench upsample`: whole scans through `tulip upsample`'s folder path,
 // end to end (read .bin, project, network, unproject, write .ply) in frames/s,
 // beside the network alone on the same frames: one frame after another, and
-// with the stages overlapped (infer/upsample_stream.h). Simulated KITTI scans
-// written to a scratch folder, so it needs no data.
+// with the stages overlapped (infer/upsample_stream.h). Then a capture the
+// same way (decode, project, network, unproject, write): --capture, or a
+// simulated HDL-64E one. Simulated KITTI scans written to a scratch folder,
+// so it needs no data.
 #include <unistd.h>
 
 #include <algorithm>
@@ -10,6 +12,8 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -17,6 +21,7 @@
 #include <torch/torch.h>
 
 #include "apps/tulip/bench.h"
+#include "apps/tulip/convert_capture.h"
 #include "apps/tulip/options.h"
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
@@ -32,7 +37,8 @@ namespace bench_upsample {  // named per file: the CLI is a unity build
 namespace fs = std::filesystem;
 
 struct Options {
-  std::string checkpoint, profile = "kitti";
+  std::string checkpoint, profile = "kitti", capture;
+  CaptureConvertArgs capture_reader;
   int frames = 20, batch = 1, threads = 2, rounds = 3;
   double sensor_hz = 10;
   Precision precision = Precision::automatic;
@@ -123,42 +129,160 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// The three ways on the same files, side by side; the network alone and
-// overlapped in alternating rounds, each round's ratio on the same few
-// seconds of a shared machine.
+// The network alone and overlapped in alternating rounds, each round's
+// ratio on the same few seconds of a shared machine.
+struct Rounds {
+  double network = 0, stream = 0, ratio = 0;  // seconds a frame, medians
+  std::string ratios;                         // each round's, in %
+  StreamStats last;
+};
+
+Rounds alternate(int rounds, const std::function<double()>& network_s, const std::function<StreamStats()>& stream) {
+  std::vector<double> network, per_frame, ratio;
+  Rounds r;
+  for (int i = 0; i < rounds; ++i) {
+    network.push_back(network_s());
+    r.last = stream();
+    per_frame.push_back(r.last.wall_s / double(std::max<size_t>(1, r.last.frames)));
+    ratio.push_back(network.back() / per_frame.back());
+    r.ratios += (r.ratios.empty() ? "" : ", ") + std::to_string(int(std::lround(100 * ratio.back()))) + "%";
+  }
+  r.network = median(network), r.stream = median(per_frame), r.ratio = median(ratio);
+  return r;
+}
+
+void print_rounds(const Rounds& r, int rounds, const char* overlapped, double sensor_hz) {
+  std::printf("  network only      %7.1f ms a frame  %6.2f frames/s  (median of %d rounds)\n", 1e3 * r.network,
+              1 / r.network, rounds);
+  std::printf("  %-17s %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate (rounds: %s)\n", overlapped,
+              1e3 * r.stream, 1 / r.stream, 100 * r.ratio, r.ratios.c_str());
+  const double n = double(std::max<size_t>(1, r.last.frames));
+  std::printf("    busy per frame (last round, sharing the cores): read+project %.1f ms, network %.1f ms, "
+              "unproject+write %.1f ms\n",
+              1e3 * r.last.read_s / n, 1e3 * r.last.network_s / n, 1e3 * r.last.write_s / n);
+  std::printf("  a %.0f Hz sensor: %s (%.2f frames/s overlapped)\n", sensor_hz,
+              1 / r.stream >= sensor_hz ? "real time" : "NOT real time", 1 / r.stream);
+}
+
+// The three ways on the same files, side by side.
 void measure(Upsampler& up, const std::vector<std::string>& files, const fs::path& dir, const Options& o) {
   std::string rows_from;
   up.read_input(files[0], &rows_from);
   std::printf("  rows: %s\n", rows_from.c_str());
-  const double n = double(files.size());
   const SerialTimes t = one_after_another(up, files, dir, o.batch);
-  std::vector<double> network, stream, ratio;
-  StreamStats s;
-  for (int r = 0; r < o.rounds; ++r) {
-    network.push_back(network_only(up, files, o.batch));
-    s = overlapped(up, files, dir, o.batch);
-    stream.push_back(s.wall_s / n);
-    ratio.push_back(network.back() / stream.back());
-  }
-  const double net = median(network), str = median(stream);
-  std::string rounds;
-  for (double q : ratio) rounds += (rounds.empty() ? "" : ", ") + std::to_string(int(std::lround(100 * q))) + "%";
-  std::printf("  network only      %7.1f ms a frame  %6.2f frames/s  (median of %d rounds)\n", 1e3 * net, 1 / net,
-              o.rounds);
+  const Rounds r = alternate(
+      o.rounds, [&] { return network_only(up, files, o.batch); }, [&] { return overlapped(up, files, dir, o.batch); });
   std::printf("  one after another %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate\n", 1e3 * t.all,
-              1 / t.all, 100 * net / t.all);
+              1 / t.all, 100 * r.network / t.all);
   std::printf("    per frame: read+project %.1f ms, network %.1f ms, unproject %.1f ms, write %.1f ms\n", 1e3 * t.read,
               1e3 * t.network, 1e3 * t.finish, 1e3 * t.write);
-  std::printf("  overlapped        %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate (rounds: %s)\n",
-              1e3 * str, 1 / str, 100 * median(ratio), rounds.c_str());
-  std::printf("    busy per frame (last round, sharing the cores): read+project %.1f ms, network %.1f ms, "
-              "unproject+write %.1f ms\n",
-              1e3 * s.read_s / n, 1e3 * s.network_s / n, 1e3 * s.write_s / n);
-  std::printf("  a %.0f Hz sensor: %s (%.2f frames/s overlapped)\n", o.sensor_hz,
-              1 / str >= o.sensor_hz ? "real time" : "NOT real time", 1 / str);
+  print_rounds(r, o.rounds, "overlapped", o.sensor_hz);
+}
+
+// ------------------------------------------------------------------ captures
+
+void put_le(std::string& s, size_t at, uint32_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i) s[at + size_t(i)] = char((v >> (8 * i)) & 0xff);
+}
+void put_be16(std::string& s, size_t at, size_t v) { s[at] = char((v >> 8) & 0xff), s[at + 1] = char(v & 0xff); }
+
+// One pcap record: Ethernet, IPv4 and UDP headers (no checksums) around a payload.
+void pcap_record(std::string& out, const std::string& payload, uint64_t t_us, uint16_t port) {
+  std::string f(42, '\0');
+  f[12] = 0x08;                                            // EtherType IPv4
+  f[14] = 0x45, put_be16(f, 16, 28 + payload.size());     // IPv4 header of 20 bytes, total length
+  f[22] = 64, f[23] = 17;                                  // TTL, UDP
+  put_be16(f, 34, port), put_be16(f, 36, port), put_be16(f, 38, 8 + payload.size());
+  f += payload;
+  std::string h(16, '\0');
+  put_le(h, 0, uint32_t(t_us / 1000000), 4), put_le(h, 4, uint32_t(t_us % 1000000), 4);
+  put_le(h, 8, uint32_t(f.size()), 4), put_le(h, 12, uint32_t(f.size()), 4);
+  out += h + f;
+}
+
+// An HDL-64E capture of simulated scans of profile p (64 rows): row r is
+// laser r (the nominal table's lasers fall in elevation from 0 to 63, as
+// rows do), 2048 firings a turn as the sensor fires at 10 Hz, six firings
+// (upper + lower block pairs) a packet.
+std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::path& dir) {
+  const RayTable rays = make_ray_table(p);
+  const SceneConfig scene = default_scene_config(p);
+  constexpr int kFirings = 2048;
+  std::string pcap(24, '\0');
+  put_le(pcap, 0, 0xa1b2c3d4, 4), put_le(pcap, 4, 2, 2), put_le(pcap, 6, 4, 2), put_le(pcap, 16, 65535, 4);
+  put_le(pcap, 20, 1, 4);
+  std::string packet(1206, '\0');
+  uint64_t t_us = 0;
+  for (int turn = 0, slot = 0; turn < turns; ++turn) {
+    const RangeImage img = simulate_sample(rays, scene, SimConfig{}, uint64_t(2000 + turn));
+    for (int f = 0; f < kFirings; ++f, t_us += 48) {
+      const int col = f * img.cols / kFirings;
+      for (int half = 0; half < 2; ++half) {
+        const size_t at = size_t(2 * slot + half) * 100;
+        put_le(packet, at, half ? 0xddff : 0xeeff, 2);
+        put_le(packet, at + 2, uint32_t(f * 36000 / kFirings), 2);
+        for (int ch = 0; ch < 32; ++ch) {
+          const int row = 32 * half + ch;
+          const float r = row < img.rows ? img.range[size_t(row) * size_t(img.cols) + size_t(col)] : 0.f;
+          put_le(packet, at + 4 + 3 * size_t(ch), r > 0 && r < 130 ? uint32_t(r / 0.002f) : 0, 2);
+          packet[at + 6 + 3 * size_t(ch)] = char(std::min(255.f, 255 * img.intensity[size_t(row) * size_t(img.cols) + size_t(col)]));
+        }
+      }
+      if (++slot == 6) {
+        put_le(packet, 1200, uint32_t(t_us % 3600000000ull), 4);
+        pcap_record(pcap, packet, 1700000000000000ull + t_us, 2368);
+        slot = 0;
+      }
+    }
+  }
+  const fs::path path = dir / "hdl64.pcap";
+  std::ofstream(path, std::ios::binary).write(pcap.data(), std::streamsize(pcap.size()));
+  return path.string();
+}
+
+// Seconds a frame to decode the capture into clouds alone (one thread).
+double decode_only(const std::string& path, const CaptureOptions& opt, size_t* frames) {
+  CaptureOptions o = opt;
+  o.image = false;
+  const double t0 = now_s();
+  *frames = read_capture(path, o, [](CaptureFrame&) { return true; }).frames_complete;
+  return (now_s() - t0) / double(std::max<size_t>(1, *frames));
+}
+
+void measure_capture(Upsampler& up, const std::string& path, const CaptureOptions& opt, const fs::path& dir,
+                     const Options& o) {
+  size_t frames = 0;
+  const double decode = decode_only(path, opt, &frames);
+  if (frames == 0) throw file_error(path, "has no complete frame");
+  std::vector<Image> inputs;
+  CaptureOptions clouds = opt;
+  clouds.image = false;
+  read_capture(path, clouds, [&](CaptureFrame& f) {
+    inputs.push_back(up.network_input(up.low_image(f.cloud, path)));
+    return true;
+  });
+  StreamOptions so;
+  so.batch = o.batch;
+  auto network = [&] {
+    up.predict({inputs[0]}, 1);
+    const double t0 = now_s();
+    up.predict(inputs, o.batch);
+    return (now_s() - t0) / double(inputs.size());
+  };
+  auto stream = [&] {
+    return upsample_capture(
+        up, path, opt, [&](size_t i, const UpsampleResult& r) { write_scan(out_of(dir, i), r.cloud); },
+        [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+  };
+  std::printf("  %zu complete frame%s; decoding alone %.1f ms a frame (clouds, one thread)\n", frames,
+              frames == 1 ? "" : "s", 1e3 * decode);
+  print_rounds(alternate(o.rounds, network, stream), o.rounds, "tulip upsample", o.sensor_hz);
 }
 
 int run(const Options& o) {
+  if (!o.capture.empty() && !o.capture_reader.given())
+    throw UsageError("--capture " + o.capture + ": give --meta META.json (Ouster) or --sensor MODEL (Velodyne)");
+  const CaptureOptions capture = o.capture.empty() ? CaptureOptions{} : capture_options(o.capture_reader, o.capture, 0);
   at::set_num_threads(o.threads);
   UpsamplerOptions uo;
   uo.checkpoint = o.checkpoint;
@@ -180,11 +304,21 @@ int run(const Options& o) {
   std::printf("%d-ring scans (whole scans of %s, rows 0, %d, ... kept: the evaluation case):\n", p.full_rows,
               p.name.c_str(), up.factor());
   measure(up, write_scans(p, o.frames, 1, dir), dir, o);
+  if (!o.capture.empty()) {
+    std::printf("capture %s (decoded, projected, upsampled and written as `tulip upsample` does):\n", o.capture.c_str());
+    measure_capture(up, o.capture, capture, dir, o);
+  } else if (p.full_rows == 64) {
+    std::printf("a simulated HDL-64E capture (%d turns of simulated %s scans as packets, 2048 firings a turn; "
+                "--capture for yours):\n", o.frames + 2, p.name.c_str());
+    CaptureOptions opt;
+    opt.velodyne_sensor = "hdl64";
+    measure_capture(up, write_hdl64_capture(p, o.frames + 2, dir), opt, dir, o);
+  }
   return 0;
 }
 
 BenchRegistrar reg(
-    {"upsample", "Whole scans end to end (read, project, network, unproject, write): frames/s vs the network alone",
+    {"upsample", "Scans and a capture end to end (read, project, network, unproject, write): frames/s vs the network alone",
      [](CLI::App& app) -> std::function<int()> {
        auto o = std::make_shared<Options>();
        cli::add_checkpoint(app, o->checkpoint, "the model shipped for --profile");
@@ -196,6 +330,8 @@ BenchRegistrar reg(
        app.add_option("--threads", o->threads, "Intra-op threads")->capture_default_str();
        app.add_option("--sensor-hz", o->sensor_hz, "Frame rate to compare with")->capture_default_str();
        add_precision(app, o->precision);
+       app.add_option("--capture", o->capture, "A capture (.pcap) to measure too, with its reader's options below");
+       add_capture_reader_options(app, o->capture_reader);
        return [o] {
          Options v = *o;
          v.frames = std::max(1, v.frames);

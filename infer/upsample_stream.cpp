@@ -102,6 +102,37 @@ void write_stage(const Upsampler& up, const std::function<void(size_t, const Ups
   }
 }
 
+// A capture's clouds, decoded on a thread of their own two frames ahead of
+// the stream; the thread stops (and is joined) with this object.
+class CaptureFeed {
+ public:
+  CaptureFeed(const std::string& path, const CaptureOptions& opt)
+      : thread_([this, path, opt] {
+          try {
+            read_capture(path, opt, [&](CaptureFrame& f) { return clouds_.push(std::move(f.cloud)); });
+          } catch (...) {
+            error_ = std::current_exception();
+          }
+          clouds_.close();
+        }) {}
+  ~CaptureFeed() { stop(); }
+  std::optional<PointCloud> next() { return clouds_.pop(); }
+  // After the last frame: what the decoder failed with, if anything.
+  void finish() {
+    stop();
+    if (error_) std::rethrow_exception(error_);
+  }
+
+ private:
+  void stop() {
+    clouds_.close();  // a decoder still reading sees its next push fail
+    if (thread_.joinable()) thread_.join();
+  }
+  BoundedQueue<PointCloud> clouds_{2};
+  std::exception_ptr error_;
+  std::thread thread_;  // last: starts once the members it uses exist
+};
+
 }  // namespace
 
 StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<RangeImage(size_t)>& read,
@@ -147,6 +178,29 @@ StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<Ran
   if (sh.error) std::rethrow_exception(sh.error);
   sh.stats.wall_s = since(start);
   return sh.stats;
+}
+
+StreamStats upsample_capture(Upsampler& up, const std::string& path, const CaptureOptions& capture,
+                             const std::function<void(size_t, const UpsampleResult&)>& write,
+                             const std::function<void(size_t, const std::string&)>& on_error,
+                             const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt,
+                             std::map<std::string, size_t>* rows_from) {
+  CaptureOptions o = capture;
+  o.image = false;  // the stream places the clouds with the model's profile
+  CaptureFeed feed(path, o);
+  const StreamStats st = upsample_stream(
+      up,
+      [&](size_t i) -> std::optional<RangeImage> {
+        std::optional<PointCloud> c = feed.next();
+        if (!c) return std::nullopt;
+        std::string how;
+        RangeImage low = up.low_image(*c, path + " frame " + std::to_string(i), &how);
+        if (rows_from) ++(*rows_from)[how];  // only the reader thread adds to it
+        return low;
+      },
+      write, on_error, progress, opt);
+  feed.finish();
+  return st;
 }
 
 }  // namespace tulip

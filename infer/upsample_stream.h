@@ -10,10 +10,12 @@
 #pragma once
 #include <cstddef>
 #include <functional>
+#include <map>
 #include <optional>
 #include <string>
 
 #include "infer/upsampler.h"
+#include "lidar/formats/capture.h"
 
 namespace tulip {
 
@@ -48,5 +50,16 @@ StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<Ran
                             const std::function<void(size_t, const std::string&)>& on_error,
                             const std::function<void(const StreamStats&)>& progress = {},
                             const StreamOptions& opt = {});
+
+// A capture's complete frames (lidar/formats/capture.h), decoded on a thread
+// of their own a couple of frames ahead, each placed with up's low-res
+// profile: write(i, r) gets frame i in capture order. rows_from (if given)
+// counts how the frames' rows were placed. A capture that cannot be read
+// throws its DataError after the frames before the damage were written.
+StreamStats upsample_capture(Upsampler& up, const std::string& path, const CaptureOptions& capture,
+                             const std::function<void(size_t, const UpsampleResult&)>& write,
+                             const std::function<void(size_t, const std::string&)>& on_error,
+                             const std::function<void(const StreamStats&)>& progress = {},
+                             const StreamOptions& opt = {}, std::map<std::string, size_t>* rows_from = nullptr);
 
 }  // namespace tulip

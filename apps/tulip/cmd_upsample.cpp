@@ -7,8 +7,6 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <optional>
-#include <thread>
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/convert_capture.h"
@@ -18,7 +16,6 @@
 #include "infer/upsampler.h"
 #include "lidar/npy.h"
 #include "lidar/scan_io.h"
-#include "util/bounded_queue.h"
 #include "util/error.h"
 #include "util/png.h"
 #include "util/progress.h"
@@ -161,64 +158,23 @@ int run_folder(const Args& a, Upsampler& up) {
   return 0;
 }
 
-// A capture's clouds, decoded on a thread of their own two frames ahead of
-// the stream; the thread stops (and is joined) with this object.
-class CaptureFeed {
- public:
-  CaptureFeed(const std::string& path, const CaptureOptions& opt)
-      : thread_([this, path, opt] {
-          try {
-            read_capture(path, opt, [&](CaptureFrame& f) { return clouds_.push(std::move(f.cloud)); });
-          } catch (...) {
-            error_ = std::current_exception();
-          }
-          clouds_.close();
-        }) {}
-  ~CaptureFeed() { stop(); }
-  std::optional<PointCloud> next() { return clouds_.pop(); }
-  // After the last frame: what the decoder failed with, if anything.
-  void finish() {
-    stop();
-    if (error_) std::rethrow_exception(error_);
-  }
-
- private:
-  void stop() {
-    clouds_.close();  // a decoder still reading sees its next push fail
-    if (thread_.joinable()) thread_.join();
-  }
-  BoundedQueue<PointCloud> clouds_{2};
-  std::exception_ptr error_;
-  std::thread thread_;  // last: starts once the members it uses exist
-};
-
 // A capture's complete frames to <out>/000000.<fmt>, ...: written to a hidden
 // folder first, so a capture damaged halfway leaves nothing; a frame that
 // cannot be placed is skipped and counted, as a folder's files are.
 int run_capture(const Args& a, Upsampler& up) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
-  CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
-  opt.image = false;  // the stream projects the clouds with the model's profile
+  const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
   const fs::path target = cli::folder_target(a.output), staging = cli::staging_folder(target);
-  std::map<std::string, size_t> rows_from;  // only the stream's reader thread adds to it
+  std::map<std::string, size_t> rows_from;
   Progress line;
   StreamStats st;
   StreamOptions so;
   so.batch = a.batch;
   try {
-    CaptureFeed feed(a.input, opt);
     fs::create_directories(staging);
-    st = upsample_stream(
-        up,
-        [&](size_t i) -> std::optional<RangeImage> {
-          std::optional<PointCloud> c = feed.next();
-          if (!c) return std::nullopt;
-          std::string how;
-          RangeImage low = up.low_image(*c, a.input + " frame " + std::to_string(i), &how);
-          ++rows_from[how];
-          return low;
-        },
+    st = upsample_capture(
+        up, a.input, opt,
         [&](size_t i, const UpsampleResult& r) { write_outputs(a, up, r, staging / (strprintf("%06zu.", i) + fmt)); },
         [&](size_t, const std::string& why) {
           line.finish();
@@ -229,8 +185,7 @@ int run_capture(const Args& a, Upsampler& up) {
             line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
                                   s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
         },
-        so);
-    feed.finish();
+        so, &rows_from);
     if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
   } catch (...) {
     std::error_code ec;

@@ -4,12 +4,16 @@
 // of unknown length ends at its last frame.
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <map>
 #include <stdexcept>
 #include <vector>
 
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
 #include "tests/infer/infer_test_util.h"
+#include "tests/lidar/capture_test_util.h"
+#include "tests/support/scratch.h"
 #include "util/error.h"
 
 using namespace tulip;
@@ -138,4 +142,49 @@ TEST(UpsampleStream, AStreamOfUnknownLengthEndsAtItsLastFrame) {
   EXPECT_EQ(asked, (std::vector<size_t>{0, 1, 2, 3, 4, 5}));  // not asked again after the end
   EXPECT_EQ(written, (std::vector<size_t>{0, 1, 3, 4}));
   EXPECT_EQ(failed, (std::vector<size_t>{2}));
+}
+
+TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
+  // An HDL-64E capture from 200 degrees through two whole turns and a half:
+  // frames 1 and 2 are complete.
+  tulip::testing::Scratch dir;
+  tulip::testing::VeloSpec v;
+  v.model = VelodyneModel::Hdl64e, v.step = 17;
+  v.packets = (16000 + 2 * 36000 + 18000) / v.step / tulip::testing::velo_firings_per_packet(v);
+  tulip::testing::PcapBuilder b;
+  for (int p = 0; p < v.packets; ++p)
+    b.datagram(tulip::testing::velodyne_packet(v, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
+  std::ofstream(dir / "v.pcap", std::ios::binary) << b.bytes;
+  CaptureOptions opt;
+  opt.velodyne_sensor = "hdl64";
+  std::vector<PointCloud> clouds;
+  read_capture(dir / "v.pcap", opt, [&](CaptureFrame& f) { return clouds.push_back(f.cloud), true; });
+  ASSERT_EQ(clouds.size(), 2u);
+
+  Upsampler up = stream_upsampler();
+  std::vector<size_t> written;
+  std::map<std::string, size_t> rows_from;
+  StreamOptions o;
+  o.batch = 2;
+  const StreamStats s = upsample_capture(
+      up, dir / "v.pcap", opt,
+      [&](size_t i, const UpsampleResult& r) {
+        written.push_back(i);
+        const UpsampleResult want = up.upsample(std::vector<RangeImage>{up.low_image(clouds[i])}, 1)[0];
+        EXPECT_EQ(r.image.range, want.image.range) << i;
+      },
+      [](size_t i, const std::string& why) { ADD_FAILURE() << "frame " << i << ": " << why; }, {}, o, &rows_from);
+  EXPECT_EQ(s.frames, 2u);
+  EXPECT_EQ(written, (std::vector<size_t>{0, 1}));
+  ASSERT_EQ(rows_from.size(), 1u);
+  EXPECT_EQ(rows_from.begin()->second, 2u);
+
+  // A capture that cannot be read: its error, naming it, after the stream ends.
+  std::ofstream(dir / "bad.pcap", std::ios::binary) << "not a capture at all";
+  try {
+    upsample_capture(up, dir / "bad.pcap", opt, [](size_t, const UpsampleResult&) { ADD_FAILURE(); }, {});
+    ADD_FAILURE() << "no error";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.pcap"), std::string::npos) << e.what();
+  }
 }
