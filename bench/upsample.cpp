@@ -200,6 +200,23 @@ void pcap_record(std::string& out, const std::string& payload, uint64_t t_us, ui
   out += h + f;
 }
 
+// Firing `slot` (0-5) of an HDL-64E packet: the upper block (lasers 0-31)
+// and the lower one (32-63) at one azimuth, from column `col` of img.
+void put_firing(std::string& packet, int slot, const RangeImage& img, int col, uint32_t az_cdeg) {
+  for (int half = 0; half < 2; ++half) {
+    const size_t at = size_t(2 * slot + half) * 100;
+    put_le(packet, at, half ? 0xddff : 0xeeff, 2);
+    put_le(packet, at + 2, az_cdeg, 2);
+    for (int ch = 0; ch < 32; ++ch) {
+      const int row = 32 * half + ch;
+      const size_t px = size_t(row) * size_t(img.cols) + size_t(col);
+      const float r = row < img.rows ? img.range[px] : 0.f, refl = row < img.rows ? img.intensity[px] : 0.f;
+      put_le(packet, at + 4 + 3 * size_t(ch), r > 0 && r < 130 ? uint32_t(r / 0.002f) : 0, 2);  // 2 mm units
+      packet[at + 6 + 3 * size_t(ch)] = char(uint8_t(std::clamp(255 * refl, 0.f, 255.f)));
+    }
+  }
+}
+
 // An HDL-64E capture of simulated scans of profile p (64 rows): row r is
 // laser r (the nominal table's lasers fall in elevation from 0 to 63, as
 // rows do), 2048 firings a turn as the sensor fires at 10 Hz, six firings
@@ -208,7 +225,7 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
   const RayTable rays = make_ray_table(p);
   const SceneConfig scene = default_scene_config(p);
   constexpr int kFirings = 2048;
-  std::string pcap(24, '\0');
+  std::string pcap(24, '\0');  // pcap 2.4, microsecond stamps, snaplen 65535, Ethernet
   put_le(pcap, 0, 0xa1b2c3d4, 4), put_le(pcap, 4, 2, 2), put_le(pcap, 6, 4, 2), put_le(pcap, 16, 65535, 4);
   put_le(pcap, 20, 1, 4);
   std::string packet(1206, '\0');
@@ -216,18 +233,7 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
   for (int turn = 0, slot = 0; turn < turns; ++turn) {
     const RangeImage img = simulate_sample(rays, scene, SimConfig{}, uint64_t(2000 + turn));
     for (int f = 0; f < kFirings; ++f, t_us += 48) {
-      const int col = f * img.cols / kFirings;
-      for (int half = 0; half < 2; ++half) {
-        const size_t at = size_t(2 * slot + half) * 100;
-        put_le(packet, at, half ? 0xddff : 0xeeff, 2);
-        put_le(packet, at + 2, uint32_t(f * 36000 / kFirings), 2);
-        for (int ch = 0; ch < 32; ++ch) {
-          const int row = 32 * half + ch;
-          const float r = row < img.rows ? img.range[size_t(row) * size_t(img.cols) + size_t(col)] : 0.f;
-          put_le(packet, at + 4 + 3 * size_t(ch), r > 0 && r < 130 ? uint32_t(r / 0.002f) : 0, 2);
-          packet[at + 6 + 3 * size_t(ch)] = char(std::min(255.f, 255 * img.intensity[size_t(row) * size_t(img.cols) + size_t(col)]));
-        }
-      }
+      put_firing(packet, slot, img, f * img.cols / kFirings, uint32_t(f * 36000 / kFirings));
       if (++slot == 6) {
         put_le(packet, 1200, uint32_t(t_us % 3600000000ull), 4);
         pcap_record(pcap, packet, 1700000000000000ull + t_us, 2368);
@@ -236,7 +242,8 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
     }
   }
   const fs::path path = dir / "hdl64.pcap";
-  std::ofstream(path, std::ios::binary).write(pcap.data(), std::streamsize(pcap.size()));
+  std::ofstream out(path, std::ios::binary);
+  if (!out.write(pcap.data(), std::streamsize(pcap.size()))) throw file_error(path.string(), "cannot write the capture");
   return path.string();
 }
 
