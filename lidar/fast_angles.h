@@ -24,7 +24,7 @@ __attribute__((always_inline)) inline float fast_atan2(float y, float x) {
 // The same in degrees.
 __attribute__((always_inline)) inline float fast_atan2_deg(float y, float x) { return fast_atan2(y, x) * (180.f / 3.14159265f); }
 
-// sin and cos of an angle in degrees, in float (within 2 ulp): quarter
+// sin and cos of an angle in degrees, in float to 1.2e-7 absolute: quarter
 // turns taken off in double, so the rest is exact, then minimax polynomials
 // on [-45, 45] degrees. For coordinates stored as floats.
 __attribute__((always_inline)) inline void fast_sincos_deg(double deg, float& sin_out, float& cos_out) {

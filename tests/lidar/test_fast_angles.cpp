@@ -10,7 +10,7 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-TEST(FastAngles, SinCosDegreesWithinTwoFloatUlpsOverTwoTurnsEachWay) {
+TEST(FastAngles, SinCosDegreesTo1e7OverTwoTurnsEachWay) {
   double worst = 0;
   for (long i = -720000; i <= 720000; ++i) {
     // Quarter turns exactly (where the quadrant changes) and angles between them.
