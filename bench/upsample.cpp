@@ -51,7 +51,8 @@ double now_s() {
 // Simulated scans of the profile as .bin files in `dir`: whole scans, or
 // (every > 1) only every `every`-th ring, as a sensor with that many times
 // fewer beams gives them. Rings come from the storage order, as the reader
-// finds them.
+// finds them; an Ouster-like profile's files hold every pixel row by row
+// (staggered), so there a ring is a row of `cols` points.
 std::vector<std::string> write_scans(const SensorProfile& p, int n, int every, const fs::path& dir) {
   const RayTable rays = make_ray_table(p);
   const SceneConfig scene = default_scene_config(p);
@@ -60,10 +61,11 @@ std::vector<std::string> write_scans(const SensorProfile& p, int n, int every, c
     PointCloud pts = simulate_sample_points(rays, scene, SimConfig{}, uint64_t(1000 + i));
     if (pts.size() == 0) pts = scan_points(simulate_sample(rays, scene, SimConfig{}, uint64_t(1000 + i)), p);
     if (every > 1) {
-      const RingOrder order = rings_from_order(pts);
+      const bool by_index = p.model == BeamModel::Ouster;
+      const RingOrder order = by_index ? RingOrder{} : rings_from_order(pts);
       PointCloud kept;
       for (size_t k = 0; k < pts.size(); ++k)
-        if (order.ring[k] % every == 0) kept.points.push_back(pts.points[k]);
+        if ((by_index ? int(k / size_t(p.cols)) : order.ring[k]) % every == 0) kept.points.push_back(pts.points[k]);
       pts = std::move(kept);
     }
     files.push_back((dir / (std::to_string(every) + "_" + std::to_string(i) + ".bin")).string());
@@ -314,7 +316,7 @@ int run(const Options& o) {
   if (!o.capture.empty()) {
     std::printf("capture %s (decoded, projected, upsampled and written as `tulip upsample` does):\n", o.capture.c_str());
     measure_capture(up, o.capture, capture, dir, o);
-  } else if (p.full_rows == 64) {
+  } else if (p.full_rows == 64 && p.model != BeamModel::Ouster) {  // an HDL-64E-like profile
     std::printf("a simulated HDL-64E capture (%d turns of simulated %s scans as packets, 2048 firings a turn; "
                 "--capture for yours):\n", o.frames + 2, p.name.c_str());
     CaptureOptions opt;

@@ -5,8 +5,10 @@
 #include <string>
 
 #include "tests/support/cli.h"
+#include "tests/support/scratch.h"
 
 using tulip::testing::CliRun;
+using tulip::testing::Scratch;
 using tulip::testing::tulip_cli;
 
 TEST(CliBench, UpsampleMeasuresScansAndASimulatedCapture) {
@@ -25,4 +27,22 @@ TEST(CliBench, UpsampleOfACaptureNeedsItsSensorBeforeAnyWork) {
   EXPECT_EQ(r.code, 2) << r.out;
   EXPECT_NE(r.out.find("--meta"), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("16-ring scans"), std::string::npos) << r.out;
+}
+
+TEST(CliBench, UpsampleOfAnOusterProfileKeepsWholeRowsOfItsFrames) {
+  // Ouster-like files hold every pixel row by row (staggered): the sparse
+  // scans keep rows 0, 4, ... of the frame, which the reader places by index.
+  Scratch dir;
+  ASSERT_EQ(tulip_cli("simulate --profile os1-64 --out " + dir / "data" + " --train 1 --val 1").code, 0);
+  const CliRun t = tulip_cli("train --data " + dir / "data" + " --profile os1-64 --embed-dim 8 --heads 1 1 1 1 --out " +
+                             dir / "run" + " --epochs 1 --batch 1 --warmup-epochs 0 --eval-every 0 --quiet");
+  ASSERT_EQ(t.code, 0) << t.out;
+  const CliRun r = tulip_cli("bench upsample --checkpoint " + dir / "run/last.pth" +
+                             " --profile os1-64 --frames 2 --rounds 1 --batch 2");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("16-ring scans"), std::string::npos) << r.out;
+  const size_t first = r.out.find("rows: point order");
+  ASSERT_NE(first, std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("rows: point order", first + 1), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("HDL-64E capture"), std::string::npos) << r.out;  // not this sensor's kind
 }
