@@ -249,27 +249,24 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
   return path.string();
 }
 
-// Seconds a frame to decode the capture into clouds alone (one thread).
-double decode_only(const std::string& path, const CaptureOptions& opt, size_t* frames) {
-  CaptureOptions o = opt;
-  o.image = false;
-  const double t0 = now_s();
-  *frames = read_capture(path, o, [](CaptureFrame&) { return true; }).frames_complete;
-  return (now_s() - t0) / double(std::max<size_t>(1, *frames));
-}
-
 void measure_capture(Upsampler& up, const std::string& path, const CaptureOptions& opt, const fs::path& dir,
                      const Options& o) {
-  size_t frames = 0;
-  const double decode = decode_only(path, opt, &frames);
-  if (frames == 0) throw file_error(path, "has no complete frame");
+  // One read: the network's inputs of the frames, and the time of decoding
+  // alone (clouds only, as the stream asks for them; the projection's time taken off).
+  CaptureOptions clouds_only = opt;
+  clouds_only.image = false;
   std::vector<Image> inputs;
-  CaptureOptions clouds = opt;
-  clouds.image = false;
-  read_capture(path, clouds, [&](CaptureFrame& f) {
+  double projecting = 0;
+  const double start = now_s();
+  read_capture(path, clouds_only, [&](CaptureFrame& f) {
+    const double t = now_s();
     inputs.push_back(up.network_input(up.low_image(f.cloud, path)));
+    projecting += now_s() - t;
     return true;
   });
+  const size_t frames = inputs.size();
+  if (frames == 0) throw file_error(path, "has no complete frame");
+  const double decode = (now_s() - start - projecting) / double(frames);
   StreamOptions so;
   so.batch = o.batch;
   auto network = [&] {
