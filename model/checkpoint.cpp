@@ -186,7 +186,10 @@ Network network_from_checkpoint(const Checkpoint& ck, NetworkSpec spec, const st
       throw file_error(source, "the network cannot run at " + std::to_string(cols) + " columns: " + e.what());
     }
   }
-  Network net = build_network(spec);
+  Network net = [&] {
+    const SkipTruncNormalInit skip;  // load_state_dict sets every weight
+    return build_network(spec);
+  }();
   load_state_dict(*net, ck.model, source);
   net->to(device);
   net->eval();

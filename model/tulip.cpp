@@ -101,7 +101,15 @@ TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed) {
   return TulipNet(cfg);
 }
 
+namespace {
+thread_local bool skip_trunc_normal = false;
+}  // namespace
+
+SkipTruncNormalInit::SkipTruncNormalInit() : before_(skip_trunc_normal) { skip_trunc_normal = true; }
+SkipTruncNormalInit::~SkipTruncNormalInit() { skip_trunc_normal = before_; }
+
 void trunc_normal_(torch::Tensor t, double std, double lo, double hi) {
+  if (skip_trunc_normal) return;
   torch::NoGradGuard no_grad;
   auto cdf = [](double x) { return (1.0 + std::erf(x / std::sqrt(2.0))) / 2.0; };
   double l = cdf(lo / std), u = cdf(hi / std);

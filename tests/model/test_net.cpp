@@ -1,6 +1,8 @@
 // Network construction: presets, size rules, general shapes, MC dropout, init.
 #include <gtest/gtest.h>
 
+#include <thread>
+
 #include "model/tulip.h"
 #include "util/error.h"
 
@@ -158,6 +160,25 @@ TEST(Init, DeterministicForSeedAndSpecDistribution) {
   EXPECT_NEAR(w.std().item<double>(), 0.02, 0.002);
   EXPECT_LE(w.abs().max().item<double>(), 2.0);
   EXPECT_EQ(net->layers[0]->as<SwinStageImpl>()->blocks[0]->as<SwinBlockImpl>()->mlp->fc1->bias.abs().sum().item<double>(), 0.0);
+}
+
+TEST(Init, SkippedOnlyWhileTheGuardLivesOnThisThread) {
+  auto t = torch::full({4096}, 5.0f);
+  {
+    const SkipTruncNormalInit skip;
+    {
+      const SkipTruncNormalInit nested;
+    }
+    trunc_normal_(t, 0.02);  // still skipped after the nested guard ends
+    EXPECT_TRUE(torch::equal(t, torch::full({4096}, 5.0f)));
+    std::thread([&] {
+      trunc_normal_(t, 0.02);  // another thread draws
+    }).join();
+    EXPECT_LT(t.abs().max().item<double>(), 1.0);
+    t.fill_(5.0f);
+  }
+  trunc_normal_(t, 0.02);
+  EXPECT_NEAR(t.std().item<double>(), 0.02, 0.003);
 }
 
 TEST(Loss, L1AndPixelLoss) {
