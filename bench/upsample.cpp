@@ -39,10 +39,15 @@ namespace fs = std::filesystem;
 struct Options {
   std::string checkpoint, profile = "kitti", capture;
   CaptureConvertArgs capture_reader;
-  int frames = 20, batch = 1, threads = 2, rounds = 3;
+  int frames = 0, batch = 1, threads = 2, rounds = 3;  // frames 0: default_frames
   double sensor_hz = 10;
   Precision precision = Precision::automatic;
 };
+
+// Enough batches for the stream's steady state: with only a few, filling and
+// draining the queues (the first read and the last write overlap nothing)
+// would weigh as much as the overlap being measured.
+int default_frames(int batch) { return std::max(20, 8 * batch); }
 
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -329,7 +334,7 @@ BenchRegistrar reg(
        auto o = std::make_shared<Options>();
        cli::add_checkpoint(app, o->checkpoint, "the model shipped for --profile");
        cli::add_profile(app, o->profile, "of the simulated scans")->capture_default_str();
-       app.add_option("--frames", o->frames, "Simulated scans to upsample")->capture_default_str();
+       app.add_option("--frames", o->frames, "Simulated scans to upsample (default: 20, or 8 batches when more)");
        app.add_option("--batch", o->batch, "Frames per network call")->capture_default_str();
        app.add_option("--rounds", o->rounds, "Alternating rounds of the network alone and overlapped")
            ->capture_default_str();
@@ -340,8 +345,8 @@ BenchRegistrar reg(
        add_capture_reader_options(app, o->capture_reader);
        return [o] {
          Options v = *o;
-         v.frames = std::max(1, v.frames);
          v.batch = std::max(1, v.batch);
+         v.frames = v.frames > 0 ? v.frames : default_frames(v.batch);
          v.threads = std::max(1, v.threads);
          v.rounds = std::max(1, v.rounds);
          return run(v);

@@ -46,3 +46,11 @@ TEST(CliBench, UpsampleOfAnOusterProfileKeepsWholeRowsOfItsFrames) {
   EXPECT_NE(r.out.find("rows: point order", first + 1), std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("HDL-64E capture"), std::string::npos) << r.out;  // not this sensor's kind
 }
+
+TEST(CliBench, UpsampleByDefaultRunsEightBatchesOfFrames) {
+  // A few batches would measure the queues filling and draining, not the overlap.
+  const CliRun r = tulip_cli("bench upsample --rounds 1 --batch 3");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("upsample: 24 simulated kitti scans"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("(26 turns of simulated"), std::string::npos) << r.out;  // the capture: 2 turns more
+}
