@@ -25,11 +25,13 @@
 #include "apps/tulip/options.h"
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
+#include "lidar/formats/pcap.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
 #include "sim/dataset.h"
 #include "sim/scene.h"
 #include "sim/simulate.h"
+#include "util/bytes.h"
 
 namespace tulip::cli {
 namespace bench_upsample {  // named per file: the CLI is a unity build
@@ -188,25 +190,6 @@ void measure(Upsampler& up, const std::vector<std::string>& files, const fs::pat
 
 // ------------------------------------------------------------------ captures
 
-void put_le(std::string& s, size_t at, uint32_t v, int bytes) {
-  for (int i = 0; i < bytes; ++i) s[at + size_t(i)] = char((v >> (8 * i)) & 0xff);
-}
-void put_be16(std::string& s, size_t at, size_t v) { s[at] = char((v >> 8) & 0xff), s[at + 1] = char(v & 0xff); }
-
-// One pcap record: Ethernet, IPv4 and UDP headers (no checksums) around a payload.
-void pcap_record(std::string& out, const std::string& payload, uint64_t t_us, uint16_t port) {
-  std::string f(42, '\0');
-  f[12] = 0x08;                                            // EtherType IPv4
-  f[14] = 0x45, put_be16(f, 16, 28 + payload.size());     // IPv4 header of 20 bytes, total length
-  f[22] = 64, f[23] = 17;                                  // TTL, UDP
-  put_be16(f, 34, port), put_be16(f, 36, port), put_be16(f, 38, 8 + payload.size());
-  f += payload;
-  std::string h(16, '\0');
-  put_le(h, 0, uint32_t(t_us / 1000000), 4), put_le(h, 4, uint32_t(t_us % 1000000), 4);
-  put_le(h, 8, uint32_t(f.size()), 4), put_le(h, 12, uint32_t(f.size()), 4);
-  out += h + f;
-}
-
 // Firing `slot` (0-5) of an HDL-64E packet: the upper block (lasers 0-31)
 // and the lower one (32-63) at one azimuth, from column `col` of img.
 void put_firing(std::string& packet, int slot, const RangeImage& img, int col, uint32_t az_cdeg) {
@@ -232,9 +215,8 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
   const RayTable rays = make_ray_table(p);
   const SceneConfig scene = default_scene_config(p);
   constexpr int kFirings = 2048;
-  std::string pcap(24, '\0');  // pcap 2.4, microsecond stamps, snaplen 65535, Ethernet
-  put_le(pcap, 0, 0xa1b2c3d4, 4), put_le(pcap, 4, 2, 2), put_le(pcap, 6, 4, 2), put_le(pcap, 16, 65535, 4);
-  put_le(pcap, 20, 1, 4);
+  std::string pcap = pcap_file_header();
+  uint16_t id = 0;
   std::string packet(1206, '\0');
   uint64_t t_us = 0;
   for (int turn = 0, slot = 0; turn < turns; ++turn) {
@@ -243,7 +225,8 @@ std::string write_hdl64_capture(const SensorProfile& p, int turns, const fs::pat
       put_firing(packet, slot, img, f * img.cols / kFirings, uint32_t(f * 36000 / kFirings));
       if (++slot == 6) {
         put_le(packet, 1200, uint32_t(t_us % 3600000000ull), 4);
-        pcap_record(pcap, packet, 1700000000000000ull + t_us, 2368);
+        const std::string frame = ethernet_header() + ipv4_packet(udp_datagram(packet, 2368), id++);
+        pcap += pcap_record(frame, (1700000000000000ull + t_us) * 1000);
         slot = 0;
       }
     }

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cstring>
 
+#include "util/bytes.h"
 #include "util/error.h"
 
 namespace tulip {
@@ -208,6 +209,49 @@ void PcapReader::expire_fragments() {
       ++it;
     }
   }
+}
+
+std::string pcap_file_header(uint32_t link_type, uint32_t snaplen) {
+  std::string h(24, '\0');
+  put_le(h, 0, 0xa1b2c3d4, 4), put_le(h, 4, 2, 2), put_le(h, 6, 4, 2);  // magic, version 2.4
+  put_le(h, 16, snaplen, 4), put_le(h, 20, link_type, 4);
+  return h;
+}
+
+std::string pcap_record(const std::string& frame, uint64_t time_ns, size_t caplen) {
+  const size_t kept = std::min(caplen, frame.size());
+  std::string r(16, '\0');
+  put_le(r, 0, time_ns / 1000000000, 4), put_le(r, 4, (time_ns / 1000) % 1000000, 4);
+  put_le(r, 8, kept, 4), put_le(r, 12, frame.size(), 4);
+  return r.append(frame, 0, kept);
+}
+
+std::string ethernet_header(bool vlan) {
+  std::string h("\x01\x02\x03\x04\x05\x06\x0a\x0b\x0c\x0d\x0e\x0f", 12);  // destination, source
+  if (vlan) h.append("\x81\x00\x00\x05", 4);
+  return h.append("\x08\x00", 2);  // IPv4
+}
+
+std::string linux_sll_header() {
+  std::string h(16, '\0');
+  put_be(h, 2, 1, 2), put_be(h, 4, 6, 2), put_be(h, 14, 0x0800, 2);  // ARPHRD_ETHER, 6-byte address, IPv4
+  return h;
+}
+
+std::string ipv4_packet(const std::string& payload, uint16_t id, bool more_fragments, size_t offset, uint8_t protocol) {
+  std::string h(20, '\0');
+  h[0] = 0x45;  // version 4, 5 words
+  put_be(h, 2, 20 + payload.size(), 2), put_be(h, 4, id, 2);
+  put_be(h, 6, (more_fragments ? 0x2000 : 0) | (offset / 8), 2);
+  h[8] = 64, h[9] = char(protocol);
+  put_be(h, 12, 0xc0a80164, 4), put_be(h, 16, 0xc0a80101, 4);
+  return h + payload;
+}
+
+std::string udp_datagram(const std::string& payload, uint16_t dst_port, uint16_t src_port) {
+  std::string h(8, '\0');
+  put_be(h, 0, src_port, 2), put_be(h, 2, dst_port, 2), put_be(h, 4, 8 + payload.size(), 2);
+  return h + payload;
 }
 
 }  // namespace tulip

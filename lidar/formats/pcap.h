@@ -1,9 +1,11 @@
 // UDP datagrams out of a pcap / pcapng capture (libpcap): Ethernet (VLAN
 // tags too), Linux cooked (SLL, SLL2), raw IP and BSD loopback links, IPv4
 // with fragments reassembled. Anything else in the file is counted and skipped.
+// And the pieces to write one (simulated sensors, benchmarks, tests).
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -69,5 +71,25 @@ class PcapReader {
   PcapStats stats_;
   std::map<Key, std::unique_ptr<Pending>> pending_;
 };
+
+// ------------------------------------------------------------ writing
+// pcap 2.4 with microsecond stamps, little-endian; headers without checksums
+// (readers, ours and libpcap's, do not check them).
+
+constexpr uint32_t kLinkEthernet = 1, kLinkLinuxSll = 113;
+
+std::string pcap_file_header(uint32_t link_type = kLinkEthernet, uint32_t snaplen = 65535);
+// A record: its header (stamp, captured and original length) and the first
+// `caplen` bytes of `frame` (all of it by default).
+std::string pcap_record(const std::string& frame, uint64_t time_ns,
+                        size_t caplen = std::numeric_limits<size_t>::max());
+// Link headers for IPv4: Ethernet (with an 802.1Q tag if `vlan`) or Linux cooked (SLL).
+std::string ethernet_header(bool vlan = false);
+std::string linux_sll_header();
+// An IPv4 packet of 20 header bytes around `payload` (192.168.1.100 -> 192.168.1.1);
+// `offset` in bytes, a multiple of 8, for fragments.
+std::string ipv4_packet(const std::string& payload, uint16_t id, bool more_fragments = false, size_t offset = 0,
+                        uint8_t protocol = 17);
+std::string udp_datagram(const std::string& payload, uint16_t dst_port, uint16_t src_port = 7000);
 
 }  // namespace tulip

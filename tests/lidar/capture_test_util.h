@@ -1,6 +1,6 @@
-// Synthetic sensor captures for the capture tests: a pcap writer (Ethernet /
-// Linux cooked, IPv4 with fragmentation, UDP) and packet encoders written
-// from Ouster's and Velodyne's published packet layouts.
+// Synthetic sensor captures for the capture tests: a pcap builder (Ethernet /
+// Linux cooked, IPv4 with fragmentation, UDP; lidar/formats/pcap.h's pieces)
+// and packet encoders written from Ouster's and Velodyne's published layouts.
 #pragma once
 #include <algorithm>
 #include <array>
@@ -12,16 +12,14 @@
 #include <vector>
 
 #include "lidar/formats/ouster.h"
+#include "lidar/formats/pcap.h"
 #include "lidar/formats/velodyne.h"
+#include "util/bytes.h"
 
 namespace tulip::testing {
 
-inline void put_le(std::string& s, size_t at, uint64_t v, int bytes) {
-  for (int i = 0; i < bytes; ++i) s[at + i] = char((v >> (8 * i)) & 0xff);
-}
-inline void put_be(std::string& s, size_t at, uint64_t v, int bytes) {
-  for (int i = 0; i < bytes; ++i) s[at + i] = char((v >> (8 * (bytes - 1 - i))) & 0xff);
-}
+using tulip::put_be;
+using tulip::put_le;
 inline std::string le(uint64_t v, int bytes) {
   std::string s(size_t(bytes), '\0');
   put_le(s, 0, v, bytes);
@@ -30,48 +28,29 @@ inline std::string le(uint64_t v, int bytes) {
 
 // ---------------------------------------------------------------- pcap
 
+// A capture being written: records of frames, or of UDP datagrams split
+// into IPv4 fragments beyond the MTU.
 struct PcapBuilder {
-  static constexpr uint32_t kEthernet = 1, kLinuxSll = 113;
+  static constexpr uint32_t kEthernet = kLinkEthernet, kLinuxSll = kLinkLinuxSll;
   uint32_t link;
   std::string bytes;
   uint16_t next_id = 100;
   size_t mtu = 1500;
   bool vlan = false;  // Ethernet: add an 802.1Q tag
 
-  explicit PcapBuilder(uint32_t link_type = kEthernet, uint32_t snaplen = 65535) : link(link_type) {
-    bytes = le(0xa1b2c3d4, 4) + le(2, 2) + le(4, 2) + le(0, 4) + le(0, 4) + le(snaplen, 4) + le(link, 4);
-  }
+  explicit PcapBuilder(uint32_t link_type = kEthernet, uint32_t snaplen = 65535)
+      : link(link_type), bytes(pcap_file_header(link_type, snaplen)) {}
   void record(const std::string& frame, uint64_t t_ns, size_t caplen = SIZE_MAX) {
-    const size_t inc = std::min(caplen, frame.size());
-    bytes += le(t_ns / 1000000000, 4) + le((t_ns / 1000) % 1000000, 4) + le(inc, 4) + le(frame.size(), 4);
-    bytes += frame.substr(0, inc);
+    bytes += pcap_record(frame, t_ns, caplen);
   }
-  std::string link_header() const {
-    if (link == kLinuxSll) {
-      std::string h(16, '\0');
-      put_be(h, 0, 0, 2), put_be(h, 2, 1, 2), put_be(h, 4, 6, 2), put_be(h, 14, 0x0800, 2);
-      return h;
-    }
-    std::string h = std::string("\x01\x02\x03\x04\x05\x06\x0a\x0b\x0c\x0d\x0e\x0f", 12);
-    if (vlan) h += std::string("\x81\x00\x00\x05", 4);
-    return h + std::string("\x08\x00", 2);
-  }
+  std::string link_header() const { return link == kLinuxSll ? linux_sll_header() : ethernet_header(vlan); }
   static std::string ipv4(const std::string& payload, uint16_t id, bool more, size_t offset, uint8_t proto = 17) {
-    std::string h(20, '\0');
-    h[0] = 0x45;
-    put_be(h, 2, 20 + payload.size(), 2);
-    put_be(h, 4, id, 2);
-    put_be(h, 6, (more ? 0x2000 : 0) | (offset / 8), 2);
-    h[8] = 64, h[9] = char(proto);
-    put_be(h, 12, 0xc0a80164, 4), put_be(h, 16, 0xc0a80101, 4);  // 192.168.1.100 -> 192.168.1.1
-    return h + payload;
+    return ipv4_packet(payload, id, more, offset, proto);
   }
   static std::string udp(const std::string& payload, uint16_t dport, uint16_t sport = 7000) {
-    std::string h(8, '\0');
-    put_be(h, 0, sport, 2), put_be(h, 2, dport, 2), put_be(h, 4, 8 + payload.size(), 2);
-    return h + payload;
+    return udp_datagram(payload, dport, sport);
   }
-  // One datagram, split into IPv4 fragments beyond the MTU (in order unless `shuffle`).
+  // One datagram, split into IPv4 fragments beyond the MTU (in order unless `reverse_fragments`).
   void datagram(const std::string& payload, uint16_t dport, uint64_t t_ns, bool reverse_fragments = false) {
     const std::string u = udp(payload, dport);
     const uint16_t id = next_id++;

@@ -62,6 +62,24 @@ TEST(PcapReader, ReadsEthernetVlanAndLinuxCookedLinks) {
   }
 }
 
+TEST(PcapWriting, HeadersAndRecordsMakeACaptureLibpcapReads) {
+  Scratch dir;
+  std::string cap = pcap_file_header();
+  const std::string frame = ethernet_header() + ipv4_packet(udp_datagram(payload_of(1206, 3), 2368), 9);
+  cap += pcap_record(frame, 1700000000123456789ull);        // stamps keep microseconds
+  cap += pcap_record(frame, 1700000000200000000ull, 30);    // cut inside the IPv4 header
+  write_bytes(dir / "w.pcap", cap);
+  PcapStats st;
+  const auto d = read_all(dir / "w.pcap", &st);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_EQ(as_string(d[0].payload), payload_of(1206, 3));
+  EXPECT_EQ(d[0].dst_port, 2368);
+  EXPECT_EQ(d[0].dst_ip, 0xc0a80101u);
+  EXPECT_EQ(d[0].time_ns, 1700000000123456000ull);
+  EXPECT_EQ(st.records, 2u);
+  EXPECT_EQ(st.malformed, 1u);
+}
+
 TEST(PcapReader, ReassemblesFragmentsOutOfOrderAndOverlapping) {
   Scratch dir;
   PcapBuilder b;
