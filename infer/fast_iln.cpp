@@ -157,8 +157,9 @@ Tensor FastIln::Impl::interpolate(const Tensor& rows, const Tensor& x, const Que
   return (w * r).sum(1).reshape({B, Q});
 }
 
-FastIln::FastIln(IlnNet net) : impl_(std::make_unique<Impl>()) {
+FastIln::FastIln(IlnNet net, Precision precision) : impl_(std::make_unique<Impl>()) {
   impl_->net = std::move(net);
+  impl_->precision = resolve_precision(precision);
   impl_->plan();
 }
 FastIln::~FastIln() = default;

@@ -23,7 +23,8 @@ namespace tulip {
 
 class FastIln {
  public:
-  explicit FastIln(IlnNet net);
+  // Plans the net once, in `precision` (resolved as set_precision does).
+  explicit FastIln(IlnNet net, Precision precision = Precision::fp32);
   ~FastIln();
   FastIln(FastIln&&) noexcept;
   FastIln& operator=(FastIln&&) noexcept;

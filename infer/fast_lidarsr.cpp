@@ -81,8 +81,9 @@ Tensor FastLidarSr::Impl::unet(Tensor x) const {
   return run_conv(x, head).relu_();
 }
 
-FastLidarSr::FastLidarSr(LidarSrNet net) : impl_(std::make_unique<Impl>()) {
+FastLidarSr::FastLidarSr(LidarSrNet net, Precision precision) : impl_(std::make_unique<Impl>()) {
   impl_->net = std::move(net);
+  impl_->precision = resolve_precision(precision);
   impl_->plan();
 }
 FastLidarSr::~FastLidarSr() = default;

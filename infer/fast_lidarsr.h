@@ -22,7 +22,8 @@ namespace tulip {
 
 class FastLidarSr {
  public:
-  explicit FastLidarSr(LidarSrNet net);
+  // Plans the net once, in `precision` (resolved as set_precision does).
+  explicit FastLidarSr(LidarSrNet net, Precision precision = Precision::fp32);
   ~FastLidarSr();
   FastLidarSr(FastLidarSr&&) noexcept;
   FastLidarSr& operator=(FastLidarSr&&) noexcept;

@@ -793,7 +793,10 @@ Precision resolve_precision(Precision p) {
   return p;
 }
 
-FastTulip::FastTulip(TulipNet net) : net_(std::move(net)), impl_(std::make_unique<Impl>()) { refresh(); }
+FastTulip::FastTulip(TulipNet net, Precision precision) : net_(std::move(net)), impl_(std::make_unique<Impl>()) {
+  impl_->precision = resolve_precision(precision);
+  refresh();
+}
 FastTulip::~FastTulip() = default;
 FastTulip::FastTulip(FastTulip&&) noexcept = default;
 FastTulip& FastTulip::operator=(FastTulip&&) noexcept = default;

@@ -53,7 +53,8 @@ Precision resolve_precision(Precision p);
 
 class FastTulip {
  public:
-  explicit FastTulip(TulipNet net);
+  // Reads the net's weights once, in `precision` (resolved as set_precision does).
+  explicit FastTulip(TulipNet net, Precision precision = Precision::fp32);
   ~FastTulip();
   FastTulip(FastTulip&&) noexcept;
   FastTulip& operator=(FastTulip&&) noexcept;

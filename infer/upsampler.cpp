@@ -82,15 +82,13 @@ void Upsampler::init() {
     if (tulip->config().in_chans != 1)
       throw file_error(where, "the model takes " + std::to_string(tulip->config().in_chans) +
                                   " input channels; only range (1) is supported");
-    fast_ = std::make_unique<FastTulip>(TulipNet(tulip));
-    fast_->set_precision(opt_.precision);
+    fast_ = std::make_unique<FastTulip>(TulipNet(tulip), opt_.precision);
   } else if (auto iln = std::dynamic_pointer_cast<IlnNetImpl>(net_.ptr())) {
-    fast_iln_ = std::make_unique<FastIln>(IlnNet(iln));
     // bf16 only when asked: its accuracy on ILN has not been measured.
-    fast_iln_->set_precision(opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
+    fast_iln_ = std::make_unique<FastIln>(IlnNet(iln), opt_.precision == Precision::bf16 ? Precision::bf16 : Precision::fp32);
   } else if (auto lidarsr = std::dynamic_pointer_cast<LidarSrNetImpl>(net_.ptr())) {
-    fast_lidarsr_ = std::make_unique<FastLidarSr>(LidarSrNet(lidarsr));
-    fast_lidarsr_->set_precision(opt_.precision);  // bf16 moved its metrics by < 0.2% (README)
+    // bf16 moved its metrics by < 0.2% (README)
+    fast_lidarsr_ = std::make_unique<FastLidarSr>(LidarSrNet(lidarsr), opt_.precision);
   }
   const Size2 in = net_->input_size();
   try {

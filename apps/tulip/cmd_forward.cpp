@@ -40,8 +40,7 @@ int run(const Options& o) {
       device.is_cpu() && tulip_net ? tulip::resolve_precision(o.precision) : tulip::Precision::fp32;
   std::unique_ptr<tulip::FastTulip> fast;
   if (precision == tulip::Precision::bf16) {
-    fast = std::make_unique<tulip::FastTulip>(tulip::TulipNet(tulip_net));
-    fast->set_precision(precision);
+    fast = std::make_unique<tulip::FastTulip>(tulip::TulipNet(tulip_net), precision);
   }
   std::vector<torch::Tensor> outs;
   for (int64_t b = 0; b < x.size(0); b += o.batch) {

@@ -274,6 +274,22 @@ TEST(FastTulip, Bf16IsCloseToFp32AndSwitchesBack) {
   EXPECT_LT(max_diff(fast.forward(x), fast.forward_plain(x)), 1e-4);
 }
 
+// Built in bf16 at once (the weights read once): the same engine as switching later.
+TEST(FastTulip, BuiltInBf16EqualsSwitchedToBf16) {
+  const ModelConfig c = small();
+  TulipNet net = random_net(c, 32);
+  if (!kernels::bf16_supported()) {
+    EXPECT_THROW(FastTulip(net, Precision::bf16), UsageError);
+    return;
+  }
+  FastTulip built(net, Precision::bf16), switched(net);
+  switched.set_precision(Precision::bf16);
+  EXPECT_EQ(built.precision(), Precision::bf16);
+  EXPECT_EQ(FastTulip(net, Precision::automatic).precision(), resolve_precision(Precision::automatic));
+  auto x = random_input(c, 2, 33);
+  EXPECT_TRUE(torch::equal(built.forward(x), switched.forward(x)));
+}
+
 TEST(FastTulip, Bf16ReferenceFixtureStaysWithinBf16Error) {
   const std::string dir = fixture("tulip_small");
   TulipNet net = load_tulip(dir + "/checkpoint.pth", dir + "/config.json", torch::kCPU);
