@@ -2,11 +2,18 @@
 
 #include <caffe2/serialize/inline_container.h>
 #include <caffe2/serialize/read_adapter_interface.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdint>
 #include <cstring>
 #include <map>
+#include <memory>
+#include <string_view>
 
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -15,10 +22,12 @@ namespace tulip {
 
 namespace {
 
+using caffe2::serialize::ReadAdapterInterface;
+
 // miniz asks for ranges from a corrupt directory too: never read past the end.
-class BoundedAdapter final : public caffe2::serialize::ReadAdapterInterface {
+class BytesAdapter final : public ReadAdapterInterface {
  public:
-  explicit BoundedAdapter(const std::string& bytes) : bytes_(bytes) {}
+  explicit BytesAdapter(std::string_view bytes) : bytes_(bytes) {}
   size_t size() const override { return bytes_.size(); }
   size_t read(uint64_t pos, void* buf, size_t n, const char* = "") const override {
     if (pos >= bytes_.size()) return 0;
@@ -28,7 +37,77 @@ class BoundedAdapter final : public caffe2::serialize::ReadAdapterInterface {
   }
 
  private:
-  const std::string& bytes_;
+  std::string_view bytes_;
+};
+
+// A file read where asked (pread): each record goes once from the page
+// cache into its own buffer, and the whole file is never held in memory.
+// Short at the end of the file and where a read fails (miniz calls read
+// from C: nothing may be thrown through it; its short-read error names the record).
+class FileAdapter final : public ReadAdapterInterface {
+ public:
+  explicit FileAdapter(const std::string& path) : fd_(::open(path.c_str(), O_RDONLY | O_CLOEXEC)) {
+    if (fd_ < 0) throw file_error(path, std::string("cannot open: ") + std::strerror(errno));
+    struct stat st {};
+    const bool ok = ::fstat(fd_, &st) == 0;
+    const int err = errno;
+    if (ok && S_ISREG(st.st_mode)) {
+      size_ = uint64_t(st.st_size);
+      return;
+    }
+    ::close(fd_);
+    if (!ok) throw file_error(path, std::string("cannot stat: ") + std::strerror(err));
+    if (S_ISDIR(st.st_mode)) throw file_error(path, "is a folder, not a file");
+    throw file_error(path, "is not a regular file");
+  }
+  ~FileAdapter() override { ::close(fd_); }
+  FileAdapter(const FileAdapter&) = delete;
+  FileAdapter& operator=(const FileAdapter&) = delete;
+  size_t size() const override { return size_; }
+  size_t read(uint64_t pos, void* buf, size_t n, const char* = "") const override {
+    size_t done = 0;
+    while (done < n && pos + done < size_) {
+      const ssize_t k = ::pread(fd_, static_cast<char*>(buf) + done, n - done, off_t(pos + done));
+      if (k < 0 && errno == EINTR) continue;
+      if (k <= 0) break;  // an I/O error, or the file shrank while read
+      done += size_t(k);
+    }
+    return done;
+  }
+
+ private:
+  int fd_;
+  uint64_t size_ = 0;
+};
+
+// The last bytes of an archive, from `base` to the end, read through an
+// adapter; positions are the file's. extend(p) reads from p on.
+class ArchiveEnd {
+ public:
+  ArchiveEnd(const ReadAdapterInterface& in, uint64_t length, const std::string& name)
+      : in_(in), name_(name), size_(in.size()) {
+    extend(size_ - std::min<uint64_t>(size_, length));
+  }
+  uint64_t size() const { return size_; }
+  void extend(uint64_t from) {
+    if (from >= base_ && !bytes_.empty()) return;
+    std::string b(size_t(size_ - from), '\0');
+    if (in_.read(from, &b[0], b.size()) != b.size()) throw file_error(name_, "read failed (or the file shrank while read)");
+    bytes_ = std::move(b), base_ = from;
+  }
+  // Callers check that [p, p + n) lies in [base, size).
+  uint32_t u16(uint64_t p) const { return uint32_t(byte(p)) | uint32_t(byte(p + 1)) << 8; }
+  uint32_t u32(uint64_t p) const { return u16(p) | u16(p + 2) << 16; }
+  uint64_t u64(uint64_t p) const { return u32(p) | uint64_t(u32(p + 4)) << 32; }
+  std::string text(uint64_t p, size_t n) const { return bytes_.substr(size_t(p - base_), n); }
+  bool holds(uint64_t p, uint64_t n) const { return p >= base_ && p <= size_ && size_ - p >= n; }
+
+ private:
+  uint8_t byte(uint64_t p) const { return uint8_t(bytes_[size_t(p - base_)]); }
+  const ReadAdapterInterface& in_;
+  const std::string& name_;
+  uint64_t size_, base_ = 0;
+  std::string bytes_;
 };
 
 template <class F>
@@ -52,20 +131,14 @@ struct ZipEntry {
 
 // The zip64 sizes of a central directory entry whose 32-bit fields are
 // 0xffffffff: extra block 0x0001 holds them (uncompressed, then compressed).
-void zip64_sizes(const std::string& b, size_t extra, size_t len, ZipEntry& e, const std::string& name) {
-  auto u16 = [&](size_t p) { return uint32_t(uint8_t(b[p])) | uint32_t(uint8_t(b[p + 1])) << 8; };
-  auto u64 = [&](size_t p) {
-    uint64_t v = 0;
-    for (int k = 7; k >= 0; --k) v = v << 8 | uint8_t(b[p + size_t(k)]);
-    return v;
-  };
-  for (size_t q = extra; q + 4 <= extra + len;) {
-    const size_t id = u16(q), n = u16(q + 2);
+void zip64_sizes(const ArchiveEnd& b, uint64_t extra, size_t len, ZipEntry& e, const std::string& name) {
+  for (uint64_t q = extra; q + 4 <= extra + len;) {
+    const size_t id = b.u16(q), n = b.u16(q + 2);
     if (q + 4 + n > extra + len) break;
     if (id == 1) {
-      size_t r = q + 4;
-      if (e.size == 0xffffffffu && r + 8 <= q + 4 + n) e.size = u64(r), r += 8;
-      if (e.packed == 0xffffffffu && r + 8 <= q + 4 + n) e.packed = u64(r);
+      uint64_t r = q + 4;
+      if (e.size == 0xffffffffu && r + 8 <= q + 4 + n) e.size = b.u64(r), r += 8;
+      if (e.packed == 0xffffffffu && r + 8 <= q + 4 + n) e.packed = b.u64(r);
       return;
     }
     q += 4 + n;
@@ -77,42 +150,45 @@ void zip64_sizes(const std::string& b, size_t extra, size_t len, ZipEntry& e, co
 // records with miniz without its CRC checks, so a flipped byte in a tensor
 // would otherwise load silently; and the sizes let every record be checked
 // against the file before anything is allocated. Keys drop the archive's top
-// folder ("x/data/0" -> "data/0").
-std::map<std::string, ZipEntry> zip_directory(const std::string& b, const std::string& name) {
-  auto u16 = [&](size_t p) { return uint32_t(uint8_t(b[p])) | uint32_t(uint8_t(b[p + 1])) << 8; };
-  auto u32 = [&](size_t p) { return u16(p) | u16(p + 2) << 16; };
+// folder ("x/data/0" -> "data/0"). Only the end of the file is read: the end
+// record (in its last 64 KiB), then from the directory's start on.
+std::map<std::string, ZipEntry> zip_directory(const ReadAdapterInterface& in, const std::string& name) {
   const char* bad = "corrupt or truncated checkpoint archive: bad zip central directory";
-  size_t eocd = std::string::npos;
-  for (size_t p = b.size() >= 22 ? b.size() - 22 : 0;; --p) {
-    if (u32(p) == 0x06054b50u) {
+  ArchiveEnd b(in, 22 + 65535 + 20, name);  // end record, its comment, the zip64 locator before it
+  uint64_t eocd = UINT64_MAX;
+  for (uint64_t p = b.size() >= 22 ? b.size() - 22 : 0; b.holds(p, 4); --p) {
+    if (b.u32(p) == 0x06054b50u) {
       eocd = p;
       break;
     }
     if (p == 0 || b.size() - p > 22 + 65535) break;
   }
-  if (eocd == std::string::npos) throw file_error(name, bad);
-  uint64_t count = u16(eocd + 10), off = u32(eocd + 16);
+  if (eocd == UINT64_MAX || !b.holds(eocd, 22)) throw file_error(name, bad);
+  uint64_t count = b.u16(eocd + 10), off = b.u32(eocd + 16);
   if (count == 0xffff || off == 0xffffffffu) {  // zip64: its own end record
-    if (eocd < 20 || u32(eocd - 20) != 0x07064b50u) throw file_error(name, bad);
-    uint64_t z = u32(eocd - 12) | uint64_t(u32(eocd - 8)) << 32;
-    if (z > b.size() || b.size() - z < 56 || u32(z) != 0x06064b50u) throw file_error(name, bad);
-    count = u32(z + 32) | uint64_t(u32(z + 36)) << 32;
-    off = u32(z + 48) | uint64_t(u32(z + 52)) << 32;
+    if (eocd < 20 || !b.holds(eocd - 20, 20) || b.u32(eocd - 20) != 0x07064b50u) throw file_error(name, bad);
+    const uint64_t z = b.u64(eocd - 12);
+    if (z > b.size() || b.size() - z < 56) throw file_error(name, bad);
+    b.extend(z);
+    if (b.u32(z) != 0x06064b50u) throw file_error(name, bad);
+    count = b.u64(z + 32);
+    off = b.u64(z + 48);
   }
-  if (count > b.size() / 46) throw file_error(name, bad);  // each entry takes 46 bytes at least
+  if (count > b.size() / 46 || off > b.size()) throw file_error(name, bad);  // each entry takes 46 bytes at least
+  b.extend(off);
   std::map<std::string, ZipEntry> entries;
   uint64_t p = off;
   for (uint64_t i = 0; i < count; ++i) {
-    if (p > b.size() || b.size() - p < 46 || u32(p) != 0x02014b50u) throw file_error(name, bad);
-    const size_t n = u16(p + 28), extra = u16(p + 30), comment = u16(p + 32);
-    if (b.size() - p < 46 + n + extra) throw file_error(name, bad);
+    if (!b.holds(p, 46) || b.u32(p) != 0x02014b50u) throw file_error(name, bad);
+    const size_t n = b.u16(p + 28), extra = b.u16(p + 30), comment = b.u16(p + 32);
+    if (!b.holds(p, 46 + n + extra)) throw file_error(name, bad);
     ZipEntry e;
-    e.method = uint16_t(u16(p + 10));
-    e.crc = u32(p + 16);
-    e.packed = u32(p + 20);
-    e.size = u32(p + 24);
+    e.method = uint16_t(b.u16(p + 10));
+    e.crc = b.u32(p + 16);
+    e.packed = b.u32(p + 20);
+    e.size = b.u32(p + 24);
     if (e.packed == 0xffffffffu || e.size == 0xffffffffu) zip64_sizes(b, p + 46 + n, extra, e, name);
-    std::string rec = b.substr(p + 46, n);
+    const std::string rec = b.text(p + 46, n);
     // torch.save stores records uncompressed: anything else, or a record
     // larger than the file, is refused before the archive reader allocates.
     if (e.method != 0)
@@ -143,20 +219,20 @@ void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& re
     throw file_error(name, "record " + record + " fails its CRC-32 check (corrupt file)");
 }
 
-}  // namespace
-
-pickle::Value parse_torch_archive(const std::string& bytes, const std::string& name) {
-  if (bytes.size() >= 2 && static_cast<uint8_t>(bytes[0]) == 0x80 && bytes.size() < 4 + 2)
+// The unpickled root of the archive `in` reads.
+pickle::Value parse_archive(const std::shared_ptr<ReadAdapterInterface>& in, const std::string& name) {
+  const uint64_t file_size = in->size();
+  char head[2] = {0, 0};
+  in->read(0, head, std::min<uint64_t>(2, file_size));
+  if (file_size >= 2 && static_cast<uint8_t>(head[0]) == 0x80 && file_size < 4 + 2)
     throw file_error(name, "truncated file");
-  if (bytes.size() >= 2 && static_cast<uint8_t>(bytes[0]) == 0x80)
+  if (file_size >= 2 && static_cast<uint8_t>(head[0]) == 0x80)
     throw file_error(name, "legacy (pre-1.6, non-zip) torch.save format is not supported; re-save it with a newer PyTorch");
-  if (bytes.size() < 22 || bytes.compare(0, 2, "PK") != 0)
+  if (file_size < 22 || head[0] != 'P' || head[1] != 'K')
     throw file_error(name, "not a torch.save zip archive (no zip signature)");
   const char* corrupt = "corrupt or truncated checkpoint archive";
-  const auto crcs = zip_directory(bytes, name);  // before the reader: it reads records as it opens
-  auto reader = archive_call(name, corrupt, [&] {
-    return std::make_unique<caffe2::serialize::PyTorchStreamReader>(std::make_shared<BoundedAdapter>(bytes));
-  });
+  const auto crcs = archive_call(name, corrupt, [&] { return zip_directory(*in, name); });  // before the reader: it reads records as it opens
+  auto reader = archive_call(name, corrupt, [&] { return std::make_unique<caffe2::serialize::PyTorchStreamReader>(in); });
   if (!archive_call(name, corrupt, [&] { return reader->hasRecord("data.pkl"); }))
     throw file_error(name, "archive has no data.pkl (is this a torch.save file?)");
   auto [pkl_ptr, pkl_size] = archive_call(name, corrupt, [&] { return reader->getRecord("data.pkl"); });
@@ -168,7 +244,7 @@ pickle::Value parse_torch_archive(const std::string& bytes, const std::string& n
     std::string record = "data/" + key;
     if (!archive_call(name, corrupt, [&] { return reader->hasRecord(record); }))
       throw file_error(name, "missing storage record " + record);
-    if (static_cast<uint64_t>(numel) > bytes.size() / c10::elementSize(dtype))
+    if (static_cast<uint64_t>(numel) > file_size / c10::elementSize(dtype))
       throw file_error(name, "storage " + record + " claims " + std::to_string(numel) + " elements, more than the file holds");
     auto [ptr, size] = archive_call(name, corrupt, [&] { return reader->getRecord(record); });
     check_crc(crcs, record, ptr.get(), size, name);
@@ -176,14 +252,26 @@ pickle::Value parse_torch_archive(const std::string& bytes, const std::string& n
     if (size != want)
       throw file_error(name, "storage " + record + " has " + std::to_string(size) + " bytes, the pickle says " +
                                  std::to_string(want));
-    auto t = torch::empty({numel}, torch::TensorOptions().dtype(dtype));
-    if (size) std::memcpy(t.data_ptr(), ptr.get(), size);
-    return t;
+    // The record's buffer becomes the tensor's storage: no second copy.
+    c10::Storage storage(c10::Storage::use_byte_size_t(), size, std::move(ptr), /*allocator=*/nullptr,
+                         /*resizable=*/false);
+    return torch::empty({0}, torch::TensorOptions().dtype(dtype)).set_(storage, 0, {numel}, {1});
   };
   return pickle::parse(pkl, load, name);
 }
 
-pickle::Value read_torch_archive(const std::string& path) { return parse_torch_archive(read_file(path), path); }
+}  // namespace
+
+pickle::Value parse_torch_archive(std::string_view bytes, const std::string& name) {
+  return parse_archive(std::make_shared<BytesAdapter>(bytes), name);
+}
+
+pickle::Value read_torch_archive(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return parse_archive(std::make_shared<FileAdapter>(path), path);
+  const std::string bytes = read_file(path);  // a pipe whole; or the error of what cannot be read
+  return parse_archive(std::make_shared<BytesAdapter>(bytes), path);
+}
 
 std::string encode_torch_archive(const pickle::Value& root, const std::string& archive_name) {
   std::vector<std::pair<std::string, torch::Tensor>> storages;

@@ -3,6 +3,7 @@
 // checked against the zip directory (method, size, CRC-32) before use.
 #pragma once
 #include <string>
+#include <string_view>
 
 #include "serialize/pickle.h"
 
@@ -12,7 +13,7 @@ namespace tulip {
 // missing, corrupt, truncated or unsupported file.
 pickle::Value read_torch_archive(const std::string& path);
 // Parse an archive held in memory (`name` is used in messages).
-pickle::Value parse_torch_archive(const std::string& bytes, const std::string& name);
+pickle::Value parse_torch_archive(std::string_view bytes, const std::string& name);
 // Atomic write (temporary + rename) of `root` as a torch.save archive.
 void write_torch_archive(const std::string& path, const pickle::Value& root);
 std::string encode_torch_archive(const pickle::Value& root, const std::string& archive_name = "archive");

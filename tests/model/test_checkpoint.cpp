@@ -1,12 +1,14 @@
 // Checkpoint files: reading the reference's archives, writing our own, the
 // pickle subset (never executing anything), corrupt and truncated archives.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <caffe2/serialize/inline_container.h>
 
 #include <filesystem>
 #include <fstream>
+#include <thread>
 
 #include "model/checkpoint.h"
 #include "util/atomic_file.h"
@@ -247,6 +249,47 @@ TEST(Archive, TruncatedAndFlippedCopiesGiveDataErrors) {
   }
   EXPECT_GT(errors, 80u);
   EXPECT_THROW(read_torch_archive("/nonexistent/ck.pth"), DataError);
+}
+
+// A file on disk is read record by record where the records lie (never
+// whole); a pipe is read whole. Both give what the bytes in memory give,
+// and the same errors, naming the file.
+TEST(Archive, FilesAndPipesReadAsTheirBytes) {
+  tulip::testing::Scratch dir;
+  const std::string bytes = read_file(fixture("tulip_plain"));
+  const auto reference = read_checkpoint(fixture("tulip_plain")).model;
+  auto same = [&](const pickle::Value& root) {
+    auto sd = state_dict_from_value(root->get("model"), "x");
+    ASSERT_EQ(sd.size(), reference.size());
+    for (size_t i = 0; i < sd.size(); ++i) EXPECT_TRUE(torch::equal(sd[i].second, reference[i].second)) << i;
+  };
+  same(read_torch_archive(fixture("tulip_plain")));
+  const std::string fifo = dir / "pipe.pth";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::thread writer([&] { std::ofstream(fifo, std::ios::binary) << bytes; });
+  same(read_torch_archive(fifo));
+  writer.join();
+  const size_t n = bytes.size();
+  for (size_t cut : {size_t{10}, n / 2, n - 22, n - 1}) {
+    write_atomic(dir / "cut.pth", bytes.substr(0, cut));
+    EXPECT_THROW(
+        try { read_torch_archive(dir / "cut.pth"); } catch (const DataError& e) {
+          EXPECT_NE(std::string(e.what()).find(dir / "cut.pth"), std::string::npos) << e.what();
+          throw;
+        },
+        DataError)
+        << cut;
+  }
+  std::string flipped = bytes;
+  for (size_t i = n / 2; i < n / 2 + 256; ++i) flipped[i] = static_cast<char>(flipped[i] ^ 0x5a);  // in a tensor
+  write_atomic(dir / "flip.pth", flipped);
+  EXPECT_THROW(read_torch_archive(dir / "flip.pth"), DataError);
+  try {
+    read_torch_archive(dir.str());
+    ADD_FAILURE() << "a folder was read";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("is a folder"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Checkpoint, SaveLoadRoundTripIsBitIdentical) {
