@@ -10,7 +10,8 @@
 namespace tulip {
 
 // The unpickled root of a torch.save archive. DataError naming `path` for a
-// missing, corrupt, truncated or unsupported file.
+// missing, corrupt, truncated or unsupported file. A regular file is read
+// where its records lie (never whole); a pipe is read whole first.
 pickle::Value read_torch_archive(const std::string& path);
 // Parse an archive held in memory (`name` is used in messages).
 pickle::Value parse_torch_archive(std::string_view bytes, const std::string& name);
