@@ -20,8 +20,8 @@ torch::Tensor DropPathImpl::forward(const torch::Tensor& x) {
 }
 
 MlpImpl::MlpImpl(int64_t dim, int64_t hidden, double p) {
-  fc1 = register_module("fc1", torch::nn::Linear(dim, hidden));
-  fc2 = register_module("fc2", torch::nn::Linear(hidden, dim));
+  fc1 = register_module("fc1", Linear(dim, hidden));
+  fc2 = register_module("fc2", Linear(hidden, dim));
   drop = register_module("drop", McDropout(p));
 }
 
@@ -74,9 +74,9 @@ WindowAttentionImpl::WindowAttentionImpl(int64_t dim, Size2 window, int64_t head
   int64_t entries = (2 * window[0] - 1) * (2 * window[1] - 1);
   relative_position_bias_table = register_parameter("relative_position_bias_table", torch::zeros({entries, heads}));
   relative_position_index = register_buffer("relative_position_index", tulip::relative_position_index(window));
-  qkv = register_module("qkv", torch::nn::Linear(torch::nn::LinearOptions(dim, 3 * dim).bias(qkv_bias)));
+  qkv = register_module("qkv", Linear(torch::nn::LinearOptions(dim, 3 * dim).bias(qkv_bias)));
   attn_drop = register_module("attn_drop", McDropout(attn_drop_p));
-  proj = register_module("proj", torch::nn::Linear(dim, dim));
+  proj = register_module("proj", Linear(dim, dim));
   proj_drop = register_module("proj_drop", McDropout(proj_drop_p));
 }
 

@@ -6,6 +6,7 @@
 #include <torch/torch.h>
 
 #include "model/config.h"
+#include "model/linear.h"
 
 namespace tulip {
 
@@ -40,7 +41,7 @@ class MlpImpl : public torch::nn::Module {
  public:
   MlpImpl(int64_t dim, int64_t hidden, double drop);
   torch::Tensor forward(torch::Tensor x);
-  torch::nn::Linear fc1{nullptr}, fc2{nullptr};
+  Linear fc1{nullptr}, fc2{nullptr};
   McDropout drop{nullptr};
 };
 TORCH_MODULE(Mlp);
@@ -58,7 +59,7 @@ class WindowAttentionImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& windows, const torch::Tensor& mask);
 
   torch::Tensor relative_position_bias_table, relative_position_index;
-  torch::nn::Linear qkv{nullptr}, proj{nullptr};
+  Linear qkv{nullptr}, proj{nullptr};
   McDropout attn_drop{nullptr}, proj_drop{nullptr};
 
  private:

@@ -187,7 +187,7 @@ Network network_from_checkpoint(const Checkpoint& ck, NetworkSpec spec, const st
     }
   }
   Network net = [&] {
-    const SkipTruncNormalInit skip;  // load_state_dict sets every weight
+    const SkipWeightInit skip;  // load_state_dict sets every weight
     return build_network(spec);
   }();
   load_state_dict(*net, ck.model, source);

@@ -48,7 +48,7 @@ torch::Tensor PatchEmbedImpl::forward(torch::Tensor x) {
 
 PatchMergingImpl::PatchMergingImpl(int64_t dim, double eps) {
   norm = register_module("norm", layer_norm(4 * dim, eps));
-  reduction = register_module("reduction", torch::nn::Linear(torch::nn::LinearOptions(4 * dim, 2 * dim).bias(false)));
+  reduction = register_module("reduction", Linear(torch::nn::LinearOptions(4 * dim, 2 * dim).bias(false)));
 }
 
 torch::Tensor PatchMergingImpl::forward(const torch::Tensor& x) {
@@ -61,7 +61,7 @@ PatchUpImpl::PatchUpImpl(int64_t dim, bool unmerging, double eps) {
   if (unmerging) {
     conv_ = register_module("expand", torch::nn::Conv2d(torch::nn::Conv2dOptions(dim, 2 * dim, 1)));
   } else {
-    linear_ = register_module("expand", torch::nn::Linear(torch::nn::LinearOptions(dim, 2 * dim).bias(false)));
+    linear_ = register_module("expand", Linear(torch::nn::LinearOptions(dim, 2 * dim).bias(false)));
     norm_ = register_module("norm", layer_norm(dim / 2, eps));
   }
 }
@@ -89,7 +89,7 @@ torch::Tensor PixelShuffleHeadImpl::forward(const torch::Tensor& x, const torch:
 
 FinalPatchExpandImpl::FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps) : r_(factors) {
   expand = register_module("expand",
-                           torch::nn::Linear(torch::nn::LinearOptions(dim, dim * r_[0] * r_[1]).bias(false)));
+                           Linear(torch::nn::LinearOptions(dim, dim * r_[0] * r_[1]).bias(false)));
   norm = register_module("norm", layer_norm(dim, eps));
 }
 

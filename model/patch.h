@@ -4,6 +4,7 @@
 #include <torch/torch.h>
 
 #include "model/config.h"
+#include "model/linear.h"
 
 namespace tulip {
 
@@ -34,7 +35,7 @@ class PatchMergingImpl : public torch::nn::Module {
   PatchMergingImpl(int64_t dim, double eps);
   torch::Tensor forward(const torch::Tensor& x);
   torch::nn::LayerNorm norm{nullptr};
-  torch::nn::Linear reduction{nullptr};
+  Linear reduction{nullptr};
 };
 TORCH_MODULE(PatchMerging);
 
@@ -47,7 +48,7 @@ class PatchUpImpl : public torch::nn::Module {
 
  private:
   torch::nn::Conv2d conv_{nullptr};
-  torch::nn::Linear linear_{nullptr};
+  Linear linear_{nullptr};
   torch::nn::LayerNorm norm_{nullptr};
 };
 TORCH_MODULE(PatchUp);
@@ -74,7 +75,7 @@ class FinalPatchExpandImpl : public torch::nn::Module {
  public:
   FinalPatchExpandImpl(int64_t dim, Size2 factors, double eps);
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& pred_weight);
-  torch::nn::Linear expand{nullptr};
+  Linear expand{nullptr};
   torch::nn::LayerNorm norm{nullptr};
 
  private:

@@ -51,7 +51,7 @@ TulipNetImpl::TulipNetImpl(const ModelConfig& cfg) : cfg_(cfg) {
   skip_connection_layers = register_module("skip_connection_layers", torch::nn::ModuleList());
   for (int64_t j = 0; j + 1 < stages; ++j) {
     int64_t d = cfg.stage_dim(stages - 2 - j);
-    skip_connection_layers->push_back(torch::nn::Linear(2 * d, d));
+    skip_connection_layers->push_back(Linear(2 * d, d));
   }
   norm_up = register_module(
       "norm_up", torch::nn::LayerNorm(torch::nn::LayerNormOptions({cfg.embed_dim}).eps(cfg.layer_norm_eps)));
@@ -81,7 +81,7 @@ torch::Tensor TulipNetImpl::forward(torch::Tensor x) {
   int64_t stages = cfg_.num_stages();
   for (int64_t j = 0; j + 1 < stages; ++j) {
     x = torch::cat({x, skips[stages - 2 - j]}, -1);
-    x = skip_connection_layers[j]->as<torch::nn::Linear>()->forward(x);
+    x = skip_connection_layers[j]->as<Linear>()->forward(x);
     x = layers_up[j]->as<SwinStage>()->forward(x);
   }
   x = norm_up(x);
@@ -101,15 +101,8 @@ TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed) {
   return TulipNet(cfg);
 }
 
-namespace {
-thread_local bool skip_trunc_normal = false;
-}  // namespace
-
-SkipTruncNormalInit::SkipTruncNormalInit() : before_(skip_trunc_normal) { skip_trunc_normal = true; }
-SkipTruncNormalInit::~SkipTruncNormalInit() { skip_trunc_normal = before_; }
-
 void trunc_normal_(torch::Tensor t, double std, double lo, double hi) {
-  if (skip_trunc_normal) return;
+  if (weight_init_skipped()) return;
   torch::NoGradGuard no_grad;
   auto cdf = [](double x) { return (1.0 + std::erf(x / std::sqrt(2.0))) / 2.0; };
   double l = cdf(lo / std), u = cdf(hi / std);
@@ -123,7 +116,7 @@ void init_weights(torch::nn::Module& net) {
   torch::NoGradGuard no_grad;
   // Not include_self: this runs inside the constructor, before a shared_ptr owns the net.
   for (auto& m : net.modules(/*include_self=*/false)) {
-    if (auto lin = std::dynamic_pointer_cast<torch::nn::LinearImpl>(m)) {
+    if (auto lin = std::dynamic_pointer_cast<LinearImpl>(m)) {
       trunc_normal_(lin->weight, 0.02);
       if (lin->bias.defined()) lin->bias.zero_();
     } else if (auto ln = std::dynamic_pointer_cast<torch::nn::LayerNormImpl>(m)) {

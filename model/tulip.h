@@ -66,21 +66,9 @@ TulipNet make_tulip(const ModelConfig& cfg, uint64_t seed);
 // The reference's init: Linear weights and bias tables truncated normal (std 0.02,
 // cut at ±2), Linear biases 0, LayerNorm 1/0, convolutions left at PyTorch's default.
 void init_weights(torch::nn::Module& net);
+// Skipped under SkipWeightInit (model/linear.h): an erfinv per weight, about
+// a second for tulip_base, that a checkpoint would overwrite.
 void trunc_normal_(torch::Tensor t, double std, double lo = -2.0, double hi = 2.0);
-
-// While one lives on this thread, trunc_normal_ leaves tensors as they are:
-// for networks built only to take a checkpoint's weights, where the init
-// (an erfinv per weight, about a second for tulip_base) would be overwritten.
-class SkipTruncNormalInit {
- public:
-  SkipTruncNormalInit();
-  ~SkipTruncNormalInit();
-  SkipTruncNormalInit(const SkipTruncNormalInit&) = delete;
-  SkipTruncNormalInit& operator=(const SkipTruncNormalInit&) = delete;
-
- private:
-  bool before_;
-};
 
 // mean |expm1(pred) - expm1(target)| with log_transform, else mean_abs_error.
 torch::Tensor pixel_loss(const torch::Tensor& pred, const torch::Tensor& target, bool log_transform);

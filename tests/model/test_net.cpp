@@ -165,9 +165,9 @@ TEST(Init, DeterministicForSeedAndSpecDistribution) {
 TEST(Init, SkippedOnlyWhileTheGuardLivesOnThisThread) {
   auto t = torch::full({4096}, 5.0f);
   {
-    const SkipTruncNormalInit skip;
+    const SkipWeightInit skip;
     {
-      const SkipTruncNormalInit nested;
+      const SkipWeightInit nested;
     }
     trunc_normal_(t, 0.02);  // still skipped after the nested guard ends
     EXPECT_TRUE(torch::equal(t, torch::full({4096}, 5.0f)));
