@@ -181,6 +181,37 @@ TEST(Init, SkippedOnlyWhileTheGuardLivesOnThisThread) {
   EXPECT_NEAR(t.std().item<double>(), 0.02, 0.003);
 }
 
+// tulip's Linear stands in for torch's: the same parameters, names and
+// draws (seeded trainings are unchanged); under the guard it draws nothing.
+TEST(Init, LinearDrawsAsTorchsAndNothingUnderTheGuard) {
+  for (bool bias : {true, false}) {
+    const auto o = torch::nn::LinearOptions(5, 7).bias(bias);
+    torch::manual_seed(3);
+    torch::nn::Linear theirs(o);
+    const auto after_theirs = torch::rand({4});
+    torch::manual_seed(3);
+    Linear ours(o);
+    EXPECT_TRUE(torch::equal(torch::rand({4}), after_theirs));
+    const auto a = theirs->named_parameters(), b = ours->named_parameters();
+    ASSERT_EQ(a.size(), b.size());
+    for (size_t i = 0; i < a.size(); ++i) {
+      EXPECT_EQ(a[i].key(), b[i].key());
+      EXPECT_TRUE(torch::equal(a[i].value(), b[i].value())) << a[i].key();
+    }
+    auto x = torch::rand({2, 5});
+    EXPECT_TRUE(torch::equal(theirs(x), ours(x)));
+  }
+  torch::manual_seed(4);
+  const auto first = torch::rand({4});
+  torch::manual_seed(4);
+  {
+    const SkipWeightInit skip;
+    Linear skipped(5, 7);
+    EXPECT_EQ(skipped->weight.sizes(), (std::vector<int64_t>{7, 5}));
+  }
+  EXPECT_TRUE(torch::equal(torch::rand({4}), first));
+}
+
 TEST(Loss, L1AndPixelLoss) {
   auto p = torch::tensor({0.0f, 1.0f}), t = torch::tensor({1.0f, 1.0f});
   EXPECT_FLOAT_EQ(mean_abs_error(p, t).item<float>(), 0.5f);
