@@ -31,34 +31,27 @@ inline std::string le(uint64_t v, int bytes) {
 // A capture being written: records of frames, or of UDP datagrams split
 // into IPv4 fragments beyond the MTU.
 struct PcapBuilder {
-  static constexpr uint32_t kEthernet = kLinkEthernet, kLinuxSll = kLinkLinuxSll;
   uint32_t link;
   std::string bytes;
   uint16_t next_id = 100;
   size_t mtu = 1500;
   bool vlan = false;  // Ethernet: add an 802.1Q tag
 
-  explicit PcapBuilder(uint32_t link_type = kEthernet, uint32_t snaplen = 65535)
+  explicit PcapBuilder(uint32_t link_type = kLinkEthernet, uint32_t snaplen = 65535)
       : link(link_type), bytes(pcap_file_header(link_type, snaplen)) {}
   void record(const std::string& frame, uint64_t t_ns, size_t caplen = SIZE_MAX) {
     bytes += pcap_record(frame, t_ns, caplen);
   }
-  std::string link_header() const { return link == kLinuxSll ? linux_sll_header() : ethernet_header(vlan); }
-  static std::string ipv4(const std::string& payload, uint16_t id, bool more, size_t offset, uint8_t proto = 17) {
-    return ipv4_packet(payload, id, more, offset, proto);
-  }
-  static std::string udp(const std::string& payload, uint16_t dport, uint16_t sport = 7000) {
-    return udp_datagram(payload, dport, sport);
-  }
+  std::string link_header() const { return link == kLinkLinuxSll ? linux_sll_header() : ethernet_header(vlan); }
   // One datagram, split into IPv4 fragments beyond the MTU (in order unless `reverse_fragments`).
   void datagram(const std::string& payload, uint16_t dport, uint64_t t_ns, bool reverse_fragments = false) {
-    const std::string u = udp(payload, dport);
+    const std::string u = udp_datagram(payload, dport);
     const uint16_t id = next_id++;
-    if (u.size() + 20 <= mtu) return record(link_header() + ipv4(u, id, false, 0), t_ns);
+    if (u.size() + 20 <= mtu) return record(link_header() + ipv4_packet(u, id, false, 0), t_ns);
     const size_t chunk = (mtu - 20) / 8 * 8;
     std::vector<std::string> frags;
     for (size_t off = 0; off < u.size(); off += chunk)
-      frags.push_back(link_header() + ipv4(u.substr(off, chunk), id, off + chunk < u.size(), off));
+      frags.push_back(link_header() + ipv4_packet(u.substr(off, chunk), id, off + chunk < u.size(), off));
     if (reverse_fragments) std::reverse(frags.begin(), frags.end());
     for (const auto& f : frags) record(f, t_ns);
   }

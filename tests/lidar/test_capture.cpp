@@ -39,10 +39,10 @@ std::string as_string(const std::vector<uint8_t>& v) { return std::string(v.begi
 
 TEST(PcapReader, ReadsEthernetVlanAndLinuxCookedLinks) {
   Scratch dir;
-  for (uint32_t link : {PcapBuilder::kEthernet, PcapBuilder::kLinuxSll}) {
+  for (uint32_t link : {kLinkEthernet, kLinkLinuxSll}) {
     PcapBuilder b(link);
     b.datagram(payload_of(100, 1), 7502, 1000000123000ull);
-    b.vlan = link == PcapBuilder::kEthernet;
+    b.vlan = link == kLinkEthernet;
     b.datagram(payload_of(3000, 2), 2368, 1000000456000ull);  // fragmented at the 1500-byte MTU
     write_bytes(dir / "a.pcap", b.bytes);
     PcapStats st;
@@ -86,11 +86,11 @@ TEST(PcapReader, ReassemblesFragmentsOutOfOrderAndOverlapping) {
   b.mtu = 200;
   b.datagram(payload_of(1000, 3), 7502, 1000, /*reverse_fragments=*/true);
   // Hand-made: three fragments, the middle one sent twice and overlapping the first.
-  const std::string u = PcapBuilder::udp(payload_of(40, 4), 7503);  // 48 bytes
-  b.record(b.link_header() + PcapBuilder::ipv4(u.substr(16, 16), 9, true, 16), 2000);
-  b.record(b.link_header() + PcapBuilder::ipv4(u.substr(0, 24), 9, true, 0), 2000);
-  b.record(b.link_header() + PcapBuilder::ipv4(u.substr(8, 24), 9, true, 8), 2000);
-  b.record(b.link_header() + PcapBuilder::ipv4(u.substr(32), 9, false, 32), 2000);
+  const std::string u = udp_datagram(payload_of(40, 4), 7503);  // 48 bytes
+  b.record(b.link_header() + ipv4_packet(u.substr(16, 16), 9, true, 16), 2000);
+  b.record(b.link_header() + ipv4_packet(u.substr(0, 24), 9, true, 0), 2000);
+  b.record(b.link_header() + ipv4_packet(u.substr(8, 24), 9, true, 8), 2000);
+  b.record(b.link_header() + ipv4_packet(u.substr(32), 9, false, 32), 2000);
   write_bytes(dir / "a.pcap", b.bytes);
   PcapStats st;
   const auto d = read_all(dir / "a.pcap", &st);
@@ -104,15 +104,15 @@ TEST(PcapReader, ReassemblesFragmentsOutOfOrderAndOverlapping) {
 TEST(PcapReader, DropsAndCountsBadFragments) {
   Scratch dir;
   PcapBuilder b;
-  const std::string u = PcapBuilder::udp(payload_of(100, 5), 7502);
+  const std::string u = udp_datagram(payload_of(100, 5), 7502);
   auto frag = [&](uint16_t id, size_t off, size_t len, bool more) {
-    b.record(b.link_header() + PcapBuilder::ipv4(u.substr(off, len), id, more, off), 10);
+    b.record(b.link_header() + ipv4_packet(u.substr(off, len), id, more, off), 10);
   };
   frag(1, 0, 20, true);  // not a multiple of 8 with more to come
   frag(2, 0, 24, true), frag(2, 48, 60, false);   // middle never arrives
   frag(3, 0, 24, true), frag(3, 24, 84, false), frag(3, 24, 40, false);  // two different ends: the second is bad
   frag(4, 0, 56, true), frag(4, 24, 24, false);   // an end before data already received
-  b.record(b.link_header() + PcapBuilder::ipv4(std::string(16, 'x'), 5, true, 65528), 10);  // past 64 KiB
+  b.record(b.link_header() + ipv4_packet(std::string(16, 'x'), 5, true, 65528), 10);  // past 64 KiB
   b.datagram(payload_of(64, 6), 7502, 20);        // a good one still comes through
   write_bytes(dir / "a.pcap", b.bytes);
   PcapStats st;
@@ -127,9 +127,9 @@ TEST(PcapReader, DropsAndCountsBadFragments) {
 TEST(PcapReader, PendingFragmentsStayBounded) {
   Scratch dir;
   PcapBuilder b;
-  const std::string u = PcapBuilder::udp(payload_of(100, 7), 7502);
+  const std::string u = udp_datagram(payload_of(100, 7), 7502);
   for (uint16_t id = 0; id < 300; ++id)
-    b.record(b.link_header() + PcapBuilder::ipv4(u.substr(0, 56), id, true, 0), 10);  // first halves only
+    b.record(b.link_header() + ipv4_packet(u.substr(0, 56), id, true, 0), 10);  // first halves only
   b.datagram(payload_of(10, 8), 7502, 20);
   write_bytes(dir / "a.pcap", b.bytes);
   PcapStats st;
@@ -143,12 +143,12 @@ TEST(PcapReader, SkipsWhatIsNotUdpOverIpv4) {
   Scratch dir;
   PcapBuilder b;
   const std::string eth = b.link_header();
-  b.record(eth + PcapBuilder::ipv4(std::string(20, 't'), 1, false, 0, /*TCP*/ 6), 1);
+  b.record(eth + ipv4_packet(std::string(20, 't'), 1, false, 0, /*TCP*/ 6), 1);
   b.record(eth.substr(0, 12) + std::string("\x08\x06", 2) + std::string(28, 'a'), 2);   // ARP
-  b.record(eth + PcapBuilder::ipv4(PcapBuilder::udp(payload_of(50, 9), 7502), 2, false, 0), 3, 40);  // cut by snaplen
-  std::string bad_udp = PcapBuilder::udp(payload_of(20, 9), 7502);
+  b.record(eth + ipv4_packet(udp_datagram(payload_of(50, 9), 7502), 2, false, 0), 3, 40);  // cut by snaplen
+  std::string bad_udp = udp_datagram(payload_of(20, 9), 7502);
   put_be(bad_udp, 4, 500, 2);  // UDP length beyond the datagram
-  b.record(eth + PcapBuilder::ipv4(bad_udp, 3, false, 0), 4);
+  b.record(eth + ipv4_packet(bad_udp, 3, false, 0), 4);
   b.record(std::string(5, 'z'), 5);  // shorter than an Ethernet header
   b.datagram(payload_of(30, 10), 7502, 6);
   write_bytes(dir / "a.pcap", b.bytes);
