@@ -159,8 +159,7 @@ Tensor FastIln::Impl::interpolate(const Tensor& rows, const Tensor& x, const Que
 
 FastIln::FastIln(IlnNet net, Precision precision) : impl_(std::make_unique<Impl>()) {
   impl_->net = std::move(net);
-  impl_->precision = resolve_precision(precision);
-  impl_->plan();
+  set_precision(precision);
 }
 FastIln::~FastIln() = default;
 FastIln::FastIln(FastIln&&) noexcept = default;

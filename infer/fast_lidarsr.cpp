@@ -83,8 +83,7 @@ Tensor FastLidarSr::Impl::unet(Tensor x) const {
 
 FastLidarSr::FastLidarSr(LidarSrNet net, Precision precision) : impl_(std::make_unique<Impl>()) {
   impl_->net = std::move(net);
-  impl_->precision = resolve_precision(precision);
-  impl_->plan();
+  set_precision(precision);
 }
 FastLidarSr::~FastLidarSr() = default;
 FastLidarSr::FastLidarSr(FastLidarSr&&) noexcept = default;
