@@ -55,10 +55,8 @@ class FileAdapter final : public ReadAdapterInterface {
       size_ = uint64_t(st.st_size);
       return;
     }
-    ::close(fd_);
-    if (!ok) throw file_error(path, std::string("cannot stat: ") + std::strerror(err));
-    if (S_ISDIR(st.st_mode)) throw file_error(path, "is a folder, not a file");
-    throw file_error(path, "is not a regular file");
+    ::close(fd_);  // read_torch_archive asks for regular files only: another took its place
+    throw file_error(path, ok ? std::string("is not a regular file") : "cannot stat: " + std::string(std::strerror(err)));
   }
   ~FileAdapter() override { ::close(fd_); }
   FileAdapter(const FileAdapter&) = delete;
