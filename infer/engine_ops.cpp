@@ -13,13 +13,14 @@ namespace tulip {
 
 using torch::Tensor;
 
+// bf16 converts torch's N x K rows as they lie (oneDNN reads them
+// transposed when it packs them): a transposing copy of fp32 weights was
+// most of the time a large checkpoint took to load.
 GemmWeight gemm_weight(const Tensor& w, bool bf16) {
-  GemmWeight g{w.t().contiguous(), nullptr};
-  if (bf16) {
-    g.bf16 = std::make_shared<kernels::Bf16Matrix>(g.f32.data_ptr<float>(), g.f32.size(0), g.f32.size(1));
-    g.f32 = Tensor();  // the bf16 matrix has its own copy
-  }
-  return g;
+  if (!bf16) return {w.t().clone(at::MemoryFormat::Contiguous), nullptr};  // never a view of w
+  const Tensor nk = w.contiguous();
+  return {Tensor(), std::make_shared<kernels::Bf16Matrix>(nk.data_ptr<float>(), nk.size(1), nk.size(0),
+                                                          kernels::WeightLayout::n_by_k)};
 }
 
 void gemm_into(const Tensor& x, const GemmWeight& w, Tensor& out, float beta) {

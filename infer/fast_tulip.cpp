@@ -93,13 +93,16 @@ struct FStage {
   Index up_gather;                        // expanded rows -> P0 of level-1
 };
 
+// The network's weights as views: matrix() for a GEMM weight, which
+// gemm_weight copies anyway; at() an own copy, for what the engine keeps.
 struct Weights {
   std::map<std::string, Tensor> t;
-  const Tensor& at(const std::string& k) const {
+  const Tensor& matrix(const std::string& k) const {
     auto it = t.find(k);
     if (it == t.end()) throw DataError("fast inference: the network has no weight '" + k + "'");
     return it->second;
   }
+  Tensor at(const std::string& k) const { return matrix(k).clone(); }
   bool has(const std::string& k) const { return t.count(k) > 0; }
 };
 
@@ -135,7 +138,7 @@ struct FastTulip::Impl {
   void build(TulipNetImpl& net);
   GemmWeight weight(const Tensor& w, bool keep_fp32 = false) const;
   // The plan, piece by piece (build's steps, in order).
-  bool snapshot(TulipNetImpl& net, Weights& sd) const;
+  bool cpu_weights(TulipNetImpl& net, Weights& sd) const;
   void build_levels();
   std::vector<std::vector<double>> drop_path_rates() const;
   void add_gemm(int64_t m, int64_t k, int64_t n) { flops += 2.0 * double(m) * double(k) * double(n); }
@@ -178,16 +181,15 @@ GemmWeight FastTulip::Impl::weight(const Tensor& w, bool keep_fp32) const {
   return gemm_weight(w, precision == Precision::bf16 && !keep_fp32);
 }
 
-// A CPU fp32 snapshot of the weights (not views); false when the network
-// is elsewhere or in another type, which the fast path does not run.
-bool FastTulip::Impl::snapshot(TulipNetImpl& net, Weights& sd) const {
-  bool fits = true;
+// The weights as CPU fp32 views; false when the network is elsewhere or
+// in another type, which the fast path does not run.
+bool FastTulip::Impl::cpu_weights(TulipNetImpl& net, Weights& sd) const {
   for (auto& [name, v] : net.state_dict()) {
     const bool index = name.find("relative_position_index") != std::string::npos;
-    if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && !index)) fits = false;
-    sd.t[name] = v.detach().to(torch::kCPU).contiguous().clone();
+    if (!v.device().is_cpu() || (v.scalar_type() != torch::kFloat && !index)) return false;
+    sd.t[name] = v.detach().contiguous();
   }
-  return fits;
+  return true;
 }
 
 // Token grids, window orders (without and with the cyclic shift) and masks.
@@ -258,11 +260,11 @@ FBlock FastTulip::Impl::build_block(const Weights& sd, const std::string& prefix
   b.drop_path = drop_path;
   b.ln1_w = sd.at(p + "norm1.weight");
   b.ln1_b = sd.at(p + "norm1.bias");
-  Tensor wq = sd.at(p + "attn.qkv.weight").clone();  // 3C x C
+  Tensor wq = sd.at(p + "attn.qkv.weight");  // 3C x C
   wq.slice(0, 0, dim).mul_(scale);
   b.qkv_wt = weight(wq);
   if (sd.has(p + "attn.qkv.bias")) {
-    b.qkv_b = sd.at(p + "attn.qkv.bias").clone();
+    b.qkv_b = sd.at(p + "attn.qkv.bias");
     b.qkv_b.slice(0, 0, dim).mul_(scale);
   }
   const auto table = sd.at(p + "attn.relative_position_bias_table");  // E x heads
@@ -270,13 +272,13 @@ FBlock FastTulip::Impl::build_block(const Weights& sd, const std::string& prefix
   if (index.size(0) != lv.n * lv.n)
     throw DataError("fast inference: " + p + "attn.relative_position_index does not match the window");
   b.bias = table.index_select(0, index).view({lv.n, lv.n, heads}).permute({2, 0, 1}).contiguous();
-  b.proj_wt = weight(sd.at(p + "attn.proj.weight"));
+  b.proj_wt = weight(sd.matrix(p + "attn.proj.weight"));
   b.proj_b = sd.at(p + "attn.proj.bias");
   b.ln2_w = sd.at(p + "norm2.weight");
   b.ln2_b = sd.at(p + "norm2.bias");
-  b.fc1_wt = weight(sd.at(p + "mlp.fc1.weight"));
+  b.fc1_wt = weight(sd.matrix(p + "mlp.fc1.weight"));
   b.fc1_b = sd.at(p + "mlp.fc1.bias");
-  b.fc2_wt = weight(sd.at(p + "mlp.fc2.weight"));
+  b.fc2_wt = weight(sd.matrix(p + "mlp.fc2.weight"));
   b.fc2_b = sd.at(p + "mlp.fc2.bias");
   add_gemm(lv.l, dim, 3 * dim);
   add_gemm(lv.l, dim, dim);
@@ -303,7 +305,7 @@ void FastTulip::Impl::build_merge(const Weights& sd, FStage& st, int64_t level) 
   const std::string p = "layers." + std::to_string(level) + ".downsample.";
   st.merge_ln_w = sd.at(p + "norm.weight");
   st.merge_ln_b = sd.at(p + "norm.bias");
-  st.merge_wt = weight(sd.at(p + "reduction.weight"));
+  st.merge_wt = weight(sd.matrix(p + "reduction.weight"));
   add_gemm(nx.l, 4 * d, 2 * d);
   st.merge_gather.resize(nx.l * 4);
   const Index& cur = lv.pos[st.end_order];
@@ -324,11 +326,11 @@ void FastTulip::Impl::build_up(const Weights& sd, FStage& st, const std::string&
   st.has_up = true;
   if (cfg.patch_unmerging) {
     // conv out channel c*4 + i*2 + j -> column (i*2 + j)*half + c
-    auto w = sd.at(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
+    auto w = sd.matrix(prefix + "expand.weight").view({half, 4, d}).transpose(0, 1).reshape({2 * d, d});
     st.up_wt = weight(w);
     st.up_b = sd.at(prefix + "expand.bias").view({half, 4}).t().reshape({2 * d}).contiguous();
   } else {
-    st.up_wt = weight(sd.at(prefix + "expand.weight"));  // columns already (i j c)
+    st.up_wt = weight(sd.matrix(prefix + "expand.weight"));  // columns already (i j c)
     st.up_ln_w = sd.at(prefix + "norm.weight");
     st.up_ln_b = sd.at(prefix + "norm.bias");
   }
@@ -361,7 +363,7 @@ void FastTulip::Impl::build_embedding(const Weights& sd) {
           embed_index[r * embed_k + k] = (ci * H + y) * W + x;
         }
   }
-  embed_wt = weight(sd.at("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}), /*keep_fp32=*/true);
+  embed_wt = weight(sd.matrix("patch_embed.proj.weight").reshape({cfg.embed_dim, embed_k}), /*keep_fp32=*/true);
   embed_b = sd.at("patch_embed.proj.bias");
   embed_ln_w = sd.at("patch_embed.norm.weight");
   embed_ln_b = sd.at("patch_embed.norm.bias");
@@ -389,7 +391,7 @@ void FastTulip::Impl::build_decoder(const Weights& sd, const std::vector<std::ve
     const int64_t k = stages - 2 - j, d = cfg.stage_dim(k);
     const std::string up = "layers_up." + std::to_string(j) + ".", skip = "skip_connection_layers." + std::to_string(j) + ".";
     FStage st = build_stage(sd, up, k, rates[k]);
-    const auto& w = sd.at(skip + "weight");  // d x 2d
+    const auto& w = sd.matrix(skip + "weight");  // d x 2d
     st.skip_wt_x = weight(w.slice(1, 0, d));
     st.skip_wt_s = weight(w.slice(1, d, 2 * d));
     st.skip_b = sd.at(skip + "bias");
@@ -410,11 +412,11 @@ void FastTulip::Impl::build_head(const Weights& sd) {
   pred_w = sd.at("decoder_pred.weight").reshape({c}).contiguous();
   if (cfg.pixel_shuffle) {
     // conv channel c*rr + s -> column s*C + c
-    auto w = sd.at("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
+    auto w = sd.matrix("ps_head.conv_expand.0.weight").view({c, rr, c}).transpose(0, 1).reshape({rr * c, c});
     head_wt = weight(w, /*keep_fp32=*/true);
     head_b = sd.at("ps_head.conv_expand.0.bias").view({c, rr}).t().reshape({rr * c}).contiguous();
   } else {
-    head_wt = weight(sd.at("final_patch_expanding.expand.weight"), /*keep_fp32=*/true);
+    head_wt = weight(sd.matrix("final_patch_expanding.expand.weight"), /*keep_fp32=*/true);
     head_ln_w = sd.at("final_patch_expanding.norm.weight");
     head_ln_b = sd.at("final_patch_expanding.norm.bias");
   }
@@ -433,7 +435,7 @@ void FastTulip::Impl::build_head(const Weights& sd) {
 void FastTulip::Impl::build(TulipNetImpl& net) {
   cfg = net.config();
   Weights sd;
-  ok = snapshot(net, sd);
+  ok = cpu_weights(net, sd);
   if (!ok) return;
   torch::NoGradGuard no_grad;
   flops = 0;

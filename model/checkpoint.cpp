@@ -115,8 +115,11 @@ Checkpoint read_checkpoint(const std::string& path) {
   return ck;
 }
 
-void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source) {
-  NamedTensors expected = net.state_dict();
+namespace {
+
+// `sd` by name, after checking it matches `expected` (the network's own).
+std::map<std::string, torch::Tensor> matching_state_dict(const NamedTensors& expected, const NamedTensors& sd,
+                                                         const std::string& source) {
   std::map<std::string, torch::Tensor> given;
   for (auto& [k, t] : sd) given[k] = t;
   std::vector<std::string> problems;
@@ -143,8 +146,29 @@ void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string
     for (auto& p : problems) msg += "\n  " + p;
     throw file_error(source, msg);
   }
+  return given;
+}
+
+}  // namespace
+
+void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source) {
+  NamedTensors expected = net.state_dict();
+  auto given = matching_state_dict(expected, sd, source);
   torch::NoGradGuard no_grad;
   for (auto& [k, t] : expected) t.copy_(given[k]);
+}
+
+void share_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source) {
+  NamedTensors expected = net.state_dict();
+  auto given = matching_state_dict(expected, sd, source);
+  torch::NoGradGuard no_grad;
+  for (auto& [k, t] : expected) {
+    const torch::Tensor& g = given[k];
+    if (g.device() == t.device() && g.scalar_type() == t.scalar_type() && g.is_contiguous())
+      t.set_data(g);
+    else
+      t.copy_(g);
+  }
 }
 
 ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path) {
@@ -187,10 +211,10 @@ Network network_from_checkpoint(const Checkpoint& ck, NetworkSpec spec, const st
     }
   }
   Network net = [&] {
-    const SkipWeightInit skip;  // load_state_dict sets every weight
+    const SkipWeightInit skip;  // share_state_dict sets every weight
     return build_network(spec);
   }();
-  load_state_dict(*net, ck.model, source);
+  share_state_dict(*net, ck.model, source);
   net->to(device);
   net->eval();
   return net;

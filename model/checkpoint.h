@@ -41,6 +41,12 @@ ModelConfig config_from_args(const pickle::Value& args, const std::string& sourc
 // and mis-shaped key (expected vs found shape) when they do not match.
 void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source);
 
+// As load_state_dict, but each weight of `sd` that is a contiguous CPU
+// tensor of the network's type becomes the network's tensor itself (shared
+// storage, no copy); others are copied. For networks that run, not train:
+// changing one changes both.
+void share_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source);
+
 // Builds the network of a checkpoint: `config_path` (a config.json) when not
 // empty, else the checkpoint's own config; eval mode, on `device`.
 TulipNet load_tulip(const std::string& checkpoint_path, const std::string& config_path, torch::Device device);

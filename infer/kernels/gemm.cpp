@@ -130,7 +130,8 @@ struct Bf16Matrix::Impl {
     dnnl::memory weights;
   };
   using Key = std::tuple<int64_t, bool, bool, bool, bool>;  // m, bias, gelu, accumulate, bf16 out
-  std::vector<uint16_t> w;  // K x N, plain
+  std::vector<uint16_t> w;  // plain, in `layout`
+  WeightLayout layout = WeightLayout::k_by_n;
   std::vector<dnnl::memory> packed;
   std::mutex mu;
   std::map<Key, Plan> plans;
@@ -138,7 +139,8 @@ struct Bf16Matrix::Impl {
   dnnl::memory packed_weights(const dnnl::memory::desc& want, int64_t k, int64_t n) {
     for (const auto& m : packed)
       if (m.get_desc() == want) return m;
-    dnnl::memory plain({{k, n}, dt::bf16, tag::ab}, cpu_engine(), w.data());
+    const tag stored = layout == WeightLayout::k_by_n ? tag::ab : tag::ba;
+    dnnl::memory plain({{k, n}, dt::bf16, stored}, cpu_engine(), w.data());
     dnnl::memory out(want, cpu_engine());
     dnnl::stream s(cpu_engine());
     dnnl::reorder(plain, out).execute(s, plain, out);
@@ -178,10 +180,12 @@ struct Bf16Matrix::Impl {
   }
 };
 
-Bf16Matrix::Bf16Matrix(const float* w, int64_t k, int64_t n) : k_(k), n_(n), impl_(std::make_unique<Impl>()) {
+Bf16Matrix::Bf16Matrix(const float* w, int64_t k, int64_t n, WeightLayout layout)
+    : k_(k), n_(n), impl_(std::make_unique<Impl>()) {
   if (!bf16_supported())
     throw UsageError("bf16 inference needs a CPU with AVX-512 (oneDNN dispatches to " + cpu_isa() +
                      "); use precision fp32");
+  impl_->layout = layout;
   impl_->w.resize(static_cast<size_t>(k * n));
   to_bf16(w, impl_->w.data(), k * n);
 }
@@ -230,7 +234,7 @@ std::string cpu_isa() { return "unknown (built without oneDNN)"; }
 
 struct Bf16Matrix::Impl {};
 
-Bf16Matrix::Bf16Matrix(const float*, int64_t k, int64_t n) : k_(k), n_(n) {
+Bf16Matrix::Bf16Matrix(const float*, int64_t k, int64_t n, WeightLayout) : k_(k), n_(n) {
   throw UsageError("bf16 inference needs a build with oneDNN (TULIP_WITH_DNNL=ON); use precision fp32");
 }
 

@@ -29,6 +29,10 @@ struct Bf16Epilogue {
   bool accumulate = false;      // fp32 outputs only
 };
 
+// How a weight's k x n values lie in memory: row-major k x n, or row-major
+// n x k (torch's Linear layout, read transposed without a transposing copy).
+enum class WeightLayout { k_by_n, n_by_k };
+
 // A k x n weight matrix converted to bf16 once. multiply() rounds x to bf16
 // and accumulates in fp32: out (m x n) = bf16(x) @ W + beta * out, beta 0 or 1.
 // The bf16-input forms take x already rounded and apply the epilogue in
@@ -37,7 +41,8 @@ struct Bf16Epilogue {
 // Safe to call from several threads at once.
 class Bf16Matrix {
  public:
-  Bf16Matrix(const float* w, int64_t k, int64_t n);  // UsageError when !bf16_supported()
+  // UsageError when !bf16_supported().
+  Bf16Matrix(const float* w, int64_t k, int64_t n, WeightLayout layout = WeightLayout::k_by_n);
   ~Bf16Matrix();
   Bf16Matrix(const Bf16Matrix&) = delete;
   Bf16Matrix& operator=(const Bf16Matrix&) = delete;

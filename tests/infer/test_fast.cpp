@@ -231,20 +231,30 @@ TEST(FastTulip, McWithDropoutMatchesPlainStatistically) {
   EXPECT_LT(ratio, 1.15);
 }
 
+// The engine keeps its own copy of every weight (kept as is, or planned
+// for the GEMMs, in either precision) until refresh().
 TEST(FastTulip, RefreshPicksUpNewWeights) {
   auto c = small();
-  TulipNet net = random_net(c, 17);
-  FastTulip fast(net);
-  auto x = random_input(c, 1, 18);
-  auto before = fast.forward(x);
-  {
-    torch::NoGradGuard g;
-    net->norm_up->bias.add_(0.5);
+  std::vector<Precision> precisions{Precision::fp32};
+  if (kernels::bf16_supported()) precisions.push_back(Precision::bf16);
+  for (const Precision p : precisions) {
+    TulipNet net = random_net(c, 17);
+    FastTulip fast(net, p);
+    auto x = random_input(c, 1, 18);
+    auto before = fast.forward(x);
+    for (auto& item : net->named_parameters()) {
+      const std::string& name = item.key();
+      if (name != "norm_up.bias" && name.find("mlp.fc1.weight") == std::string::npos) continue;
+      torch::NoGradGuard g;
+      item.value().add_(0.5);
+    }
+    EXPECT_LT(max_diff(fast.forward(x), before), 1e-7);  // a snapshot
+    fast.refresh();
+    if (p == Precision::fp32) {
+      EXPECT_LT(max_diff(fast.forward(x), fast.forward_plain(x)), 1e-4);
+    }
+    EXPECT_GT(max_diff(fast.forward(x), before), 1e-3);
   }
-  EXPECT_LT(max_diff(fast.forward(x), before), 1e-7);  // a snapshot
-  fast.refresh();
-  EXPECT_LT(max_diff(fast.forward(x), fast.forward_plain(x)), 1e-4);
-  EXPECT_GT(max_diff(fast.forward(x), before), 1e-3);
 }
 
 // bf16 GEMMs: close to fp32 (bf16 keeps 8 bits of mantissa), not equal to it

@@ -108,6 +108,13 @@ TEST(Bf16, MatrixProductIsTheRoundedOperandsProductInFp32) {
     std::vector<float> out(size_t(s.m * s.n), 0.f), acc(out.size(), 1.5f);
     b.multiply(s.m, x.data(), out.data(), 0.f);
     b.multiply(s.m, x.data(), acc.data(), 1.f);
+    // The same weights stored n x k (torch's layout) give the same product.
+    std::vector<float> wt(w.size()), out_t(out.size(), 0.f);
+    for (int64_t i = 0; i < s.k; ++i)
+      for (int64_t j = 0; j < s.n; ++j) wt[size_t(j * s.k + i)] = w[size_t(i * s.n + j)];
+    Bf16Matrix bt(wt.data(), s.k, s.n, WeightLayout::n_by_k);
+    bt.multiply(s.m, x.data(), out_t.data(), 0.f);
+    ASSERT_EQ(out_t, out) << s.m << "x" << s.k << "x" << s.n;
     const auto want = rounded_product(x, w, s.m, s.k, s.n);
     for (size_t i = 0; i < out.size(); ++i) {
       // fp32 accumulation of k terms of size ~1.

@@ -330,6 +330,42 @@ TEST(Checkpoint, PlainStateDictFileLoads) {
   fs::remove(path);
 }
 
+// A network built to run from a checkpoint takes the checkpoint's tensors
+// as its own where they fit (no copy); others (here a float64 one) are
+// converted into the network's type. Either way it computes as a copy would.
+TEST(Checkpoint, NetworkFromCheckpointSharesItsTensors) {
+  ModelConfig c = preset("tulip_base", {16, 256}, {64, 256});
+  c.embed_dim = 8;
+  c.num_heads = {1, 2, 2, 4};
+  TulipNet net = make_tulip(c, 12);
+  net->eval();
+  std::string path = temp_path("share.pth");
+  save_checkpoint(path, *net);
+  Checkpoint ck = read_checkpoint(path);
+  for (auto& [k, t] : ck.model)
+    if (k == "norm_up.bias") t = t.to(torch::kDouble);
+  Network run = network_from_checkpoint(ck, path, "", torch::kCPU);
+  const NamedTensors own = run->state_dict();
+  std::map<std::string, torch::Tensor> given(ck.model.begin(), ck.model.end());
+  for (auto& [k, t] : own) {
+    if (k == "norm_up.bias") {
+      EXPECT_NE(t.data_ptr(), given[k].data_ptr());
+      EXPECT_EQ(t.scalar_type(), torch::kFloat);
+    } else {
+      EXPECT_EQ(t.data_ptr(), given[k].data_ptr()) << k;
+    }
+  }
+  TulipNet copied(c);
+  load_state_dict(*copied, ck.model, path);
+  copied->eval();
+  torch::NoGradGuard no_grad;
+  auto x = torch::rand({1, 1, 16, 256});
+  EXPECT_TRUE(torch::equal(run->forward(x), net->forward(x)));
+  EXPECT_TRUE(torch::equal(copied->forward(x), net->forward(x)));
+  EXPECT_NE(copied->state_dict()[0].second.data_ptr(), given[copied->state_dict()[0].first].data_ptr());
+  fs::remove(path);
+}
+
 TEST(Checkpoint, MismatchListsEveryOffendingKey) {
   auto ck = read_checkpoint(fixture("tulip_small"));
   TulipNet net(load_config(std::string(TULIP_FIXTURES) + "/parity/tulip_plain/config.json"));
