@@ -3,6 +3,7 @@
 #include <caffe2/serialize/inline_container.h>
 #include <caffe2/serialize/read_adapter_interface.h>
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -14,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <string_view>
+#include <tuple>
 
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -217,6 +219,55 @@ void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& re
     throw file_error(name, "record " + record + " fails its CRC-32 check (corrupt file)");
 }
 
+// Records of 2 MiB and more are read into memory of their own, asked for in
+// huge pages: a large checkpoint's time to read went mostly to the first
+// touch of fresh 4 KiB pages (a 434 MB checkpoint on the 2-core machine:
+// pread 1.05 s and a CRC over the fresh pages 0.49 s; into huge pages
+// 0.08-0.67 s and 0.07 s). Where the system gives none it is plain memory.
+constexpr size_t kHugePage = size_t(2) << 20;
+
+struct Mapping {
+  void* start;
+  size_t length;
+};
+
+void unmap(void* ctx) {
+  auto* m = static_cast<Mapping*>(ctx);
+  ::munmap(m->start, m->length);
+  delete m;
+}
+
+// n bytes, aligned to a huge page; an empty DataPtr where mmap fails.
+c10::DataPtr huge_page_buffer(size_t n) {
+  const size_t length = (n + kHugePage - 1) / kHugePage * kHugePage;
+  void* raw = ::mmap(nullptr, length + kHugePage, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (raw == MAP_FAILED) return {};
+  const auto base = reinterpret_cast<uintptr_t>(raw);
+  const uintptr_t head = (kHugePage - base % kHugePage) % kHugePage;  // the rest, kHugePage - head, trails
+  if (head > 0) ::munmap(raw, head);
+  ::munmap(reinterpret_cast<void*>(base + head + length), kHugePage - head);
+  void* p = reinterpret_cast<void*>(base + head);
+  ::madvise(p, length, MADV_HUGEPAGE);  // a hint: fine to be refused
+  return c10::DataPtr(p, new Mapping{p, length}, &unmap, c10::Device(c10::kCPU));
+}
+
+// A stored record's bytes: large ones read straight from where the archive
+// holds them into huge pages, others through the archive reader.
+std::tuple<c10::DataPtr, size_t> read_record(caffe2::serialize::PyTorchStreamReader& reader,
+                                             const ReadAdapterInterface& in, const std::string& record,
+                                             const ZipEntry& entry, const std::string& name) {
+  const char* corrupt = "corrupt or truncated checkpoint archive";
+  if (entry.size < kHugePage) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
+  const uint64_t at = archive_call(name, corrupt, [&] { return reader.getRecordOffset(record); });
+  if (at > in.size() || in.size() - at < entry.size)
+    throw file_error(name, "record " + record + " lies past the end of the file");
+  c10::DataPtr buf = huge_page_buffer(size_t(entry.size));
+  if (!buf) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
+  if (in.read(at, buf.get(), size_t(entry.size)) != entry.size)
+    throw file_error(name, "read of record " + record + " failed (or the file shrank while read)");
+  return {std::move(buf), size_t(entry.size)};
+}
+
 // The unpickled root of the archive `in` reads.
 pickle::Value parse_archive(const std::shared_ptr<ReadAdapterInterface>& in, const std::string& name) {
   const uint64_t file_size = in->size();
@@ -244,7 +295,9 @@ pickle::Value parse_archive(const std::shared_ptr<ReadAdapterInterface>& in, con
       throw file_error(name, "missing storage record " + record);
     if (static_cast<uint64_t>(numel) > file_size / c10::elementSize(dtype))
       throw file_error(name, "storage " + record + " claims " + std::to_string(numel) + " elements, more than the file holds");
-    auto [ptr, size] = archive_call(name, corrupt, [&] { return reader->getRecord(record); });
+    const auto entry = crcs.find(record);
+    if (entry == crcs.end()) throw file_error(name, "record " + record + " is not in the zip directory");
+    auto [ptr, size] = read_record(*reader, *in, record, entry->second, name);
     check_crc(crcs, record, ptr.get(), size, name);
     size_t want = static_cast<size_t>(numel) * c10::elementSize(dtype);
     if (size != want)

@@ -119,10 +119,11 @@ std::string cpu_isa() {
 }
 
 // One matmul primitive per (rows, epilogue, output type), each with the
-// weights in the layout it asked for (reordered once; plans that ask for the
-// same layout share it: a plain K x N layout would be re-packed on every
-// call). The scratchpad is the caller's (per thread), so concurrent calls
-// share nothing mutable.
+// weights in the layout it asked for (a plain K x N layout would be
+// re-packed on every call). The weights are packed once, straight from
+// fp32, in the layout a product of kTypicalRows asks for; a plan that asks
+// for another gets a reordered copy of that. The scratchpad is the caller's
+// (per thread), so concurrent calls share nothing mutable.
 struct Bf16Matrix::Impl {
   struct Plan {
     dnnl::matmul prim;
@@ -130,23 +131,32 @@ struct Bf16Matrix::Impl {
     dnnl::memory weights;
   };
   using Key = std::tuple<int64_t, bool, bool, bool, bool>;  // m, bias, gelu, accumulate, bf16 out
-  std::vector<uint16_t> w;  // plain, in `layout`
-  WeightLayout layout = WeightLayout::k_by_n;
-  std::vector<dnnl::memory> packed;
+  static constexpr int64_t kTypicalRows = 512;  // the engines' chunks of rows
+  std::vector<dnnl::memory> packed;  // packed.front(): from fp32
   std::mutex mu;
   std::map<Key, Plan> plans;
 
-  dnnl::memory packed_weights(const dnnl::memory::desc& want, int64_t k, int64_t n) {
-    for (const auto& m : packed)
-      if (m.get_desc() == want) return m;
-    const tag stored = layout == WeightLayout::k_by_n ? tag::ab : tag::ba;
-    dnnl::memory plain({{k, n}, dt::bf16, stored}, cpu_engine(), w.data());
+  static dnnl::memory reordered(dnnl::memory from, const dnnl::memory::desc& want) {
     dnnl::memory out(want, cpu_engine());
     dnnl::stream s(cpu_engine());
-    dnnl::reorder(plain, out).execute(s, plain, out);
+    dnnl::reorder(from, out).execute(s, from, out);
     s.wait();
-    packed.push_back(out);
     return out;
+  }
+
+  // oneDNN's reorder rounds to nearest even, as to_bf16 does.
+  void pack(const float* w, int64_t k, int64_t n, WeightLayout layout) {
+    const tag stored = layout == WeightLayout::k_by_n ? tag::ab : tag::ba;
+    dnnl::memory plain({{k, n}, dt::f32, stored}, cpu_engine(), const_cast<float*>(w));
+    const auto pd = primitive(kTypicalRows, k, n, Bf16Epilogue{}, false);
+    packed.push_back(reordered(plain, pd.weights_desc()));
+  }
+
+  dnnl::memory packed_weights(const dnnl::memory::desc& want) {
+    for (const auto& m : packed)
+      if (m.get_desc() == want) return m;
+    packed.push_back(reordered(packed.front(), want));
+    return packed.back();
   }
 
   static dnnl::primitive_attr attributes(const Bf16Epilogue& e) {
@@ -159,23 +169,27 @@ struct Bf16Matrix::Impl {
     return attr;
   }
 
+  static dnnl::matmul::primitive_desc primitive(int64_t m, int64_t k, int64_t n, const Bf16Epilogue& e,
+                                                bool bf16_out) {
+    const dnnl::memory::desc src({m, k}, dt::bf16, tag::ab), dst({m, n}, bf16_out ? dt::bf16 : dt::f32, tag::ab),
+        wany({k, n}, dt::bf16, tag::any), bias({1, n}, dt::f32, tag::ab);
+    try {
+      const auto d = e.bias ? dnnl::matmul::desc(src, wany, bias, dst) : dnnl::matmul::desc(src, wany, dst);
+      return dnnl::matmul::primitive_desc(d, attributes(e), cpu_engine());
+    } catch (const dnnl::error& err) {
+      throw DataError("fast inference: oneDNN has no bf16 matmul for " + std::to_string(m) + " x " +
+                      std::to_string(k) + " x " + std::to_string(n) + " on " + cpu_isa() + ": " + err.what());
+    }
+  }
+
   const Plan& plan(int64_t m, int64_t k, int64_t n, const Bf16Epilogue& e, bool bf16_out) {
     std::lock_guard<std::mutex> lock(mu);
     const Key key{m, e.bias != nullptr, e.gelu, e.accumulate, bf16_out};
     auto it = plans.find(key);
     if (it != plans.end()) return it->second;
-    dnnl::memory::desc src({m, k}, dt::bf16, tag::ab), dst({m, n}, bf16_out ? dt::bf16 : dt::f32, tag::ab),
-        wany({k, n}, dt::bf16, tag::any), bias;
-    if (e.bias) bias = dnnl::memory::desc({1, n}, dt::f32, tag::ab);
-    dnnl::matmul::primitive_desc pd;
-    try {
-      const auto d = e.bias ? dnnl::matmul::desc(src, wany, bias, dst) : dnnl::matmul::desc(src, wany, dst);
-      pd = dnnl::matmul::primitive_desc(d, attributes(e), cpu_engine());
-    } catch (const dnnl::error& err) {
-      throw DataError("fast inference: oneDNN has no bf16 matmul for " + std::to_string(m) + " x " +
-                      std::to_string(k) + " x " + std::to_string(n) + " on " + cpu_isa() + ": " + err.what());
-    }
-    Plan p{dnnl::matmul(pd), src, dst, bias, pd.scratchpad_desc(), packed_weights(pd.weights_desc(), k, n)};
+    const auto pd = primitive(m, k, n, e, bf16_out);
+    Plan p{dnnl::matmul(pd), pd.src_desc(), pd.dst_desc(), e.bias ? pd.bias_desc() : dnnl::memory::desc(),
+           pd.scratchpad_desc(), packed_weights(pd.weights_desc())};
     return plans.emplace(key, std::move(p)).first->second;
   }
 };
@@ -185,9 +199,7 @@ Bf16Matrix::Bf16Matrix(const float* w, int64_t k, int64_t n, WeightLayout layout
   if (!bf16_supported())
     throw UsageError("bf16 inference needs a CPU with AVX-512 (oneDNN dispatches to " + cpu_isa() +
                      "); use precision fp32");
-  impl_->layout = layout;
-  impl_->w.resize(static_cast<size_t>(k * n));
-  to_bf16(w, impl_->w.data(), k * n);
+  impl_->pack(w, k, n, layout);
 }
 
 Bf16Matrix::~Bf16Matrix() = default;

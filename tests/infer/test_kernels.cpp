@@ -95,6 +95,28 @@ TEST(Bf16, LongArraysRoundLikeSingleValues) {
   }
 }
 
+// The weights are rounded as to_bf16 rounds them (ties to even), in either
+// layout: times the identity, the product gives them back exactly.
+TEST(Bf16, WeightsRoundToNearestEvenInEitherLayout) {
+  if (!bf16_runs_here()) return;
+  const int64_t k = 32, n = 48;
+  auto w = random_values(size_t(k * n), 7);
+  w[0] = bits_to_float(0x3f808000u);   // tie: down to the even 1
+  w[1] = bits_to_float(0x3f818000u);   // tie: up to the even 1 + 2^-6
+  w[2] = bits_to_float(0x3f808001u);   // above halfway: up
+  w[3] = -bits_to_float(0x3f818000u);
+  std::vector<float> eye(size_t(k * k), 0.f), wt(w.size());
+  for (int64_t i = 0; i < k; ++i) eye[size_t(i * k + i)] = 1.f;
+  for (int64_t i = 0; i < k; ++i)
+    for (int64_t j = 0; j < n; ++j) wt[size_t(j * k + i)] = w[size_t(i * n + j)];
+  const Bf16Matrix plain(w.data(), k, n), transposed(wt.data(), k, n, WeightLayout::n_by_k);
+  for (const Bf16Matrix* b : {&plain, &transposed}) {
+    std::vector<float> out(w.size(), 0.f);
+    b->multiply(k, eye.data(), out.data(), 0.f);
+    for (size_t i = 0; i < w.size(); ++i) ASSERT_EQ(out[i], bf16_to_float(one_bf16(w[i]))) << i;
+  }
+}
+
 TEST(Bf16, MatrixProductIsTheRoundedOperandsProductInFp32) {
   if (!bf16_runs_here()) return;
   struct Shape {

@@ -292,6 +292,46 @@ TEST(Archive, FilesAndPipesReadAsTheirBytes) {
   }
 }
 
+// Records of 2 MiB and more are read straight into memory of their own
+// (aligned to a huge page): whole, CRC-checked, from a file or from bytes.
+TEST(Archive, LargeRecordsReadWholeAndChecked) {
+  tulip::testing::Scratch dir;
+  const int64_t mib = int64_t(1) << 18;  // floats in a MiB
+  std::vector<std::pair<pickle::Value, pickle::Value>> entries;
+  std::vector<torch::Tensor> want;
+  for (int64_t numel : {3 * mib + 5, 2 * mib, 2 * mib - 1, int64_t(7)}) {
+    want.push_back(torch::arange(numel, torch::kFloat).mul_(0.25f));
+    entries.emplace_back(pickle::string("t" + std::to_string(numel)), pickle::tensor(want.back()));
+  }
+  const std::string path = dir / "large.pth";
+  write_torch_archive(path, pickle::dict(std::move(entries)));
+  const std::string bytes = read_file(path);
+  for (const pickle::Value& root : {read_torch_archive(path), parse_torch_archive(bytes, "large.pth")}) {
+    ASSERT_EQ(root->entries.size(), want.size());
+    for (size_t i = 0; i < want.size(); ++i) {
+      const torch::Tensor& t = root->entries[i].second->tensor;
+      EXPECT_TRUE(torch::equal(t, want[i])) << i;
+      if (t.nbytes() >= (size_t(2) << 20)) {
+        EXPECT_EQ(reinterpret_cast<uintptr_t>(t.data_ptr()) % (2u << 20), 0u) << i;
+      }
+    }
+  }
+  const size_t mid = bytes.size() / 3;  // inside the first record (12 MiB)
+  std::string flipped = bytes;
+  flipped[mid] = static_cast<char>(flipped[mid] ^ 1);
+  write_atomic(dir / "flip.pth", flipped);
+  for (const std::string& file : {dir / "flip.pth", dir / "cut.pth"}) {
+    if (file == dir / "cut.pth") write_atomic(file, bytes.substr(0, mid));
+    try {
+      read_torch_archive(file);
+      ADD_FAILURE() << file << " was read";
+    } catch (const DataError& e) {
+      EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(parse_torch_archive(flipped, "flip.pth"), DataError);
+}
+
 TEST(Checkpoint, SaveLoadRoundTripIsBitIdentical) {
   ModelConfig c = preset("tulip_base", {16, 256}, {64, 256});
   c.embed_dim = 8;
