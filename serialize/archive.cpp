@@ -225,6 +225,11 @@ void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& re
 // pread 1.05 s and a CRC over the fresh pages 0.49 s; into huge pages
 // 0.08-0.67 s and 0.07 s). Where the system gives none it is plain memory.
 constexpr size_t kHugePage = size_t(2) << 20;
+#ifdef TULIP_OWN_RECORDS_FROM  // the fuzz build: its small inputs take this path too
+constexpr size_t kOwnRecordsFrom = TULIP_OWN_RECORDS_FROM;
+#else
+constexpr size_t kOwnRecordsFrom = kHugePage;
+#endif
 
 struct Mapping {
   void* start;
@@ -257,7 +262,7 @@ std::tuple<c10::DataPtr, size_t> read_record(caffe2::serialize::PyTorchStreamRea
                                              const ReadAdapterInterface& in, const std::string& record,
                                              const ZipEntry& entry, const std::string& name) {
   const char* corrupt = "corrupt or truncated checkpoint archive";
-  if (entry.size < kHugePage) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
+  if (entry.size < kOwnRecordsFrom) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
   const uint64_t at = archive_call(name, corrupt, [&] { return reader.getRecordOffset(record); });
   if (at > in.size() || in.size() - at < entry.size)
     throw file_error(name, "record " + record + " lies past the end of the file");
