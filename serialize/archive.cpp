@@ -245,6 +245,7 @@ void unmap(void* ctx) {
 // n bytes, aligned to a huge page; an empty DataPtr where mmap fails.
 c10::DataPtr huge_page_buffer(size_t n) {
   const size_t length = (n + kHugePage - 1) / kHugePage * kHugePage;
+  auto mapping = std::make_unique<Mapping>();
   void* raw = ::mmap(nullptr, length + kHugePage, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (raw == MAP_FAILED) return {};
   const auto base = reinterpret_cast<uintptr_t>(raw);
@@ -253,7 +254,8 @@ c10::DataPtr huge_page_buffer(size_t n) {
   ::munmap(reinterpret_cast<void*>(base + head + length), kHugePage - head);
   void* p = reinterpret_cast<void*>(base + head);
   ::madvise(p, length, MADV_HUGEPAGE);  // a hint: fine to be refused
-  return c10::DataPtr(p, new Mapping{p, length}, &unmap, c10::Device(c10::kCPU));
+  *mapping = {p, length};
+  return c10::DataPtr(p, mapping.release(), &unmap, c10::Device(c10::kCPU));
 }
 
 // A stored record's bytes: large ones read straight from where the archive
