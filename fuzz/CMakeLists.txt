@@ -35,7 +35,7 @@ file(GLOB SERIALIZE_SRC CONFIGURE_DEPENDS ${ROOT}/serialize/*.cpp)
 add_library(fuzz_serialize STATIC ${SERIALIZE_SRC})
 target_link_libraries(fuzz_serialize PUBLIC fuzz_base ${TORCH_LIBRARIES})
 # Records of 64 bytes and more read as large ones are (fuzz inputs stay under 64 KiB).
-target_compile_definitions(fuzz_serialize PRIVATE TULIP_OWN_RECORDS_FROM=64)
+target_compile_definitions(fuzz_serialize PRIVATE TULIP_FUZZ_BUILD)
 include(${ROOT}/cmake/TorchSystemIncludes.cmake)
 
 file(GLOB HARNESSES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_*.cpp)

@@ -225,8 +225,8 @@ void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& re
 // pread 1.05 s and a CRC over the fresh pages 0.49 s; into huge pages
 // 0.08-0.67 s and 0.07 s). Where the system gives none it is plain memory.
 constexpr size_t kHugePage = size_t(2) << 20;
-#ifdef TULIP_OWN_RECORDS_FROM  // the fuzz build: its small inputs take this path too
-constexpr size_t kOwnRecordsFrom = TULIP_OWN_RECORDS_FROM;
+#ifdef TULIP_FUZZ_BUILD  // its small inputs take this path too
+constexpr size_t kOwnRecordsFrom = 64;
 #else
 constexpr size_t kOwnRecordsFrom = kHugePage;
 #endif
