@@ -332,10 +332,16 @@ TEST(Archive, LargeRecordsReadWholeAndChecked) {
   EXPECT_THROW(parse_torch_archive(flipped, "flip.pth"), DataError);
 }
 
-TEST(Checkpoint, SaveLoadRoundTripIsBitIdentical) {
+// tulip_base's shape at 16x256, narrow enough to build in milliseconds.
+ModelConfig narrow_base() {
   ModelConfig c = preset("tulip_base", {16, 256}, {64, 256});
   c.embed_dim = 8;
   c.num_heads = {1, 2, 2, 4};
+  return c;
+}
+
+TEST(Checkpoint, SaveLoadRoundTripIsBitIdentical) {
+  const ModelConfig c = narrow_base();
   TulipNet net = make_tulip(c, 11);
   net->eval();
   std::string path = temp_path("rt.pth");
@@ -374,9 +380,7 @@ TEST(Checkpoint, PlainStateDictFileLoads) {
 // as its own where they fit (no copy); others (here a float64 one) are
 // converted into the network's type. Either way it computes as a copy would.
 TEST(Checkpoint, NetworkFromCheckpointSharesItsTensors) {
-  ModelConfig c = preset("tulip_base", {16, 256}, {64, 256});
-  c.embed_dim = 8;
-  c.num_heads = {1, 2, 2, 4};
+  const ModelConfig c = narrow_base();
   TulipNet net = make_tulip(c, 12);
   net->eval();
   std::string path = temp_path("share.pth");
