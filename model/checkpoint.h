@@ -41,10 +41,10 @@ ModelConfig config_from_args(const pickle::Value& args, const std::string& sourc
 // and mis-shaped key (expected vs found shape) when they do not match.
 void load_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source);
 
-// As load_state_dict, but each weight of `sd` that is a contiguous CPU
-// tensor of the network's type becomes the network's tensor itself (shared
-// storage, no copy); others are copied. For networks that run, not train:
-// changing one changes both.
+// As load_state_dict, but each weight of `sd` that is contiguous, on the
+// network's device and of its type becomes the network's tensor itself
+// (shared storage, no copy); others are copied. For networks that run, not
+// train: changing one changes both.
 void share_state_dict(NetworkImpl& net, const NamedTensors& sd, const std::string& source);
 
 // Builds the network of a checkpoint: `config_path` (a config.json) when not
@@ -55,7 +55,8 @@ TulipNet load_tulip(const std::string& checkpoint_path, const std::string& confi
 ModelConfig checkpoint_config(const Checkpoint& ck, const std::string& source, const std::string& config_path);
 // load_tulip from a checkpoint already read (`source` names it in errors);
 // cols > 0 builds the network at that width (the weights do not depend on
-// it; DataError when the geometry does not allow it).
+// it; DataError when the geometry does not allow it). On the CPU the
+// network's tensors are ck's own (share_state_dict).
 TulipNet tulip_from_checkpoint(const Checkpoint& ck, const std::string& source, const std::string& config_path,
                                torch::Device device, int64_t cols = 0);
 // The network of a checkpoint, any kind: `config_path` (a TULIP config.json)
