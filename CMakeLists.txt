@@ -147,14 +147,25 @@ if(TORCH_CUDA_LIBRARIES OR TARGET torch_cuda)
   target_compile_definitions(tulip PRIVATE TULIP_HAVE_NCCL)
 endif()
 
+# The CLI: tulip-torch has every command; `tulip` (apps/tulip/main.cpp) runs
+# the ones below, which need no LibTorch, itself and hands the others to it.
 file(GLOB TULIP_CLI_SRC CONFIGURE_DEPENDS apps/tulip/*.cpp bench/*.cpp)
 add_executable(tulip_cli ${TULIP_CLI_SRC})
-set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+set_target_properties(tulip_cli PROPERTIES OUTPUT_NAME tulip-torch RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_link_libraries(tulip_cli PRIVATE tulip)
 tulip_reuse_torch_pch(tulip_cli)
 tulip_unity(tulip_cli 9)
+set(TULIP_FRONT_SRC apps/tulip/main.cpp apps/tulip/cmd_convert.cpp apps/tulip/convert_capture.cpp
+  apps/tulip/cmd_metrics.cpp apps/tulip/cmd_prepare.cpp apps/tulip/cmd_realism.cpp apps/tulip/cmd_simulate.cpp
+  apps/tulip/cmd_version.cpp)
+add_executable(tulip_front ${TULIP_FRONT_SRC})
+set_target_properties(tulip_front PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+target_compile_definitions(tulip_front PRIVATE TULIP_CLI_FRONT)
+target_link_libraries(tulip_front PRIVATE tulip_base)
+add_dependencies(tulip_front tulip_cli)
 if(TARGET CLI11::CLI11)
   target_link_libraries(tulip_cli PRIVATE CLI11::CLI11)
+  target_link_libraries(tulip_front PRIVATE CLI11::CLI11)
 endif()
 
 file(GLOB TULIP_EXAMPLES CONFIGURE_DEPENDS examples/*.cpp)
@@ -165,7 +176,7 @@ foreach(src ${TULIP_EXAMPLES})
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/examples)
 endforeach()
 
-install(TARGETS tulip_cli RUNTIME DESTINATION bin)
+install(TARGETS tulip_front tulip_cli RUNTIME DESTINATION bin)
 install(DIRECTORY models/ DESTINATION share/tulip/models FILES_MATCHING PATTERN "*.pth" PATTERN "*.md")
 install(DIRECTORY examples/real/ DESTINATION share/tulip/examples/real)
 

@@ -55,7 +55,7 @@ test-fast: build
 
 # The demo needs only the CLI, not the test binaries.
 demo: deps $(BUILD)/CMakeCache.txt
-	cmake --build $(BUILD) -j $(JOBS) --target tulip_cli
+	cmake --build $(BUILD) -j $(JOBS) --target tulip_front
 	$(BUILD)/tulip demo
 
 # libFuzzer harnesses of every reader of user bytes, FUZZ_SECONDS each

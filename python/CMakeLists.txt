@@ -7,6 +7,6 @@ if(TULIP_BUILD_TESTS)
   add_test(NAME python.pytest COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   # A skipped pytest is a failed test, as everywhere in `make test`.
   set_tests_properties(python.pytest PROPERTIES LABELS fast FAIL_REGULAR_EXPRESSION "[0-9]+ skipped"
-    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;TULIP_FIXTURES=${TULIP_FIXTURES};TULIP_BINARY=$<TARGET_FILE:tulip_cli>")
-  add_dependencies(tulip_py tulip_cli)
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;TULIP_FIXTURES=${TULIP_FIXTURES};TULIP_BINARY=$<TARGET_FILE:tulip_front>")
+  add_dependencies(tulip_py tulip_front)
 endif()

@@ -19,7 +19,7 @@ foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
   add_executable(test_${m} ${srcs})
   target_compile_definitions(test_${m} PRIVATE
     TULIP_FIXTURES="${TULIP_FIXTURES}"
-    TULIP_BINARY="$<TARGET_FILE:tulip_cli>"
+    TULIP_BINARY="$<TARGET_FILE:tulip_front>"
     TULIP_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
   if(m IN_LIST TORCH_MODULES)
     target_link_libraries(test_${m} PRIVATE tulip GTest::gtest_main)
@@ -29,7 +29,7 @@ foreach(m ${PLAIN_MODULES} ${TORCH_MODULES})
     target_link_libraries(test_${m} PRIVATE tulip_base GTest::gtest_main)
   endif()
   # Tests across the modules run the CLI binary: building a test binary builds it too.
-  add_dependencies(test_${m} tulip_cli)
+  add_dependencies(test_${m} tulip_front)
   # Two tiers: `fast` (ctest -L fast, a couple of minutes) and `slow`.
   if(SLOW_TESTS_${m})
     gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${SLOW_TESTS_${m}}" PROPERTIES LABELS fast)
