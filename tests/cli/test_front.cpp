@@ -2,9 +2,11 @@
 // it, and hands every other command line to tulip-torch unchanged.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <string>
 
 #include "tests/support/cli.h"
+#include "tests/support/scratch.h"
 
 using tulip::testing::CliRun;
 using tulip::testing::run_shell;
@@ -45,4 +47,15 @@ TEST(CliFront, OtherCommandLinesRunInTulipTorchAsGiven) {
   for (const char* cmd : {"convert", "upsample", "train", "bench"}) EXPECT_NE(help.out.find(cmd), std::string::npos) << cmd;
   EXPECT_NE(help.out.find(std::string("Usage: ") + TULIP_BINARY), std::string::npos) << help.out;
   EXPECT_EQ(tulip_cli("").code, 2);  // no command: usage, as before
+}
+
+// Without tulip-torch beside it, what needs LibTorch is a clear error.
+TEST(CliFront, AloneItSaysWhatIsMissing) {
+  tulip::testing::Scratch dir;
+  const std::string alone = dir / "tulip";
+  std::filesystem::copy_file(TULIP_BINARY, alone);
+  EXPECT_EQ(run_shell(alone + " convert --help").code, 0);
+  const CliRun r = run_shell(alone + " info --preset tulip_base 2>&1");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("cannot run " + (dir / "tulip-torch")), std::string::npos) << r.out;
 }
