@@ -46,7 +46,7 @@ bool runs_here(int argc, char** argv) {
 int hand_over(char** argv) {
   char self[4096];
   const ssize_t n = ::readlink("/proc/self/exe", self, sizeof self - 1);
-  std::string dir = n > 0 ? std::string(self, size_t(n)) : std::string();
+  std::string dir = n > 0 ? std::string(self, size_t(n)) : std::string(argv[0]);  // argv[0] without /proc
   dir = dir.substr(0, dir.find_last_of('/') + 1);
   const std::string full = dir + "tulip-torch";
   ::execv(full.c_str(), argv);
