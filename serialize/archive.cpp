@@ -204,10 +204,16 @@ std::map<std::string, ZipEntry> zip_directory(const ReadAdapterInterface& in, co
   return entries;
 }
 
-void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& record, const void* data, size_t n,
-               const std::string& name) {
+const char* const kCorrupt = "corrupt or truncated checkpoint archive";
+
+const ZipEntry& zip_entry(const std::map<std::string, ZipEntry>& dir, const std::string& record,
+                          const std::string& name) {
   auto it = dir.find(record);
   if (it == dir.end()) throw file_error(name, "record " + record + " is not in the zip directory");
+  return it->second;
+}
+
+void check_crc(const ZipEntry& entry, const std::string& record, const void* data, size_t n, const std::string& name) {
   uLong c = crc32(0L, Z_NULL, 0);
   const auto* bytes = static_cast<const Bytef*>(data);
   for (size_t done = 0; done < n;) {  // crc32 takes uInt lengths
@@ -215,7 +221,7 @@ void check_crc(const std::map<std::string, ZipEntry>& dir, const std::string& re
     c = crc32(c, bytes + done, step);
     done += step;
   }
-  if (uint32_t(c) != it->second.crc)
+  if (uint32_t(c) != entry.crc)
     throw file_error(name, "record " + record + " fails its CRC-32 check (corrupt file)");
 }
 
@@ -263,13 +269,12 @@ c10::DataPtr huge_page_buffer(size_t n) {
 std::tuple<c10::DataPtr, size_t> read_record(caffe2::serialize::PyTorchStreamReader& reader,
                                              const ReadAdapterInterface& in, const std::string& record,
                                              const ZipEntry& entry, const std::string& name) {
-  const char* corrupt = "corrupt or truncated checkpoint archive";
-  if (entry.size < kOwnRecordsFrom) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
-  const uint64_t at = archive_call(name, corrupt, [&] { return reader.getRecordOffset(record); });
+  if (entry.size < kOwnRecordsFrom) return archive_call(name, kCorrupt, [&] { return reader.getRecord(record); });
+  const uint64_t at = archive_call(name, kCorrupt, [&] { return reader.getRecordOffset(record); });
   if (at > in.size() || in.size() - at < entry.size)
     throw file_error(name, "record " + record + " lies past the end of the file");
   c10::DataPtr buf = huge_page_buffer(size_t(entry.size));
-  if (!buf) return archive_call(name, corrupt, [&] { return reader.getRecord(record); });
+  if (!buf) return archive_call(name, kCorrupt, [&] { return reader.getRecord(record); });
   if (in.read(at, buf.get(), size_t(entry.size)) != entry.size)
     throw file_error(name, "read of record " + record + " failed (or the file shrank while read)");
   return {std::move(buf), size_t(entry.size)};
@@ -286,26 +291,24 @@ pickle::Value parse_archive(const std::shared_ptr<ReadAdapterInterface>& in, con
     throw file_error(name, "legacy (pre-1.6, non-zip) torch.save format is not supported; re-save it with a newer PyTorch");
   if (file_size < 22 || head[0] != 'P' || head[1] != 'K')
     throw file_error(name, "not a torch.save zip archive (no zip signature)");
-  const char* corrupt = "corrupt or truncated checkpoint archive";
-  const auto crcs = archive_call(name, corrupt, [&] { return zip_directory(*in, name); });  // before the reader: it reads records as it opens
-  auto reader = archive_call(name, corrupt, [&] { return std::make_unique<caffe2::serialize::PyTorchStreamReader>(in); });
-  if (!archive_call(name, corrupt, [&] { return reader->hasRecord("data.pkl"); }))
+  const auto crcs = archive_call(name, kCorrupt, [&] { return zip_directory(*in, name); });  // before the reader: it reads records as it opens
+  auto reader = archive_call(name, kCorrupt, [&] { return std::make_unique<caffe2::serialize::PyTorchStreamReader>(in); });
+  if (!archive_call(name, kCorrupt, [&] { return reader->hasRecord("data.pkl"); }))
     throw file_error(name, "archive has no data.pkl (is this a torch.save file?)");
-  auto [pkl_ptr, pkl_size] = archive_call(name, corrupt, [&] { return reader->getRecord("data.pkl"); });
-  check_crc(crcs, "data.pkl", pkl_ptr.get(), pkl_size, name);
+  auto [pkl_ptr, pkl_size] = archive_call(name, kCorrupt, [&] { return reader->getRecord("data.pkl"); });
+  check_crc(zip_entry(crcs, "data.pkl", name), "data.pkl", pkl_ptr.get(), pkl_size, name);
   std::string pkl(static_cast<const char*>(pkl_ptr.get()), pkl_size);
   auto load = [&](const std::string& key, torch::ScalarType dtype, int64_t numel) {
     if (key.empty() || key.find('/') != std::string::npos || key.find("..") != std::string::npos)
       throw file_error(name, "bad storage key '" + key + "'");
     std::string record = "data/" + key;
-    if (!archive_call(name, corrupt, [&] { return reader->hasRecord(record); }))
+    if (!archive_call(name, kCorrupt, [&] { return reader->hasRecord(record); }))
       throw file_error(name, "missing storage record " + record);
     if (static_cast<uint64_t>(numel) > file_size / c10::elementSize(dtype))
       throw file_error(name, "storage " + record + " claims " + std::to_string(numel) + " elements, more than the file holds");
-    const auto entry = crcs.find(record);
-    if (entry == crcs.end()) throw file_error(name, "record " + record + " is not in the zip directory");
-    auto [ptr, size] = read_record(*reader, *in, record, entry->second, name);
-    check_crc(crcs, record, ptr.get(), size, name);
+    const ZipEntry& entry = zip_entry(crcs, record, name);
+    auto [ptr, size] = read_record(*reader, *in, record, entry, name);
+    check_crc(entry, record, ptr.get(), size, name);
     size_t want = static_cast<size_t>(numel) * c10::elementSize(dtype);
     if (size != want)
       throw file_error(name, "storage " + record + " has " + std::to_string(size) + " bytes, the pickle says " +

@@ -57,6 +57,14 @@ std::vector<double> rounded_product(const std::vector<float>& x, const std::vect
   return out;
 }
 
+// A k x n row-major matrix stored n x k (torch's Linear layout).
+std::vector<float> transposed(const std::vector<float>& w, int64_t k, int64_t n) {
+  std::vector<float> t(w.size());
+  for (int64_t i = 0; i < k; ++i)
+    for (int64_t j = 0; j < n; ++j) t[size_t(j * k + i)] = w[size_t(i * n + j)];
+  return t;
+}
+
 // Where bf16 cannot run (no oneDNN, no AVX-512) a Bf16Matrix is refused
 // with a UsageError: that is what those machines assert instead.
 bool bf16_runs_here() {
@@ -105,10 +113,9 @@ TEST(Bf16, WeightsRoundToNearestEvenInEitherLayout) {
   w[1] = bits_to_float(0x3f818000u);   // tie: up to the even 1 + 2^-6
   w[2] = bits_to_float(0x3f808001u);   // above halfway: up
   w[3] = -bits_to_float(0x3f818000u);
-  std::vector<float> eye(size_t(k * k), 0.f), wt(w.size());
+  std::vector<float> eye(size_t(k * k), 0.f);
   for (int64_t i = 0; i < k; ++i) eye[size_t(i * k + i)] = 1.f;
-  for (int64_t i = 0; i < k; ++i)
-    for (int64_t j = 0; j < n; ++j) wt[size_t(j * k + i)] = w[size_t(i * n + j)];
+  const std::vector<float> wt = transposed(w, k, n);
   const Bf16Matrix plain(w.data(), k, n), transposed(wt.data(), k, n, WeightLayout::n_by_k);
   for (const Bf16Matrix* b : {&plain, &transposed}) {
     std::vector<float> out(w.size(), 0.f);
@@ -131,9 +138,8 @@ TEST(Bf16, MatrixProductIsTheRoundedOperandsProductInFp32) {
     b.multiply(s.m, x.data(), out.data(), 0.f);
     b.multiply(s.m, x.data(), acc.data(), 1.f);
     // The same weights stored n x k (torch's layout) give the same product.
-    std::vector<float> wt(w.size()), out_t(out.size(), 0.f);
-    for (int64_t i = 0; i < s.k; ++i)
-      for (int64_t j = 0; j < s.n; ++j) wt[size_t(j * s.k + i)] = w[size_t(i * s.n + j)];
+    const std::vector<float> wt = transposed(w, s.k, s.n);
+    std::vector<float> out_t(out.size(), 0.f);
     Bf16Matrix bt(wt.data(), s.k, s.n, WeightLayout::n_by_k);
     bt.multiply(s.m, x.data(), out_t.data(), 0.f);
     ASSERT_EQ(out_t, out) << s.m << "x" << s.k << "x" << s.n;
