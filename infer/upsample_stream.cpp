@@ -1,11 +1,16 @@
 #include "infer/upsample_stream.h"
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <exception>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <utility>
 #include <vector>
+
+#include <ATen/Parallel.h>
 
 #include "util/bounded_queue.h"
 #include "util/error.h"
@@ -16,15 +21,19 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
+// The frames read at once (a network call's, or one per thread if that is
+// more): their images are made on the network's threads, several at once,
+// then their results go to the writer thread.
 struct Batch {
   std::vector<size_t> ids;
+  std::vector<FrameJob> jobs;
   std::vector<RangeImage> lows;
   std::vector<Image> inputs;
-  std::vector<Prediction> preds;
+  std::vector<UpsampleResult> results;
 };
 
 // The shared state of one stream: stats and callbacks under one lock, the
-// first unexpected error of a stage thread.
+// first unexpected error of the writer.
 struct Shared {
   std::mutex mu;
   StreamStats stats;
@@ -40,42 +49,95 @@ struct Shared {
     std::lock_guard<std::mutex> lock(mu);
     if (!error) error = std::move(e);
   }
+  void add(double StreamStats::*stage, double s) {
+    std::lock_guard<std::mutex> lock(mu);
+    stats.*stage += s;
+  }
 };
 
-void read_stage(const Upsampler& up, int batch, const std::function<std::optional<RangeImage>(size_t)>& next,
-                Shared& sh, BoundedQueue<Batch>& out) {
-  try {
-    bool more = true;
-    for (size_t i = 0; more;) {
-      const auto t0 = Clock::now();
-      Batch b;
-      for (const size_t end = i + size_t(batch); more && i < end; ++i) {
-        try {
-          std::optional<RangeImage> low = next(i);
-          if (!low) {
-            more = false;
-            break;
-          }
-          b.inputs.push_back(up.network_input(*low));
-          b.lows.push_back(std::move(*low));
-          b.ids.push_back(i);
-        } catch (const DataError& e) {
-          sh.fail(i, e.what());
-        }
+// Up to `batch` jobs from next, in order; `more` turns false after the last.
+Batch gather(const std::function<std::optional<FrameJob>(size_t)>& next, int batch, size_t& i, bool& more, Shared& sh) {
+  Batch b;
+  for (const size_t end = i + size_t(batch); more && i < end; ++i) {
+    try {
+      std::optional<FrameJob> job = next(i);
+      if (!job) {
+        more = false;
+        break;
       }
-      {
-        std::lock_guard<std::mutex> lock(sh.mu);
-        sh.stats.read_s += since(t0);
-      }
-      if (!out.push(std::move(b))) break;
+      b.ids.push_back(i);
+      b.jobs.push_back(std::move(*job));
+    } catch (const DataError& e) {
+      sh.fail(i, e.what());
     }
-  } catch (...) {
-    sh.stop(std::current_exception());
   }
-  out.close();
+  return b;
 }
 
-void write_stage(const Upsampler& up, const std::function<void(size_t, const UpsampleResult&)>& write,
+// v without the items marked bad, in order.
+template <class T>
+void drop(std::vector<T>& v, const std::vector<char>& bad) {
+  size_t kept = 0;
+  for (size_t k = 0; k < v.size(); ++k)
+    if (!bad[k]) {
+      if (kept != k) v[kept] = std::move(v[k]);
+      ++kept;
+    }
+  v.resize(kept);
+}
+
+// f(k) for every frame of b on the network's threads; a frame whose f throws
+// a DataError is reported (in order) and dropped from b.
+template <class F>
+void each_frame(Batch& b, Shared& sh, F f) {
+  const size_t n = b.ids.size();
+  std::vector<std::string> why(n);
+  std::vector<char> bad(n, 0);
+  // Frames are taken one at a time, not split in fixed shares: a thread that
+  // loses its core to another stage then holds up no more than one frame.
+  std::atomic<size_t> next{0};
+  at::parallel_for(0, at::get_num_threads(), 1, [&](int64_t, int64_t) {
+    for (size_t k; (k = next++) < n;) try {
+        f(k);
+      } catch (const DataError& e) {
+        why[k] = e.what();
+        bad[k] = 1;
+      }
+  });
+  if (std::find(bad.begin(), bad.end(), 1) == bad.end()) return;
+  for (size_t k = 0; k < n; ++k)
+    if (bad[k]) sh.fail(b.ids[k], why[k]);
+  drop(b.ids, bad);
+  drop(b.lows, bad);
+  drop(b.inputs, bad);
+  drop(b.results, bad);
+}
+
+void read_batch(const Upsampler& up, Batch& b, Shared& sh) {
+  const auto t0 = Clock::now();
+  b.lows.resize(b.ids.size());
+  b.inputs.resize(b.ids.size());
+  each_frame(b, sh, [&](size_t k) {
+    b.lows[k] = b.jobs[k]();
+    b.inputs[k] = up.network_input(b.lows[k]);
+  });
+  b.jobs.clear();
+  sh.add(&StreamStats::read_s, since(t0));
+}
+
+void network_batch(Upsampler& up, Batch& b, int batch, Shared& sh) {
+  const auto t0 = Clock::now();
+  const std::vector<Prediction> preds = up.predict(b.inputs, batch);
+  b.inputs.clear();
+  sh.add(&StreamStats::network_s, since(t0));
+  const auto t1 = Clock::now();
+  b.results.resize(b.ids.size());
+  each_frame(b, sh, [&](size_t k) { b.results[k] = up.finish(b.lows[k], preds[k]); });
+  b.lows.clear();
+  sh.add(&StreamStats::write_s, since(t1));
+}
+
+void write_stage(const std::function<void(size_t, const UpsampleResult&)>& write,
                  const std::function<void(const StreamStats&)>& progress, Shared& sh, BoundedQueue<Batch>& in,
                  Clock::time_point start) {
   try {
@@ -84,7 +146,7 @@ void write_stage(const Upsampler& up, const std::function<void(size_t, const Ups
       size_t written = 0;
       for (size_t k = 0; k < b->ids.size(); ++k) {
         try {
-          write(b->ids[k], up.finish(b->lows[k], b->preds[k]));
+          write(b->ids[k], b->results[k]);
           ++written;
         } catch (const DataError& e) {
           sh.fail(b->ids[k], e.what());
@@ -102,21 +164,25 @@ void write_stage(const Upsampler& up, const std::function<void(size_t, const Ups
   }
 }
 
-// A capture's clouds, decoded on a thread of their own two frames ahead of
-// the stream; the thread stops (and is joined) with this object.
+// A capture's frames, decoded and placed (place(cloud, i): its low-res image)
+// on a thread of their own up to `ahead` frames ahead of the stream: the
+// images wait in the queue, not the clouds, many times their size. The
+// thread stops (and is joined) with this object.
 class CaptureFeed {
  public:
-  CaptureFeed(const std::string& path, const CaptureOptions& opt)
-      : thread_([this, path, opt] {
+  using Place = std::function<RangeImage(const PointCloud&, size_t)>;
+  CaptureFeed(const std::string& path, const CaptureOptions& opt, size_t ahead, Place place)
+      : jobs_(ahead), thread_([this, path, opt, place] {
           try {
-            read_capture(path, opt, [&](CaptureFrame& f) { return clouds_.push(std::move(f.cloud)); });
+            size_t i = 0;
+            read_capture(path, opt, [&](CaptureFrame& f) { return jobs_.push(placed(place, f.cloud, i++)); });
           } catch (...) {
             error_ = std::current_exception();
           }
-          clouds_.close();
+          jobs_.close();
         }) {}
   ~CaptureFeed() { stop(); }
-  std::optional<PointCloud> next() { return clouds_.pop(); }
+  std::optional<FrameJob> next() { return jobs_.pop(); }
   // After the last frame: what the decoder failed with, if anything.
   void finish() {
     stop();
@@ -124,14 +190,28 @@ class CaptureFeed {
   }
 
  private:
+  // A job giving the frame's image, or its DataError when it could not be placed.
+  static FrameJob placed(const Place& place, const PointCloud& cloud, size_t i) {
+    try {
+      auto low = std::make_shared<const RangeImage>(place(cloud, i));
+      return [low] { return *low; };
+    } catch (const DataError& e) {
+      return [why = std::string(e.what())]() -> RangeImage { throw DataError(why); };
+    }
+  }
   void stop() {
-    clouds_.close();  // a decoder still reading sees its next push fail
+    jobs_.close();  // a decoder still reading sees its next push fail
     if (thread_.joinable()) thread_.join();
   }
-  BoundedQueue<PointCloud> clouds_{2};
+  BoundedQueue<FrameJob> jobs_;
   std::exception_ptr error_;
   std::thread thread_;  // last: starts once the members it uses exist
 };
+
+void check(const StreamOptions& opt) {
+  if (opt.batch < 1) throw UsageError("batch must be >= 1, got " + std::to_string(opt.batch));
+  if (opt.depth < 1) throw UsageError("queue depth must be >= 1, got " + std::to_string(opt.depth));
+}
 
 }  // namespace
 
@@ -140,40 +220,39 @@ StreamStats upsample_stream(Upsampler& up, size_t frames, const std::function<Ra
                             const std::function<void(size_t, const std::string&)>& on_error,
                             const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt) {
   return upsample_stream(
-      up, [&](size_t i) { return i < frames ? std::optional<RangeImage>(read(i)) : std::nullopt; }, write, on_error,
-      progress, opt);
+      up,
+      [&](size_t i) -> std::optional<FrameJob> {
+        if (i >= frames) return std::nullopt;
+        return FrameJob([&read, i] { return read(i); });
+      },
+      write, on_error, progress, opt);
 }
 
-StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<RangeImage>(size_t)>& next,
+StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<FrameJob>(size_t)>& next,
                             const std::function<void(size_t, const UpsampleResult&)>& write,
                             const std::function<void(size_t, const std::string&)>& on_error,
                             const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt) {
-  if (opt.batch < 1) throw UsageError("batch must be >= 1, got " + std::to_string(opt.batch));
-  if (opt.depth < 1) throw UsageError("queue depth must be >= 1, got " + std::to_string(opt.depth));
+  check(opt);
   const auto start = Clock::now();
   Shared sh{{}, {}, nullptr, on_error};
-  BoundedQueue<Batch> to_network(size_t(opt.depth)), to_writer(size_t(opt.depth));
-  std::thread reader([&] { read_stage(up, opt.batch, next, sh, to_network); });
-  std::thread writer([&] { write_stage(up, write, progress, sh, to_writer, start); });
+  BoundedQueue<Batch> to_writer(size_t(opt.depth));
+  std::thread writer([&] { write_stage(write, progress, sh, to_writer, start); });
   try {
-    while (auto b = to_network.pop()) {
-      if (b->inputs.empty()) continue;
-      const auto t0 = Clock::now();
-      b->preds = up.predict(b->inputs, opt.batch);
-      b->inputs.clear();
-      {
-        std::lock_guard<std::mutex> lock(sh.mu);
-        sh.stats.network_s += since(t0);
-      }
-      if (!to_writer.push(std::move(*b))) break;
+    // At least a frame per thread to read and unproject at once.
+    const int take = std::max(opt.batch, at::get_num_threads());
+    bool more = true;
+    for (size_t i = 0; more;) {
+      Batch b = gather(next, take, i, more, sh);
+      read_batch(up, b, sh);
+      if (b.ids.empty()) continue;
+      network_batch(up, b, opt.batch, sh);
+      if (!to_writer.push(std::move(b))) break;
     }
   } catch (...) {
     sh.stop(std::current_exception());
   }
-  // Unblock and join both threads whatever happened, then report.
-  to_network.close();
+  // Unblock and join the writer whatever happened, then report.
   to_writer.close();
-  reader.join();
   writer.join();
   if (sh.error) std::rethrow_exception(sh.error);
   sh.stats.wall_s = since(start);
@@ -185,20 +264,17 @@ StreamStats upsample_capture(Upsampler& up, const std::string& path, const Captu
                              const std::function<void(size_t, const std::string&)>& on_error,
                              const std::function<void(const StreamStats&)>& progress, const StreamOptions& opt,
                              std::map<std::string, size_t>* rows_from) {
+  check(opt);
   CaptureOptions o = capture;
   o.image = false;  // the stream places the clouds with the model's profile
-  CaptureFeed feed(path, o);
+  CaptureFeed feed(path, o, 2 * size_t(opt.batch), [&](const PointCloud& cloud, size_t i) {
+    std::string how;
+    RangeImage low = up.low_image(cloud, path + " frame " + std::to_string(i), &how);
+    if (rows_from) ++(*rows_from)[how];  // only the decoder thread adds to it
+    return low;
+  });
   const StreamStats st = upsample_stream(
-      up,
-      [&](size_t i) -> std::optional<RangeImage> {
-        std::optional<PointCloud> c = feed.next();
-        if (!c) return std::nullopt;
-        std::string how;
-        RangeImage low = up.low_image(*c, path + " frame " + std::to_string(i), &how);
-        if (rows_from) ++(*rows_from)[how];  // only the reader thread adds to it
-        return low;
-      },
-      write, on_error, progress, opt);
+      up, [&](size_t) { return feed.next(); }, write, on_error, progress, opt);
   feed.finish();
   return st;
 }

@@ -1,7 +1,7 @@
 // upsample_stream (infer/upsample_stream.h): the overlapped stages give what
 // upsample() gives, frame by frame and in order; a bad frame is counted and
 // skipped; an unexpected error stops the stream and comes back out; a stream
-// of unknown length ends at its last frame.
+// of unknown length ends at its last frame; a capture's frames come in order.
 #include <gtest/gtest.h>
 
 #include <fstream>
@@ -119,18 +119,22 @@ TEST(UpsampleStream, UnexpectedErrorsStopTheStreamAndAreRethrown) {
 }
 
 TEST(UpsampleStream, AStreamOfUnknownLengthEndsAtItsLastFrame) {
-  // A capture's frames: next(i) until it has none; a bad frame is skipped.
+  // A capture's frames: next(i) until it has none; a frame that next or its
+  // job cannot make is skipped.
   Upsampler up = stream_upsampler();
   std::vector<size_t> asked, written, failed;
   StreamOptions o;
   o.batch = 2;
   const StreamStats s = upsample_stream(
       up,
-      [&](size_t i) -> std::optional<RangeImage> {
+      [&](size_t i) -> std::optional<FrameJob> {
         asked.push_back(i);
-        if (i == 5) return std::nullopt;
+        if (i == 6) return std::nullopt;
         if (i == 2) throw DataError("frame two cannot be placed");
-        return frame_image(i);
+        return FrameJob([i] {
+          if (i == 3) throw DataError("frame three is damaged");
+          return frame_image(i);
+        });
       },
       [&](size_t i, const UpsampleResult& r) {
         written.push_back(i);
@@ -138,10 +142,10 @@ TEST(UpsampleStream, AStreamOfUnknownLengthEndsAtItsLastFrame) {
       },
       [&](size_t i, const std::string&) { failed.push_back(i); }, {}, o);
   EXPECT_EQ(s.frames, 4u);
-  EXPECT_EQ(s.failed, 1u);
-  EXPECT_EQ(asked, (std::vector<size_t>{0, 1, 2, 3, 4, 5}));  // not asked again after the end
-  EXPECT_EQ(written, (std::vector<size_t>{0, 1, 3, 4}));
-  EXPECT_EQ(failed, (std::vector<size_t>{2}));
+  EXPECT_EQ(s.failed, 2u);
+  EXPECT_EQ(asked, (std::vector<size_t>{0, 1, 2, 3, 4, 5, 6}));  // in order, not asked again after the end
+  EXPECT_EQ(written, (std::vector<size_t>{0, 1, 4, 5}));
+  EXPECT_EQ(failed, (std::vector<size_t>{2, 3}));
 }
 
 TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
@@ -178,6 +182,28 @@ TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
   EXPECT_EQ(written, (std::vector<size_t>{0, 1}));
   ASSERT_EQ(rows_from.size(), 1u);
   EXPECT_EQ(rows_from.begin()->second, 2u);
+
+  // Frames that cannot be placed (32 rings fit neither of kitti's grids):
+  // each is counted and named, nothing written.
+  tulip::testing::VeloSpec v32;
+  v32.model = VelodyneModel::Hdl32e, v32.step = 17;
+  v32.packets = (16000 + 2 * 36000 + 18000) / v32.step / tulip::testing::velo_firings_per_packet(v32);
+  tulip::testing::PcapBuilder b32;
+  for (int p = 0; p < v32.packets; ++p)
+    b32.datagram(tulip::testing::velodyne_packet(v32, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
+  std::ofstream(dir / "v32.pcap", std::ios::binary) << b32.bytes;
+  CaptureOptions opt32;
+  opt32.velodyne_sensor = "hdl32";
+  std::vector<size_t> failed;
+  const StreamStats s32 = upsample_capture(
+      up, dir / "v32.pcap", opt32, [](size_t, const UpsampleResult&) { ADD_FAILURE(); },
+      [&](size_t i, const std::string& why) {
+        failed.push_back(i);
+        EXPECT_NE(why.find("v32.pcap frame " + std::to_string(i)), std::string::npos) << why;
+      });
+  EXPECT_EQ(s32.frames, 0u);
+  EXPECT_EQ(s32.failed, 2u);
+  EXPECT_EQ(failed, (std::vector<size_t>{0, 1}));
 
   // A capture that cannot be read: its error, naming it, after the stream ends.
   std::ofstream(dir / "bad.pcap", std::ios::binary) << "not a capture at all";
