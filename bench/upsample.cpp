@@ -1,7 +1,7 @@
 // `tulip bench upsample`: whole scans through `tulip upsample`'s folder path,
 // end to end (read .bin, project, network, unproject, write .ply) in frames/s,
 // beside the network alone on the same frames: one frame after another, and
-// with the stages overlapped (infer/upsample_stream.h). Then a capture the
+// through the stream of `tulip upsample` (infer/upsample_stream.h). Then a capture the
 // same way (decode, project, network, unproject, write): --capture, or a
 // simulated HDL-64E one. Simulated KITTI scans written to a scratch folder,
 // so it needs no data.

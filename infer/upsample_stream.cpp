@@ -55,10 +55,10 @@ struct Shared {
   }
 };
 
-// Up to `batch` jobs from next, in order; `more` turns false after the last.
-Batch gather(const std::function<std::optional<FrameJob>(size_t)>& next, int batch, size_t& i, bool& more, Shared& sh) {
+// Up to `count` jobs from next, in order; `more` turns false after the last.
+Batch gather(const std::function<std::optional<FrameJob>(size_t)>& next, int count, size_t& i, bool& more, Shared& sh) {
   Batch b;
-  for (const size_t end = i + size_t(batch); more && i < end; ++i) {
+  for (const size_t end = i + size_t(count); more && i < end; ++i) {
     try {
       std::optional<FrameJob> job = next(i);
       if (!job) {

@@ -116,7 +116,7 @@ int run_folder(const Args& a, Upsampler& up) {
     const std::string name = stems[in.stem().string()] > 1 ? in.filename().string() : in.stem().string();
     return fs::path(a.output) / (name + "." + fmt);
   };
-  // Reading, the network and writing overlap (infer/upsample_stream.h).
+  // A batch at a time, written while the next is read and run (infer/upsample_stream.h).
   size_t points = 0;
   Progress line;
   std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files

@@ -4,6 +4,7 @@
 // of unknown length ends at its last frame; a capture's frames come in order.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <stdexcept>
@@ -29,6 +30,18 @@ RangeImage frame_image(size_t i) {
   for (int r = 0; r < 16; ++r)
     for (int c = 0; c < 1024; ++c) im.at(r, c) = 4.f + float(i) + 0.7f * r + 0.005f * c;
   return im;
+}
+
+// A Velodyne capture from 200 degrees through two whole turns and a half:
+// two complete frames.
+void write_two_turns(VelodyneModel model, const std::filesystem::path& path) {
+  tulip::testing::VeloSpec v;
+  v.model = model, v.step = 17;
+  v.packets = (16000 + 2 * 36000 + 18000) / v.step / tulip::testing::velo_firings_per_packet(v);
+  tulip::testing::PcapBuilder b;
+  for (int p = 0; p < v.packets; ++p)
+    b.datagram(tulip::testing::velodyne_packet(v, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
+  std::ofstream(path, std::ios::binary) << b.bytes;
 }
 
 }  // namespace
@@ -149,16 +162,9 @@ TEST(UpsampleStream, AStreamOfUnknownLengthEndsAtItsLastFrame) {
 }
 
 TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
-  // An HDL-64E capture from 200 degrees through two whole turns and a half:
-  // frames 1 and 2 are complete.
+  // An HDL-64E capture: two complete frames.
   tulip::testing::Scratch dir;
-  tulip::testing::VeloSpec v;
-  v.model = VelodyneModel::Hdl64e, v.step = 17;
-  v.packets = (16000 + 2 * 36000 + 18000) / v.step / tulip::testing::velo_firings_per_packet(v);
-  tulip::testing::PcapBuilder b;
-  for (int p = 0; p < v.packets; ++p)
-    b.datagram(tulip::testing::velodyne_packet(v, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
-  std::ofstream(dir / "v.pcap", std::ios::binary) << b.bytes;
+  write_two_turns(VelodyneModel::Hdl64e, dir / "v.pcap");
   CaptureOptions opt;
   opt.velodyne_sensor = "hdl64";
   std::vector<PointCloud> clouds;
@@ -185,13 +191,7 @@ TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
 
   // Frames that cannot be placed (32 rings fit neither of kitti's grids):
   // each is counted and named, nothing written.
-  tulip::testing::VeloSpec v32;
-  v32.model = VelodyneModel::Hdl32e, v32.step = 17;
-  v32.packets = (16000 + 2 * 36000 + 18000) / v32.step / tulip::testing::velo_firings_per_packet(v32);
-  tulip::testing::PcapBuilder b32;
-  for (int p = 0; p < v32.packets; ++p)
-    b32.datagram(tulip::testing::velodyne_packet(v32, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
-  std::ofstream(dir / "v32.pcap", std::ios::binary) << b32.bytes;
+  write_two_turns(VelodyneModel::Hdl32e, dir / "v32.pcap");
   CaptureOptions opt32;
   opt32.velodyne_sensor = "hdl32";
   std::vector<size_t> failed;
