@@ -172,3 +172,35 @@ def test_baseline_checkpoints_open_in_pytorch(tmp_path):
         else:
             with pytest.raises(ValueError, match="only ILN"):
                 tulip.Upsampler(checkpoint=os.path.join(run, "last.pth"), high=(128, 1024))
+
+
+def test_tulip_checkpoints_run_the_same_in_plain_pytorch(tmp_path):
+    # python/pytorch_tulip.py builds the network from its description with the
+    # reference's names: tulip's checkpoints load into it whole and give
+    # `tulip forward`'s output, the shipped model and a five-stage network
+    # whose last stage is one token row high (its windows one row of 16).
+    import sys
+    import torch
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+    import pytorch_tulip
+
+    binary = os.environ["TULIP_BINARY"]
+    data = str(tmp_path / "data")
+    subprocess.run([binary, "simulate", "--out", data, "--train", "1", "--val", "1", "--quiet"], check=True)
+    run = str(tmp_path / "five")
+    subprocess.run([binary, "train", "--data", data, "--out", run, "--embed-dim", "8", "--depths", "2", "2", "2", "2",
+                    "2", "--heads", "1", "1", "2", "2", "4", "--batch", "1", "--max-steps", "1", "--eval-every", "0",
+                    "--quiet"], check=True, capture_output=True)
+    shipped = os.path.join(os.path.dirname(__file__), "..", "..", "models", "kitti-sim.pth")
+    for checkpoint in [shipped, os.path.join(run, "last.pth")]:
+        net = pytorch_tulip.from_checkpoint(checkpoint)
+        gen = torch.Generator().manual_seed(7)
+        x = torch.rand(2, 1, *net.img_size, generator=gen) * 0.6
+        with torch.no_grad():
+            want = net(x).numpy()
+        np.save(str(tmp_path / "x.npy"), x.numpy())
+        subprocess.run([binary, "forward", "--checkpoint", checkpoint, "--input", str(tmp_path / "x.npy"), "--out",
+                        str(tmp_path / "y.npy"), "--precision", "fp32"], check=True, capture_output=True)
+        got = np.load(str(tmp_path / "y.npy"))
+        assert got.shape == want.shape == (2, 1, 64, 1024), checkpoint
+        np.testing.assert_allclose(got, want, atol=1e-4, err_msg=checkpoint)
