@@ -1,6 +1,6 @@
 """TULIP in plain PyTorch, written from the network's description (SPEC.md, section 2), with
-the reference's state-dict names: it loads tulip's checkpoints (and the reference's) as they
-are, so a model trained with tulip runs in PyTorch, and PyTorch's own speed on this network can
+the reference's state-dict names: it loads tulip's checkpoints as they are (the reference's
+with their architecture given), so a model trained with tulip runs in PyTorch, and PyTorch's own speed on this network can
 be measured beside tulip's (`python3 python/pytorch_tulip.py --help`).
 
     import torch, pytorch_tulip
@@ -173,8 +173,13 @@ class Stage(nn.Module):
 class Tulip(nn.Module):
     """The reference runs' variant: circular padding, patch unmerging, pixel-shuffle head."""
 
+    # What a config may leave out: the reference's defaults.
+    DEFAULTS = {"in_chans": 1, "mlp_ratio": 4.0, "qkv_bias": True, "layer_norm_eps": 1e-6, "drop_path_rate": 0.1,
+                "patch_size": [1, 4], "window_size": [2, 8]}
+
     def __init__(self, cfg):
         super().__init__()
+        cfg = {**self.DEFAULTS, **cfg}
         for key, want in [("circular_padding", True), ("patch_unmerging", True), ("pixel_shuffle", True),
                           ("swin_v2", False)]:
             if cfg.get(key, want) != want:
@@ -226,12 +231,15 @@ class Tulip(nn.Module):
 
 
 def config_of(checkpoint):
-    """The architecture a checkpoint of tulip (`tulip_config`) or of the reference (`args`) holds."""
+    """The architecture a checkpoint of tulip holds."""
     if "tulip_config" in checkpoint:
         return dict(checkpoint["tulip_config"])
     if "tulip_network" in checkpoint:
+        kind = checkpoint["tulip_network"].get("kind", "tulip")
+        if kind != "tulip":
+            raise ValueError(f"this checkpoint holds a {kind} network, not TULIP")
         return dict(checkpoint["tulip_network"]["config"])
-    raise ValueError("no network config in this checkpoint (pass one with --config)")
+    raise ValueError("no network config in this checkpoint: pass one to from_checkpoint(path, config)")
 
 
 def from_checkpoint(path, config=None):
@@ -269,8 +277,7 @@ def main():
                    "tulip_large": ([2, 2, 2, 2, 2], [3, 6, 12, 24, 48], [32, 2048], [128, 2048])}
         depths, heads, size, target = presets[args.preset]
         net = Tulip({"embed_dim": 96, "depths": depths, "num_heads": heads, "img_size": size,
-                     "target_img_size": target, "patch_size": [1, 4], "window_size": [2, 8], "in_chans": 1,
-                     "mlp_ratio": 4.0, "qkv_bias": True, "layer_norm_eps": 1e-6, "drop_path_rate": 0.1}).eval()
+                     "target_img_size": target}).eval()
     x1 = torch.rand(1, 1, *net.img_size)
     with torch.no_grad():
         net(x1)
