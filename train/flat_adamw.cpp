@@ -1,12 +1,14 @@
 #include "train/flat_adamw.h"
 
+#include <ATen/Parallel.h>
+
 #include <algorithm>
 #include <cmath>
 
 namespace tulip {
 
 namespace {
-constexpr int64_t kChunk = 1 << 16;  // floats: above ATen's grain (32768), so each op still uses every thread
+constexpr int64_t kChunk = 1 << 16;  // floats
 
 torch::optim::AdamWParamState* state_of(torch::optim::AdamW& optim, const torch::Tensor& p) {
   auto& st = optim.state();
@@ -99,18 +101,22 @@ void FlatAdamW::step() {
     const double bias_correction2 = 1 - std::pow(beta2, g.step);
     // In chunks that stay in cache across the ops: over whole buffers each op
     // would stream them from memory (12x slower than per-parameter AdamW on
-    // tulip_base's 36 MB buffers).
+    // tulip_base's 36 MB buffers). The threads take whole chunks, each op of a
+    // chunk on one thread: one parallel region a group, not one an op.
     const int64_t n = g.param.numel();
-    for (int64_t off = 0; off < n; off += kChunk) {
-      const int64_t len = std::min(kChunk, n - off);
-      auto p = g.param.narrow(0, off, len), gr = g.grad.narrow(0, off, len);
-      auto m = g.exp_avg.narrow(0, off, len), v = g.exp_avg_sq.narrow(0, off, len);
-      if (o.weight_decay() != 0) p.mul_(1 - o.lr() * o.weight_decay());
-      m.mul_(beta1).add_(gr, 1 - beta1);
-      v.mul_(beta2).addcmul_(gr, gr, 1 - beta2);
-      auto denom = (v.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
-      p.addcdiv_(m, denom, -o.lr() / bias_correction1);
-    }
+    at::parallel_for(0, (n + kChunk - 1) / kChunk, 1, [&](int64_t first, int64_t last) {
+      torch::NoGradGuard worker_no_grad;  // grad mode is per thread
+      for (int64_t off = first * kChunk; off < std::min(n, last * kChunk); off += kChunk) {
+        const int64_t len = std::min(kChunk, n - off);
+        auto p = g.param.narrow(0, off, len), gr = g.grad.narrow(0, off, len);
+        auto m = g.exp_avg.narrow(0, off, len), v = g.exp_avg_sq.narrow(0, off, len);
+        if (o.weight_decay() != 0) p.mul_(1 - o.lr() * o.weight_decay());
+        m.mul_(beta1).add_(gr, 1 - beta1);
+        v.mul_(beta2).addcmul_(gr, gr, 1 - beta2);
+        auto denom = (v.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
+        p.addcdiv_(m, denom, -o.lr() / bias_correction1);
+      }
+    });
   }
 }
 

@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "model/config.h"
 #include "model/tulip.h"
 #include "tests/train/train_fixture.h"
@@ -91,6 +93,26 @@ TEST(FlatAdamW, StepsExactlyAsAdamW) {
   EXPECT_EQ(max_state_diff(plain, flat), 0.0);
   EXPECT_GT((plain.net->parameters()[0] - make_tulip(cfg, 5)->parameters()[0]).abs().max().item<double>(), 0.0)
       << "the steps moved the weights";
+}
+
+TEST(FlatAdamW, StepsExactlyAsAdamWOverManyChunksOnEveryThread) {
+  // A group of several 64k-float chunks, split among the threads.
+  auto dir = scratch("flat_adamw_chunks");
+  ModelConfig cfg = load_config(tiny_config(dir));
+  cfg.embed_dim = 48;
+  cfg.img_size = {16, 256};
+  cfg.target_img_size = {64, 256};
+  at::set_num_threads(2);
+  TrainRun plain = make_run(cfg), flat = make_run(cfg);
+  flat.flat = std::make_unique<FlatAdamW>(*flat.optim);
+  ASSERT_TRUE(flat.flat->flat());
+  int64_t largest = 0;
+  for (const auto& g : flat.flat->gradients()) largest = std::max(largest, g.numel());
+  ASSERT_GT(largest, 4 * 65536) << "too small to take several chunks";
+  train_steps(plain, 3, cfg, 0);
+  train_steps(flat, 3, cfg, 0);
+  EXPECT_EQ(max_param_diff(plain, flat), 0.0);
+  EXPECT_EQ(max_state_diff(plain, flat), 0.0);
 }
 
 TEST(FlatAdamW, TakesOverARestoredStateAndContinuesIt) {
