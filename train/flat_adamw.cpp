@@ -101,10 +101,11 @@ void FlatAdamW::step() {
     const double bias_correction2 = 1 - std::pow(beta2, g.step);
     // In chunks that stay in cache across the ops: over whole buffers each op
     // would stream them from memory (12x slower than per-parameter AdamW on
-    // tulip_base's 36 MB buffers). The threads take whole chunks, each op of a
-    // chunk on one thread: one parallel region a group, not one an op.
-    const int64_t n = g.param.numel();
-    at::parallel_for(0, (n + kChunk - 1) / kChunk, 1, [&](int64_t first, int64_t last) {
+    // tulip_base's 36 MB buffers). On the CPU the threads take whole chunks,
+    // each op of a chunk on one thread: one parallel region a group, not one
+    // an op. A GPU's ops stay on the calling thread (its device and stream).
+    const int64_t n = g.param.numel(), chunks = (n + kChunk - 1) / kChunk;
+    auto update = [&](int64_t first, int64_t last) {
       torch::NoGradGuard worker_no_grad;  // grad mode is per thread
       for (int64_t off = first * kChunk; off < std::min(n, last * kChunk); off += kChunk) {
         const int64_t len = std::min(kChunk, n - off);
@@ -116,7 +117,11 @@ void FlatAdamW::step() {
         auto denom = (v.sqrt() / std::sqrt(bias_correction2)).add_(o.eps());
         p.addcdiv_(m, denom, -o.lr() / bias_correction1);
       }
-    });
+    };
+    if (g.param.is_cpu())
+      at::parallel_for(0, chunks, 1, update);
+    else
+      update(0, chunks);
   }
 }
 
