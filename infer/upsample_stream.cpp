@@ -4,7 +4,6 @@
 #include <atomic>
 #include <chrono>
 #include <exception>
-#include <memory>
 #include <mutex>
 #include <thread>
 #include <utility>
@@ -193,8 +192,7 @@ class CaptureFeed {
   // A job giving the frame's image, or its DataError when it could not be placed.
   static FrameJob placed(const Place& place, const PointCloud& cloud, size_t i) {
     try {
-      auto low = std::make_shared<const RangeImage>(place(cloud, i));
-      return [low] { return *low; };
+      return [low = place(cloud, i)] { return low; };
     } catch (const DataError& e) {
       return [why = std::string(e.what())]() -> RangeImage { throw DataError(why); };
     }

@@ -116,8 +116,8 @@ TEST(Bf16, WeightsRoundToNearestEvenInEitherLayout) {
   std::vector<float> eye(size_t(k * k), 0.f);
   for (int64_t i = 0; i < k; ++i) eye[size_t(i * k + i)] = 1.f;
   const std::vector<float> wt = transposed(w, k, n);
-  const Bf16Matrix plain(w.data(), k, n), transposed(wt.data(), k, n, WeightLayout::n_by_k);
-  for (const Bf16Matrix* b : {&plain, &transposed}) {
+  const Bf16Matrix plain(w.data(), k, n), n_by_k(wt.data(), k, n, WeightLayout::n_by_k);
+  for (const Bf16Matrix* b : {&plain, &n_by_k}) {
     std::vector<float> out(w.size(), 0.f);
     b->multiply(k, eye.data(), out.data(), 0.f);
     for (size_t i = 0; i < w.size(); ++i) ASSERT_EQ(out[i], bf16_to_float(one_bf16(w[i]))) << i;
