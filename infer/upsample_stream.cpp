@@ -163,10 +163,12 @@ void write_stage(const std::function<void(size_t, const UpsampleResult&)>& write
   }
 }
 
-// A capture's frames, decoded and placed (place(cloud, i): its low-res image)
-// on a thread of their own up to `ahead` frames ahead of the stream: the
-// images wait in the queue, not the clouds, many times their size. The
-// thread stops (and is joined) with this object.
+// A capture's frames, read on a thread of their own up to `ahead` frames
+// ahead of the stream, each handed on with its points not made yet: the
+// network's threads make and place them (place(cloud, i): its low-res
+// image), several at once, as a folder's files. The queue holds packet data,
+// a fraction of the clouds' size. The thread stops (and is joined) with this
+// object.
 class CaptureFeed {
  public:
   using Place = std::function<RangeImage(const PointCloud&, size_t)>;
@@ -174,7 +176,9 @@ class CaptureFeed {
       : jobs_(ahead), thread_([this, path, opt, place] {
           try {
             size_t i = 0;
-            read_capture(path, opt, [&](CaptureFrame& f) { return jobs_.push(placed(place, f.cloud, i++)); });
+            read_capture_frames(path, opt, [&](PendingCaptureFrame&& f) {
+              return jobs_.push([place, make = std::move(f.make), k = i++] { return place(make().cloud, k); });
+            });
           } catch (...) {
             error_ = std::current_exception();
           }
@@ -189,14 +193,6 @@ class CaptureFeed {
   }
 
  private:
-  // A job giving the frame's image, or its DataError when it could not be placed.
-  static FrameJob placed(const Place& place, const PointCloud& cloud, size_t i) {
-    try {
-      return [low = place(cloud, i)] { return low; };
-    } catch (const DataError& e) {
-      return [why = std::string(e.what())]() -> RangeImage { throw DataError(why); };
-    }
-  }
   void stop() {
     jobs_.close();  // a decoder still reading sees its next push fail
     if (thread_.joinable()) thread_.join();
@@ -265,10 +261,14 @@ StreamStats upsample_capture(Upsampler& up, const std::string& path, const Captu
   check(opt);
   CaptureOptions o = capture;
   o.image = false;  // the stream places the clouds with the model's profile
+  std::mutex rows_mu;
   CaptureFeed feed(path, o, 2 * size_t(opt.batch), [&](const PointCloud& cloud, size_t i) {
     std::string how;
     RangeImage low = up.low_image(cloud, path + " frame " + std::to_string(i), &how);
-    if (rows_from) ++(*rows_from)[how];  // only the decoder thread adds to it
+    if (rows_from) {
+      std::lock_guard<std::mutex> lock(rows_mu);  // frames are placed several at once
+      ++(*rows_from)[how];
+    }
     return low;
   });
   const StreamStats st = upsample_stream(

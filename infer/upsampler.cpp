@@ -1,6 +1,8 @@
 #include "infer/upsampler.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "infer/mc_dropout.h"
@@ -25,6 +27,19 @@ std::string first_non_finite(const std::vector<float>& v, int cols) {
   for (size_t i = 0; i < v.size(); ++i)
     if (!std::isfinite(v[i])) return "row " + std::to_string(i / cols) + ", column " + std::to_string(i % cols);
   return "";
+}
+
+// The first point with a non-finite coordinate, or scan.size(): a pass the
+// compiler vectorizes (no early exit), the search only where one is found.
+size_t first_non_finite(const PointCloud& scan) {
+  constexpr float kMax = std::numeric_limits<float>::max();
+  int bad = 0;
+  for (const Point& q : scan.points)
+    bad |= int(!(std::fabs(q.x) <= kMax)) | int(!(std::fabs(q.y) <= kMax)) | int(!(std::fabs(q.z) <= kMax));
+  if (!bad) return scan.size();
+  return size_t(std::find_if(scan.points.begin(), scan.points.end(),
+                             [](const Point& q) { return !std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z); }) -
+                scan.points.begin());
 }
 
 }  // namespace
@@ -104,12 +119,9 @@ void Upsampler::init() {
 }
 
 RangeImage Upsampler::low_image(const PointCloud& scan, const std::string& source, std::string* rows_from) const {
-  for (size_t i = 0; i < scan.size(); ++i) {
-    const Point& q = scan.points[i];
-    if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z))
-      throw file_error(source, "point " + std::to_string(i) + " of " + std::to_string(scan.size()) +
-                                   " has a non-finite coordinate");
-  }
+  if (const size_t i = first_non_finite(scan); i < scan.size())
+    throw file_error(source, "point " + std::to_string(i) + " of " + std::to_string(scan.size()) +
+                                 " has a non-finite coordinate");
   LowResProjection p;
   try {
     p = project_low_res(scan, low_);

@@ -277,43 +277,45 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
 
 namespace {
 
-// Point i's ring value, checked (DataError outside 0..65535).
-size_t checked_ring(const std::vector<int>& ring, size_t i) {
-  const int r = ring[i];
-  if (r < 0 || r > 65535)
-    throw DataError("point " + std::to_string(i) + " has ring " + std::to_string(r) + ", outside 0..65535");
-  return size_t(r);
-}
-
 void check_ring_field(const PointCloud& cloud, const std::vector<int>& ring) {
   if (ring.size() != cloud.size())
     throw DataError("the ring field has " + std::to_string(ring.size()) + " entries for " +
                     std::to_string(cloud.size()) + " points");
 }
 
+// The largest ring value; DataError naming the first point whose ring is
+// outside 0..65535. One pass the compiler vectorizes, the search only on failure.
+size_t checked_max_ring(const std::vector<int>& ring) {
+  int lo = 0, hi = 0;
+  for (const int r : ring) lo = std::min(lo, r), hi = std::max(hi, r);
+  if (lo < 0 || hi > 65535) {
+    const size_t i = size_t(std::find_if(ring.begin(), ring.end(), [](int r) { return r < 0 || r > 65535; }) - ring.begin());
+    throw DataError("point " + std::to_string(i) + " has ring " + std::to_string(ring[i]) + ", outside 0..65535");
+  }
+  return size_t(hi);
+}
+
+TULIP_CLONES
+void returns_of(const Point* q, size_t n, uint8_t* ret) {
+  for (size_t i = 0; i < n; ++i) ret[i] = has_return(q[i]);
+}
+
 // Distinct ring values with a return (a full scan needs only their count).
 int rings_with_returns(const PointCloud& cloud, const std::vector<int>& ring) {
   check_ring_field(cloud, ring);
-  std::vector<char> seen;
-  int n = 0;
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    const size_t r = checked_ring(ring, i);
-    if (r >= seen.size()) seen.resize(r + 1, 0);
-    if (!seen[r] && has_return(cloud.points[i])) seen[r] = 1, ++n;
-  }
-  return n;
+  std::vector<uint8_t> ret(cloud.size()), seen(checked_max_ring(ring) + 1, 0);
+  returns_of(cloud.points.data(), cloud.size(), ret.data());
+  for (size_t i = 0; i < cloud.size(); ++i) seen[size_t(ring[i])] |= ret[i];
+  return int(std::count(seen.begin(), seen.end(), uint8_t(1)));
 }
 
 }  // namespace
 
 std::vector<float> ring_elevations(const PointCloud& cloud, const std::vector<int>& ring) {
   check_ring_field(cloud, ring);
-  std::vector<std::vector<float>> per;
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    const size_t r = checked_ring(ring, i);
-    if (r >= per.size()) per.resize(r + 1);
-    if (has_return(cloud.points[i])) per[r].push_back(elevation_deg(cloud.points[i]));
-  }
+  std::vector<std::vector<float>> per(checked_max_ring(ring) + 1);
+  for (size_t i = 0; i < cloud.size(); ++i)
+    if (has_return(cloud.points[i])) per[size_t(ring[i])].push_back(elevation_deg(cloud.points[i]));
   std::vector<float> med(per.size());
   for (size_t r = 0; r < per.size(); ++r) med[r] = median_of(std::move(per[r]));
   return med;

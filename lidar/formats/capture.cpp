@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdio>
+#include <memory>
 
 #include "lidar/formats/ouster.h"
 #include "util/error.h"
@@ -43,19 +44,24 @@ std::map<uint16_t, size_t> stream(const std::string& path, int port, CaptureStat
   return other_ports;
 }
 
-// Hands a decoded frame on until on_frame says stop.
-void emit(bool& stop, const std::function<bool(CaptureFrame&)>& on_frame, CaptureFrame&& f) {
-  if (!stop) stop = !on_frame(f);
+using OnFrame = std::function<bool(PendingCaptureFrame&&)>;
+
+// Hands a frame on until on_frame says stop.
+void emit(bool& stop, const OnFrame& on_frame, PendingCaptureFrame&& f) {
+  if (!stop) stop = !on_frame(std::move(f));
 }
 
-CaptureStats read_ouster(const std::string& path, const CaptureOptions& opt,
-                         const std::function<bool(CaptureFrame&)>& on_frame) {
+CaptureStats read_ouster(const std::string& path, const CaptureOptions& opt, const OnFrame& on_frame) {
   const OusterMetadata meta = read_ouster_metadata(opt.ouster_metadata);
   const int port = opt.udp_port > 0 ? opt.udp_port : meta.udp_port_lidar;
   CaptureStats st;
   bool stop = false;
-  OusterDecoder dec(meta, [&](OusterFrame&& f) {
-    emit(stop, on_frame, {f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)});
+  OusterDecoder dec(meta, [&](OusterScan&& scan) {
+    const uint16_t id = scan.frame_id;
+    emit(stop, on_frame, {id, [s = std::move(scan)] {
+                            OusterFrame f = make_ouster_frame(s);
+                            return CaptureFrame{f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)};
+                          }});
   });
   const auto other = stream(
       path, port, st, stop, [&](const UdpDatagram& d) { dec.add_packet(d.payload.data(), d.payload.size()); },
@@ -85,8 +91,7 @@ std::string product_name(int product) {
   return hex + std::string(name);
 }
 
-CaptureStats read_velodyne(const std::string& path, const CaptureOptions& opt,
-                           const std::function<bool(CaptureFrame&)>& on_frame) {
+CaptureStats read_velodyne(const std::string& path, const CaptureOptions& opt, const OnFrame& on_frame) {
   VelodyneOptions vo;
   vo.model = velodyne_model_from_name(opt.velodyne_sensor);
   vo.echo = opt.echo;
@@ -96,8 +101,12 @@ CaptureStats read_velodyne(const std::string& path, const CaptureOptions& opt,
   const int port = opt.udp_port > 0 ? opt.udp_port : kVelodyneDataPort;
   CaptureStats st;
   bool stop = false;
-  VelodyneDecoder dec(vo, [&](VelodyneFrame&& f) {
-    emit(stop, on_frame, {f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)});
+  VelodyneDecoder dec(vo, [&](VelodyneRevolution&& rev) {
+    const uint64_t index = rev.index;
+    emit(stop, on_frame, {index, [r = std::move(rev)] {
+                            VelodyneFrame f = make_velodyne_frame(r);
+                            return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
+                          }});
   });
   const auto other = stream(
       path, port, st, stop,
@@ -132,13 +141,20 @@ bool is_capture_path(const std::string& path) {
   return ends(".pcap") || ends(".pcapng");
 }
 
-CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& opt,
-                          const std::function<bool(CaptureFrame&)>& on_frame) {
+CaptureStats read_capture_frames(const std::string& pcap_path, const CaptureOptions& opt, const OnFrame& on_frame) {
   const bool ouster = !opt.ouster_metadata.empty(), velodyne = !opt.velodyne_sensor.empty();
   if (ouster == velodyne)
     throw UsageError(pcap_path + ": give either the Ouster metadata (a META.json) or the Velodyne model "
                                  "(vlp16, vlp32c, hdl32 or hdl64)");
   return ouster ? read_ouster(pcap_path, opt, on_frame) : read_velodyne(pcap_path, opt, on_frame);
+}
+
+CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& opt,
+                          const std::function<bool(CaptureFrame&)>& on_frame) {
+  return read_capture_frames(pcap_path, opt, [&](PendingCaptureFrame&& p) {
+    CaptureFrame f = p.make();
+    return on_frame(f);
+  });
 }
 
 }  // namespace tulip

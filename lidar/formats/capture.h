@@ -49,6 +49,21 @@ struct CaptureStats {
 CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& opt,
                           const std::function<bool(CaptureFrame&)>& on_frame);
 
+// A complete frame whose points are not made yet (most of decoding's work):
+// make() gives its CaptureFrame on any thread, several at once, while the
+// capture is read on; it holds what it needs (the frame's packet data and
+// the decoder's tables).
+struct PendingCaptureFrame {
+  uint64_t frame_id = 0;
+  std::function<CaptureFrame()> make;
+};
+
+// read_capture handing each complete frame over before its points are made,
+// for a caller that spreads that work over threads. Same frames, stats and
+// errors.
+CaptureStats read_capture_frames(const std::string& pcap_path, const CaptureOptions& opt,
+                                 const std::function<bool(PendingCaptureFrame&&)>& on_frame);
+
 // ".pcap" or ".pcapng" (any case).
 bool is_capture_path(const std::string& path);
 

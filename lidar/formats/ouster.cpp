@@ -53,38 +53,45 @@ bool in_window(const OusterMetadata& m, int c) {
 
 int ouster_destaggered_column(int c, int shift, int width) { return ((c + shift) % width + width) % width; }
 
-OusterDecoder::OusterDecoder(const OusterMetadata& meta, Sink sink) : meta_(meta), sink_(std::move(sink)) {
-  const bool legacy = meta_.profile == OusterProfile::Legacy;
-  pixel_bytes_ = pixel_bytes(meta_.profile);
-  header_bytes_ = legacy ? 0 : kPacketHeader;
-  column_bytes_ = (legacy ? 16 + 4 : 12) + size_t(meta_.pixels_per_column) * pixel_bytes_;
-  packet_bytes_ = ouster_packet_bytes(meta_);
-  const int H = meta_.pixels_per_column, W = meta_.columns_per_frame;
+namespace {
+
+std::shared_ptr<const OusterTables> tables_of(const OusterMetadata& meta) {
+  auto t = std::make_shared<OusterTables>();
+  t->meta = meta;
+  const int H = meta.pixels_per_column, W = meta.columns_per_frame;
   // point_mm = (r - n) * beam_dir + beam_origin, then lidar_to_sensor; kept
   // as r * dir + offset with the transform folded in.
-  const double* T = meta_.lidar_to_sensor.data();
-  const double nx = meta_.beam_origin_mm, nz = meta_.beam_origin_z_mm, n = std::hypot(nx, nz);
-  dir_.resize(size_t(H) * W * 3);
-  offset_.resize(size_t(H) * W * 3);
+  const double* T = meta.lidar_to_sensor.data();
+  const double nx = meta.beam_origin_mm, nz = meta.beam_origin_z_mm, n = std::hypot(nx, nz);
+  t->dir.resize(size_t(H) * W * 3);
+  t->offset.resize(size_t(H) * W * 3);
   for (int r = 0; r < H; ++r) {
-    const double phi = meta_.altitude_deg[r] * kPi / 180, theta_a = -meta_.azimuth_deg[r] * kPi / 180;
+    const double phi = meta.altitude_deg[r] * kPi / 180, theta_a = -meta.azimuth_deg[r] * kPi / 180;
     for (int c = 0; c < W; ++c) {
       const double theta_e = 2 * kPi * (1 - double(c) / W);
       const double d[3] = {std::cos(theta_e + theta_a) * std::cos(phi), std::sin(theta_e + theta_a) * std::cos(phi),
                            std::sin(phi)};
       const double o[3] = {nx * std::cos(theta_e) - n * d[0], nx * std::sin(theta_e) - n * d[1], nz - n * d[2]};
-      double* dd = &dir_[(size_t(r) * W + c) * 3];
-      double* oo = &offset_[(size_t(r) * W + c) * 3];
+      double* dd = &t->dir[(size_t(r) * W + c) * 3];
+      double* oo = &t->offset[(size_t(r) * W + c) * 3];
       for (int i = 0; i < 3; ++i) {
         dd[i] = T[4 * i] * d[0] + T[4 * i + 1] * d[1] + T[4 * i + 2] * d[2];
         oo[i] = T[4 * i] * o[0] + T[4 * i + 1] * o[1] + T[4 * i + 2] * o[2] + T[4 * i + 3];
       }
     }
   }
-  range_mm_.assign(size_t(H) * W, 0);
-  reflectivity_.assign(size_t(H) * W, 0);
-  column_time_.assign(size_t(W), 0);
-  column_ok_.assign(size_t(W), 0);
+  return t;
+}
+
+}  // namespace
+
+OusterDecoder::OusterDecoder(const OusterMetadata& meta, Sink sink)
+    : tables_(tables_of(meta)), meta_(tables_->meta), sink_(std::move(sink)) {
+  const bool legacy = meta_.profile == OusterProfile::Legacy;
+  pixel_bytes_ = pixel_bytes(meta_.profile);
+  header_bytes_ = legacy ? 0 : kPacketHeader;
+  column_bytes_ = (legacy ? 16 + 4 : 12) + size_t(meta_.pixels_per_column) * pixel_bytes_;
+  packet_bytes_ = ouster_packet_bytes(meta_);
 }
 
 void OusterDecoder::add_packet(const uint8_t* data, size_t size) {
@@ -108,7 +115,7 @@ void OusterDecoder::add_packet(const uint8_t* data, size_t size) {
 void OusterDecoder::add_column(const uint8_t* col, uint16_t packet_frame_id) {
   const bool legacy = meta_.profile == OusterProfile::Legacy;
   const uint16_t frame_id = legacy ? le16(col + 10) : packet_frame_id;  // LEGACY: per column
-  if (!active_ || frame_id != frame_id_) {
+  if (!active_ || frame_id != frame_.frame_id) {
     if (active_) end_frame();
     start_frame(frame_id);
   }
@@ -122,23 +129,26 @@ void OusterDecoder::add_column(const uint8_t* col, uint16_t packet_frame_id) {
   }
   const uint8_t* px = col + (legacy ? 16 : 12);
   for (int r = 0; r < H; ++r, px += pixel_bytes_)
-    decode_pixel(meta_.profile, px, range_mm_[size_t(r) * W + mid], reflectivity_[size_t(r) * W + mid]);
-  column_time_[mid] = le64(col);
-  column_ok_[mid] = 1;
+    decode_pixel(meta_.profile, px, frame_.range_mm[size_t(r) * W + mid], frame_.reflectivity[size_t(r) * W + mid]);
+  frame_.column_time[mid] = le64(col);
+  frame_.column_ok[mid] = 1;
 }
 
+// Fresh buffers: the last frame's went to the sink with it.
 void OusterDecoder::start_frame(uint16_t frame_id) {
-  std::fill(range_mm_.begin(), range_mm_.end(), 0u);
-  std::fill(reflectivity_.begin(), reflectivity_.end(), uint16_t(0));
-  std::fill(column_time_.begin(), column_time_.end(), 0ull);
-  std::fill(column_ok_.begin(), column_ok_.end(), uint8_t(0));
-  frame_id_ = frame_id;
+  const size_t H = size_t(meta_.pixels_per_column), W = size_t(meta_.columns_per_frame);
+  frame_.range_mm.assign(H * W, 0u);
+  frame_.reflectivity.assign(H * W, uint16_t(0));
+  frame_.column_time.assign(W, 0ull);
+  frame_.column_ok.assign(W, uint8_t(0));
+  frame_.frame_id = frame_id;
+  frame_.tables = tables_;
   active_ = true;
 }
 
 bool OusterDecoder::window_complete() const {
   for (int c = 0; c < meta_.columns_per_frame; ++c)
-    if (in_window(meta_, c) && !column_ok_[c]) return false;
+    if (in_window(meta_, c) && !frame_.column_ok[size_t(c)]) return false;
   return true;
 }
 
@@ -149,37 +159,39 @@ void OusterDecoder::end_frame() {
     return;
   }
   ++stats_.frames_complete;
-  if (sink_) sink_(build_frame());
+  if (sink_) sink_(std::move(frame_));
 }
 
 void OusterDecoder::finish() {
   if (active_) end_frame();
 }
 
-OusterFrame OusterDecoder::build_frame() const {
-  const int H = meta_.pixels_per_column, W = meta_.columns_per_frame;
+OusterFrame make_ouster_frame(const OusterScan& scan) {
+  const OusterTables& t = *scan.tables;
+  const OusterMetadata& meta = t.meta;
+  const int H = meta.pixels_per_column, W = meta.columns_per_frame;
   OusterFrame f;
-  f.frame_id = frame_id_;
+  f.frame_id = scan.frame_id;
   f.timestamp_ns = UINT64_MAX;
   for (int c = 0; c < W; ++c)
-    if (column_ok_[c]) f.timestamp_ns = std::min(f.timestamp_ns, column_time_[c]);
+    if (scan.column_ok[size_t(c)]) f.timestamp_ns = std::min(f.timestamp_ns, scan.column_time[size_t(c)]);
   f.image = RangeImage(H, W);
   PointCloud& cloud = f.cloud;
   for (int r = 0; r < H; ++r) {
-    const int shift = meta_.pixel_shift_by_row[r];
+    const int shift = meta.pixel_shift_by_row[r];
     for (int j = 0; j < W; ++j) {
       const int c = ouster_destaggered_column(j, -shift, W);  // the measurement id landing in column j
       const size_t k = size_t(r) * W + c;
-      const uint32_t mm = range_mm_[k];
+      const uint32_t mm = scan.range_mm[k];
       f.image.range[size_t(r) * W + j] = float(mm / 1000.0);
-      f.image.intensity[size_t(r) * W + j] = float(reflectivity_[k]);
+      f.image.intensity[size_t(r) * W + j] = float(scan.reflectivity[k]);
       if (mm == 0) continue;
-      const double* d = &dir_[k * 3];
-      const double* o = &offset_[k * 3];
+      const double* d = &t.dir[k * 3];
+      const double* o = &t.offset[k * 3];
       cloud.points.push_back({float((mm * d[0] + o[0]) / 1000), float((mm * d[1] + o[1]) / 1000),
-                              float((mm * d[2] + o[2]) / 1000), float(reflectivity_[k])});
+                              float((mm * d[2] + o[2]) / 1000), float(scan.reflectivity[k])});
       cloud.ring.push_back(r);
-      cloud.time.push_back(float(double(column_time_[c] - f.timestamp_ns) * 1e-9));
+      cloud.time.push_back(float(double(scan.column_time[size_t(c)] - f.timestamp_ns) * 1e-9));
     }
   }
   return f;

@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -68,39 +69,53 @@ struct OusterStats {
   size_t last_wrong_size = 0;       // the size of the last skipped packet, for messages
 };
 
+// What turning a frame's pixels into points needs, fixed for a decoder's life.
+struct OusterTables {
+  OusterMetadata meta;
+  // Per unit-range beam direction and beam-origin offset, (row, measurement id).
+  std::vector<double> dir, offset;
+};
+
+// A complete frame as its packets gave it (staggered, row-major, measurement
+// id as column), its points not made yet: make_ouster_frame can run on any
+// thread, several at once, while the decoder reads on.
+struct OusterScan {
+  uint16_t frame_id = 0;
+  std::vector<uint32_t> range_mm;
+  std::vector<uint16_t> reflectivity;
+  std::vector<uint64_t> column_time;
+  std::vector<uint8_t> column_ok;
+  std::shared_ptr<const OusterTables> tables;
+};
+
+OusterFrame make_ouster_frame(const OusterScan& scan);
+
 // Assembles frames from lidar packets in arrival order. A frame ends when a
 // packet (LEGACY: a column) of another frame id arrives, or at finish(); it
 // is complete when every column of column_window arrived with valid status.
 class OusterDecoder {
  public:
-  using Sink = std::function<void(OusterFrame&&)>;
+  using Sink = std::function<void(OusterScan&&)>;
   OusterDecoder(const OusterMetadata& meta, Sink on_complete_frame);
 
   void add_packet(const uint8_t* data, size_t size);
   void finish();
   const OusterStats& stats() const { return stats_; }
-  const OusterMetadata& metadata() const { return meta_; }
+  const OusterMetadata& metadata() const { return tables_->meta; }
 
  private:
   void add_column(const uint8_t* col, uint16_t packet_frame_id);
   void start_frame(uint16_t frame_id);
   void end_frame();
   bool window_complete() const;
-  OusterFrame build_frame() const;
 
-  OusterMetadata meta_;
+  std::shared_ptr<const OusterTables> tables_;
+  const OusterMetadata& meta_;  // tables_->meta
   Sink sink_;
   OusterStats stats_;
   size_t packet_bytes_ = 0, column_bytes_ = 0, header_bytes_ = 0, pixel_bytes_ = 0;
-  // Per unit-range beam direction and beam-origin offset, (row, measurement id).
-  std::vector<double> dir_, offset_;
-  // The frame being assembled, staggered (row-major, measurement id as column).
   bool active_ = false;
-  uint16_t frame_id_ = 0;
-  std::vector<uint32_t> range_mm_;
-  std::vector<uint16_t> reflectivity_;
-  std::vector<uint64_t> column_time_;
-  std::vector<uint8_t> column_ok_;
+  OusterScan frame_;  // the frame being assembled
 };
 
 // Destagger: pixel (row, measurement id c) goes to column (c + shift[row]) mod W.

@@ -171,34 +171,43 @@ VelodyneCalibration read_velodyne_calibration(const std::string& path, VelodyneM
 struct VelodyneDecoder::Group {
   int firing = 0;
   int count = 0;
-  const uint8_t* block[2] = {nullptr, nullptr};
+  int block[2] = {0, 0};  // byte offsets in the packet
   int laser_base[2] = {0, 0};
   double az = 0, rate = 0, t_us = 0;  // centidegrees, centidegrees per us, us from the packet time
 };
 
-VelodyneDecoder::VelodyneDecoder(VelodyneOptions opt, Sink sink) : opt_(std::move(opt)), sink_(std::move(sink)) {
-  const int n = velodyne_lasers(opt_.model);
-  if (opt_.calibration.elevation_deg.empty()) opt_.calibration = velodyne_default_calibration(opt_.model);
-  check_calibration(opt_.calibration, n, "Velodyne calibration");
+namespace {
+
+std::shared_ptr<const VelodyneTables> tables_of(VelodyneOptions opt) {
+  auto t = std::make_shared<VelodyneTables>();
+  const int n = velodyne_lasers(opt.model);
+  if (opt.calibration.elevation_deg.empty()) opt.calibration = velodyne_default_calibration(opt.model);
+  check_calibration(opt.calibration, n, "Velodyne calibration");
+  const std::vector<double>& elev = opt.calibration.elevation_deg;
   std::vector<int> order(static_cast<size_t>(n));
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    return opt_.calibration.elevation_deg[a] < opt_.calibration.elevation_deg[b];
-  });
-  ring_of_.resize(size_t(n));
-  for (int r = 0; r < n; ++r) ring_of_[order[r]] = r;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return elev[size_t(a)] < elev[size_t(b)]; });
+  t->ring_of.resize(size_t(n));
+  for (int r = 0; r < n; ++r) t->ring_of[size_t(order[size_t(r)])] = r;
   for (int l = 0; l < n; ++l) {
-    const double e = opt_.calibration.elevation_deg[size_t(l)] * kPi / 180;
-    cos_elev_.push_back(std::cos(e));
-    sin_elev_.push_back(std::sin(e));
+    const double e = elev[size_t(l)] * kPi / 180;
+    t->cos_elev.push_back(std::cos(e));
+    t->sin_elev.push_back(std::sin(e));
   }
-  cols_ = opt_.image_cols > 0 ? opt_.image_cols : opt_.model == VelodyneModel::Vlp16 || opt_.model == VelodyneModel::Vlp32c ? 1800 : 2048;
+  const bool vlp = opt.model == VelodyneModel::Vlp16 || opt.model == VelodyneModel::Vlp32c;
+  t->cols = opt.image_cols > 0 ? opt.image_cols : vlp ? 1800 : 2048;
+  t->opt = std::move(opt);
+  return t;
 }
 
+}  // namespace
+
+VelodyneDecoder::VelodyneDecoder(VelodyneOptions opt, Sink sink) : tables_(tables_of(std::move(opt))), sink_(std::move(sink)) {}
+
 bool VelodyneDecoder::packet_ok(const uint8_t* d) {
-  const Spec s = spec_of(opt_.model);
-  if (opt_.model == VelodyneModel::Hdl64e) return true;
-  if (d[1205] != s.product) {
+  const VelodyneModel model = tables_->opt.model;
+  if (model == VelodyneModel::Hdl64e) return true;
+  if (d[1205] != spec_of(model).product) {
     ++stats_.packets_wrong_product;
     stats_.last_product = d[1205];
     return false;
@@ -211,24 +220,25 @@ void VelodyneDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture
   ++stats_.packets;
   if (size != kPacketBytes) return void(++stats_.packets_wrong_size);
   if (!packet_ok(d)) return;
-  const Spec s = spec_of(opt_.model);
+  const VelodyneOptions& opt = tables_->opt;
+  const Spec s = spec_of(opt.model);
   // Dual-return packets pair blocks: even = last echo, odd = strongest (or second strongest).
-  const bool dual = opt_.model != VelodyneModel::Hdl64e && d[1204] == kDual;
+  const bool dual = opt.model != VelodyneModel::Hdl64e && d[1204] == kDual;
   Group g[kBlocks];
   int ng = 0;
   for (int b = 0; b < kBlocks; ++b) {
     const uint8_t* blk = d + b * kBlockBytes;
     const uint16_t flag = le16(blk), az = le16(blk + 2);
-    const int base = flag == kUpperBlock ? 0 : (opt_.model == VelodyneModel::Hdl64e && flag == kLowerBlock) ? 32 : -1;
+    const int base = flag == kUpperBlock ? 0 : (opt.model == VelodyneModel::Hdl64e && flag == kLowerBlock) ? 32 : -1;
     if (base < 0 || az >= 36000) {
       ++stats_.blocks_bad;
       continue;
     }
-    if (dual && (b % 2 == 1) != (opt_.echo == VelodyneReturn::Strongest)) continue;
-    const int firing = dual || opt_.model == VelodyneModel::Hdl64e ? b / 2 : b;
+    if (dual && (b % 2 == 1) != (opt.echo == VelodyneReturn::Strongest)) continue;
+    const int firing = dual || opt.model == VelodyneModel::Hdl64e ? b / 2 : b;
     if (ng == 0 || g[ng - 1].firing != firing) g[ng++] = Group{firing, 0, {}, {}, double(az), 0, firing * s.block_us};
     Group& cur = g[ng - 1];
-    if (cur.count < 2) cur.block[cur.count] = blk, cur.laser_base[cur.count++] = base;
+    if (cur.count < 2) cur.block[cur.count] = b * kBlockBytes, cur.laser_base[cur.count++] = base;
   }
   // Azimuth advance per microsecond from the next firing (the last one uses the previous step).
   for (int i = 0; i + 1 < ng; ++i) {
@@ -242,7 +252,7 @@ void VelodyneDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture
   for (int i = 0; i < ng; ++i)
     for (int seq = 0; seq < s.seqs; ++seq) {
       advance(std::fmod(g[i].az + g[i].rate * seq * s.seq_us, 36000.0), capture_time_ns);
-      emit_points(g[i], seq, packet_us);
+      add_firing(g[i], seq, d, packet_us);
     }
 }
 
@@ -251,83 +261,40 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
   if (active_ && az < last_az_ - 18000) end_frame();
   if (!active_) {
     active_ = true;
-    frame_ = VelodyneFrame{};
-    // About as many points as the last frame: no regrowing as they come.
-    frame_.cloud.points.reserve(last_points_);
-    frame_.cloud.ring.reserve(last_points_);
-    frame_.cloud.time.reserve(last_points_);
+    const size_t firings = frame_.firings.size(), bytes = frame_.packets.size();
+    frame_ = VelodyneRevolution{};
+    // About as much as the last frame: no regrowing as it comes.
+    frame_.firings.reserve(firings + firings / 16);
+    frame_.packets.reserve(bytes + bytes / 16);
     frame_.index = next_index_++;
     frame_.capture_time_ns = capture_time_ns;
-    if (opt_.image) frame_.image = RangeImage(velodyne_lasers(opt_.model), cols_);
+    frame_.tables = tables_;
+    copied_ = 0;
     first_az_ = last_az_ = az;
-    max_gap_ = 0, firings_ = 0, have_time_ = false;
+    max_gap_ = 0;
   }
   max_gap_ = std::max(max_gap_, az - last_az_);
   last_az_ = az;
-  ++firings_;
 }
 
-// sin and cos of every azimuth of a firing sequence, in one pass the compiler
-// vectorizes (per point, the one costly step of decoding).
-namespace {
-TULIP_CLONES
-void sincos_deg(const double* deg, int n, float* s, float* c) {
-  for (int i = 0; i < n; ++i) fast_sincos_deg(deg[i], s[i], c[i]);
-}
-}  // namespace
-
-double VelodyneDecoder::azimuth_deg(const Group& g, int laser, double t_in) const {
-  return mod360((g.az + g.rate * t_in) / 100.0 - opt_.calibration.azimuth_offset_deg[size_t(laser)]);
-}
-
-void VelodyneDecoder::emit_points(const Group& g, int seq, uint32_t packet_us) {
-  const Spec s = spec_of(opt_.model);
-  const VelodyneCalibration& cal = opt_.calibration;
-  const bool vlp16 = opt_.model == VelodyneModel::Vlp16;
-  const int ch0 = vlp16 ? seq * 16 : 0, ch1 = vlp16 ? ch0 + 16 : kChannels;
-  auto laser_of = [&](int k, int ch) { return g.laser_base[k] + (vlp16 ? ch % 16 : ch); };
-  auto t_in_of = [&](int ch) { return seq * s.seq_us + channel_offset_us(opt_.model, ch); };
-  double az[2 * kChannels];
-  float sn[2 * kChannels], cs[2 * kChannels];
-  int n = 0;
-  for (int k = 0; k < g.count; ++k)
-    for (int ch = ch0; ch < ch1; ++ch) az[n++] = azimuth_deg(g, laser_of(k, ch), t_in_of(ch));
-  sincos_deg(az, n, sn, cs);
-  for (int k = 0, i = 0; k < g.count; ++k)
-    for (int ch = ch0; ch < ch1; ++ch, ++i) {
-      const uint8_t* p = g.block[k] + 4 + 3 * ch;
-      const uint16_t raw = le16(p);
-      const int laser = laser_of(k, ch);
-      const double dist = raw * cal.distance_unit_m + cal.distance_offset_m[size_t(laser)];
-      if (raw == 0 || dist <= 0) continue;
-      const double t_us = double(packet_us) + g.t_us + t_in_of(ch);
-      if (!have_time_) start_us_ = t_us, have_time_ = true;
-      double rel = t_us - start_us_;
-      if (rel < -kHourUs / 2) rel += kHourUs;  // the timestamp counts microseconds past the hour
-      const double ce = cos_elev_[size_t(laser)], se = sin_elev_[size_t(laser)];
-      const float refl = float(p[2]);
-      frame_.cloud.points.push_back({float(dist * ce * cs[i]), float(-dist * ce * sn[i]), float(dist * se), refl});
-      frame_.cloud.ring.push_back(ring_of_[size_t(laser)]);
-      frame_.cloud.time.push_back(float(rel * 1e-6));
-      if (opt_.image) add_to_image(ring_of_[size_t(laser)], az[i], float(dist), refl);
-    }
-}
-
-// A hair of tolerance in the column: azimuths on a bin edge (common, steps
-// divide 360) all fall forward. The nearest return keeps a pixel.
-void VelodyneDecoder::add_to_image(int ring, double az, float dist, float refl) {
-  const int col = std::min(cols_ - 1, int(mod360(az + 180.0) / 360.0 * cols_ + 1e-6));
-  const size_t at = size_t(frame_.image.rows - 1 - ring) * size_t(cols_) + size_t(col);
-  float& r = frame_.image.range[at];
-  if (r == 0 || dist < r) r = dist, frame_.image.intensity[at] = refl;
+void VelodyneDecoder::add_firing(const Group& g, int seq, const uint8_t* packet, uint32_t packet_us) {
+  if (copied_ != stats_.packets) {  // its packet's first firing in this frame
+    frame_.packets.insert(frame_.packets.end(), packet, packet + kPacketBytes);
+    copied_ = stats_.packets;
+  }
+  const size_t at = frame_.packets.size() - kPacketBytes;
+  VelodyneFiring f;
+  for (int k = 0; k < g.count; ++k) f.block[k] = at + size_t(g.block[k]), f.laser_base[k] = g.laser_base[k];
+  f.count = g.count, f.seq = seq, f.packet_us = packet_us;
+  f.az = g.az, f.rate = g.rate, f.t_us = g.t_us;
+  frame_.firings.push_back(f);
 }
 
 void VelodyneDecoder::end_frame() {
   active_ = false;
-  last_points_ = frame_.cloud.size() + frame_.cloud.size() / 16;
-  const double thr = firings_ ? 4 * 36000.0 / double(firings_) : 0;
-  const bool complete =
-      firings_ >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;
+  const size_t firings = frame_.firings.size();
+  const double thr = firings ? 4 * 36000.0 / double(firings) : 0;
+  const bool complete = firings >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;
   if (!complete) return void(++stats_.frames_incomplete);
   ++stats_.frames_complete;
   if (sink_) sink_(std::move(frame_));
@@ -336,5 +303,113 @@ void VelodyneDecoder::end_frame() {
 void VelodyneDecoder::finish() {
   if (active_) end_frame();
 }
+
+namespace {
+
+// sin and cos of every azimuth of a firing sequence, in one pass the compiler
+// vectorizes (per point, the one costly step of decoding).
+TULIP_CLONES
+void sincos_deg(const double* deg, int n, float* s, float* c) {
+  for (int i = 0; i < n; ++i) fast_sincos_deg(deg[i], s[i], c[i]);
+}
+
+// The points of a revolution's firings, in order.
+class FrameMaker {
+ public:
+  explicit FrameMaker(const VelodyneRevolution& rev) : rev_(rev), t_(*rev.tables), spec_(spec_of(t_.opt.model)) {
+    frame_.index = rev.index;
+    frame_.capture_time_ns = rev.capture_time_ns;
+    const size_t slots = rev.firings.size() * size_t(spec_.lasers);  // at most a point per laser
+    frame_.cloud.points.reserve(slots);
+    frame_.cloud.ring.reserve(slots);
+    frame_.cloud.time.reserve(slots);
+    if (t_.opt.image) frame_.image = RangeImage(spec_.lasers, t_.cols);
+  }
+  VelodyneFrame take() {
+    for (const VelodyneFiring& f : rev_.firings) add(f);
+    return std::move(frame_);
+  }
+
+ private:
+  bool vlp16() const { return t_.opt.model == VelodyneModel::Vlp16; }
+  int laser_of(const VelodyneFiring& f, int k, int ch) const { return f.laser_base[k] + (vlp16() ? ch % 16 : ch); }
+  double t_in_of(const VelodyneFiring& f, int ch) const {
+    return f.seq * spec_.seq_us + channel_offset_us(t_.opt.model, ch);
+  }
+  double azimuth_deg(const VelodyneFiring& f, int laser, double t_in) const {
+    return mod360((f.az + f.rate * t_in) / 100.0 - t_.opt.calibration.azimuth_offset_deg[size_t(laser)]);
+  }
+  void add(const VelodyneFiring& f);
+  void add_to_image(int ring, double az, float dist, float refl);
+
+  const VelodyneRevolution& rev_;
+  const VelodyneTables& t_;
+  const Spec spec_;
+  VelodyneFrame frame_;
+  bool have_time_ = false;
+  double start_us_ = 0;
+};
+
+void FrameMaker::add(const VelodyneFiring& f) {
+  const VelodyneCalibration& cal = t_.opt.calibration;
+  const int ch0 = vlp16() ? f.seq * 16 : 0, ch1 = vlp16() ? ch0 + 16 : kChannels;
+  constexpr int kMax = 2 * kChannels;
+  double az[kMax] = {}, dist[kMax], t_us[kMax];  // az zeroed: GCC cannot see n > 0
+  int laser[kMax];
+  float sn[kMax], cs[kMax];
+  uint8_t keep[kMax];
+  const uint8_t* at[kMax];
+  int n = 0;
+  for (int k = 0; k < f.count; ++k)
+    for (int ch = ch0; ch < ch1; ++ch, ++n) {
+      const int l = laser[n] = laser_of(f, k, ch);
+      const double t_in = t_in_of(f, ch);
+      at[n] = rev_.packets.data() + f.block[k] + 4 + 3 * ch;
+      const uint16_t raw = le16(at[n]);
+      az[n] = azimuth_deg(f, l, t_in);
+      dist[n] = raw * cal.distance_unit_m + cal.distance_offset_m[size_t(l)];
+      keep[n] = raw != 0 && dist[n] > 0;
+      t_us[n] = double(f.packet_us) + f.t_us + t_in;
+    }
+  sincos_deg(az, n, sn, cs);
+  if (!have_time_)
+    for (int i = 0; i < n && !have_time_; ++i)
+      if (keep[i]) start_us_ = t_us[i], have_time_ = true;
+  // The firing's returns written unconditionally and kept by advancing m:
+  // no branch per point, one append per firing.
+  Point pts[kMax];
+  int rings[kMax];
+  float times[kMax];
+  int m = 0;
+  for (int i = 0; i < n; ++i) {
+    const size_t l = size_t(laser[i]);
+    const double ce = t_.cos_elev[l], se = t_.sin_elev[l];
+    double rel = t_us[i] - start_us_;
+    if (rel < -kHourUs / 2) rel += kHourUs;  // the timestamp counts microseconds past the hour
+    pts[m] = {float(dist[i] * ce * cs[i]), float(-dist[i] * ce * sn[i]), float(dist[i] * se), float(at[i][2])};
+    rings[m] = t_.ring_of[l];
+    times[m] = float(rel * 1e-6);
+    if (t_.opt.image && keep[i]) add_to_image(rings[m], az[i], float(dist[i]), pts[m].intensity);
+    m += keep[i];
+  }
+  PointCloud& c = frame_.cloud;
+  c.points.insert(c.points.end(), pts, pts + m);
+  c.ring.insert(c.ring.end(), rings, rings + m);
+  c.time.insert(c.time.end(), times, times + m);
+}
+
+// A hair of tolerance in the column: azimuths on a bin edge (common, steps
+// divide 360) all fall forward. The nearest return keeps a pixel.
+void FrameMaker::add_to_image(int ring, double az, float dist, float refl) {
+  const int cols = t_.cols;
+  const int col = std::min(cols - 1, int(mod360(az + 180.0) / 360.0 * cols + 1e-6));
+  const size_t at = size_t(frame_.image.rows - 1 - ring) * size_t(cols) + size_t(col);
+  float& r = frame_.image.range[at];
+  if (r == 0 || dist < r) r = dist, frame_.image.intensity[at] = refl;
+}
+
+}  // namespace
+
+VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev) { return FrameMaker(rev).take(); }
 
 }  // namespace tulip

@@ -4,6 +4,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -70,12 +71,44 @@ struct VelodyneStats {
   int last_product = -1;             // the last unexpected product byte
 };
 
+// What turning firings into points needs, fixed for a decoder's life.
+struct VelodyneTables {
+  VelodyneOptions opt;  // with the calibration filled in
+  std::vector<int> ring_of;                  // per laser
+  std::vector<double> cos_elev, sin_elev;    // per laser, once: every point of a laser shares them
+  int cols = 0;                              // image width
+};
+
+// One firing sequence of a frame: where its blocks lie in the frame's packet
+// bytes and the azimuth and timing to give its points.
+struct VelodyneFiring {
+  size_t block[2] = {0, 0};  // byte offsets into VelodyneRevolution::packets
+  int laser_base[2] = {0, 0};
+  int count = 0;             // blocks: 2 on the HDL-64E (upper + lower), else 1
+  int seq = 0;               // sequence within the block (VLP-16: 0 or 1)
+  uint32_t packet_us = 0;    // the packet's timestamp
+  double az = 0, rate = 0, t_us = 0;  // centidegrees, centidegrees per us, us from the packet time
+};
+
+// A complete revolution as the packets gave it, its points not made yet:
+// it holds the packets' bytes and shares the decoder's tables, so
+// make_velodyne_frame can run on any thread, several at once, while the
+// decoder reads on.
+struct VelodyneRevolution {
+  uint64_t index = 0, capture_time_ns = 0;
+  std::vector<uint8_t> packets;  // the packets that fired in it, whole
+  std::vector<VelodyneFiring> firings;
+  std::shared_ptr<const VelodyneTables> tables;
+};
+
+VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev);
+
 // Splits the packet stream into revolutions where the azimuth wraps past 0.
 // A frame is complete when its firings cover 0..360 deg with no gap wider
 // than 4 nominal firing steps; incomplete frames are counted and dropped.
 class VelodyneDecoder {
  public:
-  using Sink = std::function<void(VelodyneFrame&&)>;
+  using Sink = std::function<void(VelodyneRevolution&&)>;
   VelodyneDecoder(VelodyneOptions opt, Sink on_complete_frame);
 
   void add_packet(const uint8_t* data, size_t size, uint64_t capture_time_ns);
@@ -88,25 +121,18 @@ class VelodyneDecoder {
   struct Group;
   bool packet_ok(const uint8_t* data);
   void advance(double azimuth_cdeg, uint64_t capture_time_ns);
-  void emit_points(const Group& g, int seq, uint32_t packet_time_us);
-  double azimuth_deg(const Group& g, int laser, double t_in_us) const;
-  void add_to_image(int ring, double az_deg, float dist, float refl);
+  void add_firing(const Group& g, int seq, const uint8_t* packet, uint32_t packet_us);
   void end_frame();
 
-  VelodyneOptions opt_;
+  std::shared_ptr<const VelodyneTables> tables_;
   Sink sink_;
   VelodyneStats stats_;
-  std::vector<int> ring_of_;
-  std::vector<double> cos_elev_, sin_elev_;  // per laser, once: every point of a laser shares them
-  int cols_ = 0;
   // The frame being assembled.
   bool active_ = false;
   uint64_t next_index_ = 0;
-  VelodyneFrame frame_;
+  VelodyneRevolution frame_;
+  size_t copied_ = 0;  // 1 + the number (stats_.packets) of the packet last copied into frame_.packets
   double first_az_ = 0, last_az_ = 0, max_gap_ = 0;
-  size_t firings_ = 0, last_points_ = 0;
-  bool have_time_ = false;
-  double start_us_ = 0;
 };
 
 }  // namespace tulip

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <thread>
+#include <utility>
 
 #include "lidar/formats/capture.h"
 #include "lidar/formats/ouster.h"
@@ -660,4 +662,70 @@ TEST(VelodyneCalibration, TableFilesAndTheirErrors) {
   EXPECT_DOUBLE_EQ(d.elevation_deg.front(), 2.0);
   EXPECT_NEAR(d.elevation_deg[31], -8.333, 1e-3);
   EXPECT_NEAR(d.elevation_deg.back(), -24.33, 1e-9);
+}
+
+// ------------------------------------------------------------ pending frames
+
+namespace {
+
+void expect_same_frame(const CaptureFrame& a, const CaptureFrame& b) {
+  EXPECT_EQ(a.frame_id, b.frame_id);
+  EXPECT_EQ(a.timestamp_ns, b.timestamp_ns);
+  ASSERT_EQ(a.cloud.size(), b.cloud.size());
+  for (size_t i = 0; i < a.cloud.size(); ++i) {
+    const Point &p = a.cloud.points[i], &q = b.cloud.points[i];
+    ASSERT_TRUE(p.x == q.x && p.y == q.y && p.z == q.z && p.intensity == q.intensity) << i;
+  }
+  EXPECT_EQ(a.cloud.ring, b.cloud.ring);
+  EXPECT_EQ(a.cloud.time, b.cloud.time);
+  EXPECT_EQ(a.image.range, b.image.range);
+  EXPECT_EQ(a.image.intensity, b.image.intensity);
+}
+
+// Each frame's points made after the capture is closed, two threads at once,
+// the last frame first: a frame handed over must hold all it needs.
+void expect_pending_frames_as_read(const std::string& pcap, const CaptureOptions& opt, size_t frames) {
+  const std::vector<CaptureFrame> read = read_frames(pcap, opt);
+  ASSERT_EQ(read.size(), frames);
+  std::vector<PendingCaptureFrame> pending;
+  const CaptureStats st = read_capture_frames(pcap, opt, [&](PendingCaptureFrame&& f) {
+    pending.push_back(std::move(f));
+    return true;
+  });
+  EXPECT_EQ(st.frames_complete, frames);
+  ASSERT_EQ(pending.size(), frames);
+  std::vector<CaptureFrame> made(frames);
+  auto make_every_other = [&](size_t from) {
+    for (size_t k = frames - 1 - from; k < frames; k -= 2) made[k] = pending[k].make();
+  };
+  std::thread a(make_every_other, 0), b(make_every_other, 1);
+  a.join(), b.join();
+  for (size_t k = 0; k < frames; ++k) {
+    SCOPED_TRACE("frame " + std::to_string(k));
+    EXPECT_EQ(pending[k].frame_id, read[k].frame_id);
+    expect_same_frame(made[k], read[k]);
+  }
+}
+
+}  // namespace
+
+TEST(CaptureFrames, PointsMadeLaterOnOtherThreadsAreTheFramesReadCaptureGives) {
+  Scratch dir;
+  for (const auto& [model, name] : {std::pair{VelodyneModel::Hdl64e, "hdl64"}, std::pair{VelodyneModel::Vlp16, "vlp16"}}) {
+    SCOPED_TRACE(name);
+    VeloSpec v = velo_spec(model, model == VelodyneModel::Vlp16 ? 0x39 : 0x37);
+    v.packets *= 3;  // several whole revolutions
+    write_bytes(dir / "v.pcap", velodyne_capture(v));
+    CaptureOptions opt;
+    opt.velodyne_sensor = name;
+    const size_t whole = read_frames(dir / "v.pcap", opt).size();
+    ASSERT_GE(whole, 3u);
+    expect_pending_frames_as_read(dir / "v.pcap", opt, whole);
+  }
+  const OusterSpec o(OusterProfile::Single, 16);
+  write_bytes(dir / "meta.json", ouster_meta_json(o, MetaLayout::Nested));
+  write_bytes(dir / "o.pcap", ouster_capture(o));
+  CaptureOptions opt;
+  opt.ouster_metadata = dir / "meta.json";
+  expect_pending_frames_as_read(dir / "o.pcap", opt, 2);  // frames 8 and 9
 }
