@@ -59,10 +59,11 @@ StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<Fra
                             const std::function<void(const StreamStats&)>& progress = {},
                             const StreamOptions& opt = {});
 
-// A capture's complete frames (lidar/formats/capture.h), decoded and placed
-// with up's low-res profile on a thread of their own up to two batches
-// ahead (decoding is sequential; the network's threads take the images):
-// write(i, r) gets frame i in capture order. rows_from (if given)
+// A capture's complete frames (lidar/formats/capture.h), read from the
+// packets on a thread of their own up to two batches ahead (that part is
+// sequential); the network's threads make each frame's points and place
+// them with up's low-res profile, as a folder's files: write(i, r) gets
+// frame i in capture order. rows_from (if given)
 // counts how the frames' rows were placed. A capture that cannot be read
 // throws its DataError after the frames before the damage were written.
 StreamStats upsample_capture(Upsampler& up, const std::string& path, const CaptureOptions& capture,
