@@ -39,6 +39,10 @@ bool svml_fast_range(float v) {
 // (negated for the pi/2 branch), atan(s) = s * P(s^2) with the kernel's
 // coefficients in its fma order, then the quadrant. Its reciprocal estimate
 // (rcp14) plus one Newton step gives the correctly rounded quotient, as here.
+// Cloned per instruction set so std::fma is an instruction where the CPU has
+// one (a libm call otherwise); fma rounds once either way, so every clone
+// gives the same bits.
+TULIP_CLONES
 float reference_atan2f(float y, float x) {
   if (!svml_fast_range(x) || !svml_fast_range(y)) return std::atan2(y, x);
   static const float c[9] = {bits_to_float(993144000u),  bits_to_float(3162449457u), bits_to_float(1026278276u),
