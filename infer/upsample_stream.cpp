@@ -163,45 +163,6 @@ void write_stage(const std::function<void(size_t, const UpsampleResult&)>& write
   }
 }
 
-// A capture's frames, read on a thread of their own up to `ahead` frames
-// ahead of the stream, each handed on with its points not made yet: the
-// network's threads make and place them (place(cloud, i): its low-res
-// image), several at once, as a folder's files. The queue holds packet data,
-// a fraction of the clouds' size. The thread stops (and is joined) with this
-// object.
-class CaptureFeed {
- public:
-  using Place = std::function<RangeImage(const PointCloud&, size_t)>;
-  CaptureFeed(const std::string& path, const CaptureOptions& opt, size_t ahead, Place place)
-      : jobs_(ahead), thread_([this, path, opt, place] {
-          try {
-            size_t i = 0;
-            read_capture_frames(path, opt, [&](PendingCaptureFrame&& f) {
-              return jobs_.push([place, make = std::move(f.make), k = i++] { return place(make().cloud, k); });
-            });
-          } catch (...) {
-            error_ = std::current_exception();
-          }
-          jobs_.close();
-        }) {}
-  ~CaptureFeed() { stop(); }
-  std::optional<FrameJob> next() { return jobs_.pop(); }
-  // After the last frame: what the decoder failed with, if anything.
-  void finish() {
-    stop();
-    if (error_) std::rethrow_exception(error_);
-  }
-
- private:
-  void stop() {
-    jobs_.close();  // a decoder still reading sees its next push fail
-    if (thread_.joinable()) thread_.join();
-  }
-  BoundedQueue<FrameJob> jobs_;
-  std::exception_ptr error_;
-  std::thread thread_;  // last: starts once the members it uses exist
-};
-
 void check(const StreamOptions& opt) {
   if (opt.batch < 1) throw UsageError("batch must be >= 1, got " + std::to_string(opt.batch));
   if (opt.depth < 1) throw UsageError("queue depth must be >= 1, got " + std::to_string(opt.depth));
@@ -261,8 +222,9 @@ StreamStats upsample_capture(Upsampler& up, const std::string& path, const Captu
   check(opt);
   CaptureOptions o = capture;
   o.image = false;  // the stream places the clouds with the model's profile
+  CaptureReader reader(path, o);
   std::mutex rows_mu;
-  CaptureFeed feed(path, o, 2 * size_t(opt.batch), [&](const PointCloud& cloud, size_t i) {
+  auto place = [&](const PointCloud& cloud, size_t i) {
     std::string how;
     RangeImage low = up.low_image(cloud, path + " frame " + std::to_string(i), &how);
     if (rows_from) {
@@ -270,10 +232,26 @@ StreamStats upsample_capture(Upsampler& up, const std::string& path, const Captu
       ++(*rows_from)[how];
     }
     return low;
-  });
+  };
+  // The packets are read here, in order; each frame's points are made and
+  // placed by its job on the network's threads. A capture that cannot be
+  // read on ends the stream, and its error is thrown once the frames before
+  // it are written.
+  std::exception_ptr unreadable;
   const StreamStats st = upsample_stream(
-      up, [&](size_t) { return feed.next(); }, write, on_error, progress, opt);
-  feed.finish();
+      up,
+      [&](size_t i) -> std::optional<FrameJob> {
+        std::optional<PendingCaptureFrame> f;
+        try {
+          f = reader.next();
+        } catch (...) {
+          unreadable = std::current_exception();
+        }
+        if (!f) return std::nullopt;
+        return FrameJob([&place, make = std::move(f->make), i] { return place(make().cloud, i); });
+      },
+      write, on_error, progress, opt);
+  if (unreadable) std::rethrow_exception(unreadable);
   return st;
 }
 

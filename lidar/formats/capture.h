@@ -5,6 +5,8 @@
 #include <cstdint>
 #include <functional>
 #include <map>
+#include <memory>
+#include <optional>
 #include <string>
 
 #include "lidar/formats/pcap.h"
@@ -56,6 +58,27 @@ CaptureStats read_capture(const std::string& pcap_path, const CaptureOptions& op
 struct PendingCaptureFrame {
   uint64_t frame_id = 0;
   std::function<CaptureFrame()> make;
+};
+
+// A capture read on demand: next() reads packets until the next complete
+// frame and gives it (its points not made yet), or nothing after the last.
+// Errors as read_capture's, each thrown by the next() that meets it: a
+// damaged file after the frames before the damage; a capture with no packet
+// that fits the sensor at its end. Bad requests throw UsageError here.
+class CaptureReader {
+ public:
+  CaptureReader(const std::string& pcap_path, const CaptureOptions& opt);
+  ~CaptureReader();
+  CaptureReader(const CaptureReader&) = delete;
+  CaptureReader& operator=(const CaptureReader&) = delete;
+
+  std::optional<PendingCaptureFrame> next();
+  // So far; complete once next() gave nothing.
+  CaptureStats stats() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
 };
 
 // read_capture handing each complete frame over before its points are made,

@@ -14,6 +14,7 @@
 #include "infer/upsampler.h"
 #include "tests/infer/infer_test_util.h"
 #include "tests/lidar/capture_test_util.h"
+#include "util/atomic_file.h"
 #include "tests/support/scratch.h"
 #include "util/error.h"
 
@@ -205,7 +206,25 @@ TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
   EXPECT_EQ(s32.failed, 2u);
   EXPECT_EQ(failed, (std::vector<size_t>{0, 1}));
 
-  // A capture that cannot be read: its error, naming it, after the stream ends.
+  // A capture cut short: the frames before the damage (as read_capture gives
+  // them before its error) written, then the reader's error naming the file.
+  const std::string whole = read_file(dir / "v.pcap");
+  std::ofstream(dir / "cut.pcap", std::ios::binary) << whole.substr(0, whole.size() - 300);
+  std::vector<size_t> before;
+  EXPECT_THROW(read_capture(dir / "cut.pcap", opt, [&](CaptureFrame&) { return before.push_back(before.size()), true; }),
+               DataError);
+  ASSERT_FALSE(before.empty());
+  written.clear();
+  try {
+    upsample_capture(
+        up, dir / "cut.pcap", opt, [&](size_t i, const UpsampleResult&) { written.push_back(i); }, {}, {}, o);
+    ADD_FAILURE() << "no error";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("cut.pcap"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(written, before);
+
+  // A capture that cannot be read at all: its error, naming it.
   std::ofstream(dir / "bad.pcap", std::ios::binary) << "not a capture at all";
   try {
     upsample_capture(up, dir / "bad.pcap", opt, [](size_t, const UpsampleResult&) { ADD_FAILURE(); }, {});
