@@ -197,7 +197,9 @@ StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<Fra
     const int take = std::max(opt.batch, at::get_num_threads());
     bool more = true;
     for (size_t i = 0; more;) {
+      const auto t0 = Clock::now();
       Batch b = gather(next, take, i, more, sh);
+      sh.add(&StreamStats::read_s, since(t0));  // a capture's packets are read here
       read_batch(up, b, sh);
       if (b.ids.empty()) continue;
       network_batch(up, b, opt.batch, sh);

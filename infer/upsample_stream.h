@@ -30,7 +30,8 @@ struct StreamStats {
   size_t frames = 0, failed = 0;
   double wall_s = 0;
   // Seconds each stage was busy (read + project, network, unproject + write).
-  // Unprojection runs on the network's threads, writing on the writer's.
+  // Reading runs on the calling thread (next) and the network's threads (the
+  // jobs), unprojection on the network's threads, writing on the writer's.
   double read_s = 0, network_s = 0, write_s = 0;
 };
 
@@ -59,11 +60,10 @@ StreamStats upsample_stream(Upsampler& up, const std::function<std::optional<Fra
                             const std::function<void(const StreamStats&)>& progress = {},
                             const StreamOptions& opt = {});
 
-// A capture's complete frames (lidar/formats/capture.h), read from the
-// packets on a thread of their own up to two batches ahead (that part is
-// sequential); the network's threads make each frame's points and place
-// them with up's low-res profile, as a folder's files: write(i, r) gets
-// frame i in capture order. rows_from (if given)
+// A capture's complete frames (lidar/formats/capture.h): a batch's packets
+// read on the calling thread (CaptureReader, sequential), then the network's
+// threads make each frame's points and place them with up's low-res profile,
+// as a folder's files: write(i, r) gets frame i in capture order. rows_from (if given)
 // counts how the frames' rows were placed. A capture that cannot be read
 // throws its DataError after the frames before the damage were written.
 StreamStats upsample_capture(Upsampler& up, const std::string& path, const CaptureOptions& capture,
