@@ -63,27 +63,32 @@ struct CaptureReader::Impl {
   bool ended = false;
 
   Impl(const std::string& p, const CaptureOptions& o) : path(p), opt(checked(p, o)) {
-    if (!opt.ouster_metadata.empty()) {
-      const OusterMetadata meta = read_ouster_metadata(opt.ouster_metadata);
-      port = opt.udp_port > 0 ? opt.udp_port : meta.udp_port_lidar;
-      ouster = std::make_unique<OusterDecoder>(meta, [this](OusterScan&& scan) {
-        const uint16_t id = scan.frame_id;
-        ready.push_back({id, [s = std::move(scan)] {
-                           OusterFrame f = make_ouster_frame(s);
-                           return CaptureFrame{f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)};
-                         }});
-      });
-    } else {
-      port = opt.udp_port > 0 ? opt.udp_port : kVelodyneDataPort;
-      velodyne = std::make_unique<VelodyneDecoder>(velodyne_options(opt), [this](VelodyneRevolution&& rev) {
-        const uint64_t index = rev.index;
-        ready.push_back({index, [r = std::move(rev)] {
-                           VelodyneFrame f = make_velodyne_frame(r);
-                           return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
-                         }});
-      });
-    }
+    if (!opt.ouster_metadata.empty()) open_ouster();
+    else open_velodyne();
     pcap = std::make_unique<PcapReader>(path);
+  }
+
+  void open_ouster() {
+    const OusterMetadata meta = read_ouster_metadata(opt.ouster_metadata);
+    port = opt.udp_port > 0 ? opt.udp_port : meta.udp_port_lidar;
+    ouster = std::make_unique<OusterDecoder>(meta, [this](OusterScan&& scan) {
+      const uint16_t id = scan.frame_id;
+      ready.push_back({id, [s = std::move(scan)] {
+                         OusterFrame f = make_ouster_frame(s);
+                         return CaptureFrame{f.frame_id, f.timestamp_ns, std::move(f.cloud), std::move(f.image)};
+                       }});
+    });
+  }
+
+  void open_velodyne() {
+    port = opt.udp_port > 0 ? opt.udp_port : kVelodyneDataPort;
+    velodyne = std::make_unique<VelodyneDecoder>(velodyne_options(opt), [this](VelodyneRevolution&& rev) {
+      const uint64_t index = rev.index;
+      ready.push_back({index, [r = std::move(rev)] {
+                         VelodyneFrame f = make_velodyne_frame(r);
+                         return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
+                       }});
+    });
   }
 
   // Datagrams into the decoder until a frame is complete or the file ends.
@@ -127,35 +132,38 @@ struct CaptureReader::Impl {
 
   // At the end of the file: a capture with no packet that fits the sensor is an error.
   void check_packets() const {
-    const CaptureStats st = stats();
-    if (ouster) {
-      const OusterStats& os = ouster->stats();
-      const OusterMetadata& meta = ouster->metadata();
-      if (os.packets == 0)
-        throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the lidar port of " +
-                                   opt.ouster_metadata + " (" + ports_seen(other_ports) + ")");
-      if (st.packets_used == 0)
-        throw file_error(path, "none of the " + std::to_string(os.packets) + " packets on port " +
-                                   std::to_string(port) + " is a " + std::to_string(ouster_packet_bytes(meta)) +
-                                   "-byte " + ouster_profile_name(meta.profile) + " lidar packet as " +
-                                   opt.ouster_metadata + " describes (" + std::to_string(meta.pixels_per_column) +
-                                   " pixels x " + std::to_string(meta.columns_per_packet) +
-                                   " columns; a packet of " + std::to_string(os.last_wrong_size) + " bytes was seen)");
-      return;
-    }
+    if (ouster) check_ouster_packets();
+    else check_velodyne_packets();
+  }
+
+  void check_ouster_packets() const {
+    const OusterStats& os = ouster->stats();
+    const OusterMetadata& meta = ouster->metadata();
+    if (os.packets == 0)
+      throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the lidar port of " +
+                                 opt.ouster_metadata + " (" + ports_seen(other_ports) + ")");
+    if (stats().packets_used == 0)
+      throw file_error(path, "none of the " + std::to_string(os.packets) + " packets on port " + std::to_string(port) +
+                                 " is a " + std::to_string(ouster_packet_bytes(meta)) + "-byte " +
+                                 ouster_profile_name(meta.profile) + " lidar packet as " + opt.ouster_metadata +
+                                 " describes (" + std::to_string(meta.pixels_per_column) + " pixels x " +
+                                 std::to_string(meta.columns_per_packet) + " columns; a packet of " +
+                                 std::to_string(os.last_wrong_size) + " bytes was seen)");
+  }
+
+  void check_velodyne_packets() const {
     const VelodyneStats& vs = velodyne->stats();
-    const VelodyneModel model = velodyne_model_from_name(opt.velodyne_sensor);
+    const char* model = velodyne_model_name(velodyne_model_from_name(opt.velodyne_sensor));
     if (vs.packets == 0)
       throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the Velodyne data port (" +
                                  ports_seen(other_ports) + ")");
-    if (st.packets_used == 0) {
-      std::string why = vs.packets_wrong_product
-                            ? "they come from product " + product_name(vs.last_product) + ", not a " +
-                                  velodyne_model_name(model)
-                            : vs.packets_wrong_size ? "none is a 1206-byte data packet" : "none has a known return mode";
-      throw file_error(path, "no usable " + std::string(velodyne_model_name(model)) + " packet among the " +
-                                 std::to_string(vs.packets) + " on port " + std::to_string(port) + ": " + why);
-    }
+    if (stats().packets_used > 0) return;
+    const std::string why = vs.packets_wrong_product
+                                ? "they come from product " + product_name(vs.last_product) + ", not a " + model
+                            : vs.packets_wrong_size ? "none is a 1206-byte data packet"
+                                                    : "none has a known return mode";
+    throw file_error(path, "no usable " + std::string(model) + " packet among the " + std::to_string(vs.packets) +
+                               " on port " + std::to_string(port) + ": " + why);
   }
 };
 
