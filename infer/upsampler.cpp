@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <string>
 
 #include "infer/mc_dropout.h"
@@ -32,13 +31,10 @@ std::string first_non_finite(const std::vector<float>& v, int cols) {
 // The first point with a non-finite coordinate, or scan.size(): a pass the
 // compiler vectorizes (no early exit), the search only where one is found.
 size_t first_non_finite(const PointCloud& scan) {
-  constexpr float kMax = std::numeric_limits<float>::max();
-  int bad = 0;
-  for (const Point& q : scan.points)
-    bad |= int(!(std::fabs(q.x) <= kMax)) | int(!(std::fabs(q.y) <= kMax)) | int(!(std::fabs(q.z) <= kMax));
-  if (!bad) return scan.size();
-  return size_t(std::find_if(scan.points.begin(), scan.points.end(),
-                             [](const Point& q) { return !std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z); }) -
+  int all = 1;
+  for (const Point& q : scan.points) all &= int(finite_xyz(q));
+  if (all) return scan.size();
+  return size_t(std::find_if(scan.points.begin(), scan.points.end(), [](const Point& q) { return !finite_xyz(q); }) -
                 scan.points.begin());
 }
 

@@ -1,6 +1,8 @@
 // Plain structs the whole pipeline passes around.
 #pragma once
+#include <cmath>
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 namespace tulip {
@@ -8,6 +10,12 @@ namespace tulip {
 struct Point {
   float x = 0, y = 0, z = 0, intensity = 0;
 };
+
+// x, y and z all finite. Bitwise & on ints, no branch: loops over it vectorize.
+__attribute__((always_inline)) inline bool finite_xyz(const Point& q) {
+  constexpr float kMax = std::numeric_limits<float>::max();
+  return (int(std::fabs(q.x) <= kMax) & int(std::fabs(q.y) <= kMax) & int(std::fabs(q.z) <= kMax)) != 0;
+}
 
 // Optional per-point channels are parallel to `points`: empty when the
 // source had none, else exactly one entry per point.

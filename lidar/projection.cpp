@@ -224,8 +224,6 @@ int nearest_row(const std::vector<float>& elev, float deg) {
   return std::fabs(deg - elev[lo - 1]) <= std::fabs(elev[lo] - deg) ? lo - 1 : lo;
 }
 
-bool finite(const Point& q) { return std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z); }
-
 // The reference's KITTI raw-.bin rule, in numpy's float32 arithmetic: every
 // operation of the reference on its float32 arrays rounds to float32, arctan2
 // included (reference_atan2f), and the degrees come from `* 180.0 / pi` in
@@ -358,7 +356,7 @@ RangeImage project_ouster(const PointCloud& cloud, const SensorProfile& p, const
     const int s = t.shift[v];
     for (int u = 0; u < W; ++u) {
       const Point& q = cloud.points[size_t(src_row) * W + (u + W - s) % W];
-      if (!finite(q)) {
+      if (!finite_xyz(q)) {
         ++st.non_finite;
         continue;
       }
@@ -451,7 +449,7 @@ Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamT
   if (p.model == BeamModel::Kitti) {
     Bins b = kitti_bins(cloud, p);
     for (size_t i = 0; i < cloud.size(); ++i)
-      if (b.row[i] == kNearEdge) b.row[i] = finite(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
+      if (b.row[i] == kNearEdge) b.row[i] = finite_xyz(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
     return b;
   }
   Bins b;
@@ -472,7 +470,7 @@ void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std:
   for (size_t i = 0; i < cloud.size(); ++i) {
     const Point& q = cloud.points[i];
     const int row = ring_row(cloud.ring[i], i, p, ring_rows);
-    if (!finite(q)) {
+    if (!finite_xyz(q)) {
       ++st.non_finite;
       continue;
     }
@@ -499,7 +497,7 @@ void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const
   const std::vector<int> grid = grid_row_table(p);
   for (size_t i = 0; i < cloud.size(); ++i) {
     const Point& q = cloud.points[i];
-    if (!finite(q)) {
+    if (!finite_xyz(q)) {
       ++st.non_finite;
       continue;
     }

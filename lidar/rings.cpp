@@ -24,10 +24,8 @@ double wrap180(double d) {  // into [-180, 180)
 // Finite and away from the origin. Bitwise & and | on ints: branches (&& ||)
 // would stop loops over it from vectorizing.
 __attribute__((always_inline)) inline bool has_return(const Point& q) {
-  constexpr float kMax = std::numeric_limits<float>::max();
-  const int finite = int(std::fabs(q.x) <= kMax) & int(std::fabs(q.y) <= kMax) & int(std::fabs(q.z) <= kMax);
   const int away = int(q.x != 0.f) | int(q.y != 0.f) | int(q.z != 0.f);
-  return (finite & away) != 0;
+  return (int(finite_xyz(q)) & away) != 0;
 }
 
 __attribute__((always_inline)) inline float elevation_deg(const Point& q) {

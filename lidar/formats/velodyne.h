@@ -131,7 +131,7 @@ class VelodyneDecoder {
   bool active_ = false;
   uint64_t next_index_ = 0;
   VelodyneRevolution frame_;
-  size_t copied_ = 0;  // 1 + the number (stats_.packets) of the packet last copied into frame_.packets
+  size_t copied_ = 0;  // stats_.packets when frame_.packets last took a packet (0: none yet)
   double first_az_ = 0, last_az_ = 0, max_gap_ = 0;
 };
 
