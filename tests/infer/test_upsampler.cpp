@@ -250,6 +250,7 @@ TEST(Upsampler, BadInputsNameTheSource) {
 
   PointCloud cloud = read_scan(kScan);
   cloud.points[17].y = std::numeric_limits<float>::infinity();
+  cloud.points[40].z = std::numeric_limits<float>::quiet_NaN();  // the first bad point is named
   msg = error_of([&] { up.low_image(cloud, "s.bin"); });
   EXPECT_NE(msg.find("s.bin: point 17"), std::string::npos) << msg;
   EXPECT_THROW(up.low_image(cloud, "s.bin"), DataError);
