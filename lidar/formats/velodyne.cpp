@@ -261,11 +261,10 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
   if (active_ && az < last_az_ - 18000) end_frame();
   if (!active_) {
     active_ = true;
-    const size_t firings = frame_.firings.size(), bytes = frame_.packets.size();
     frame_ = VelodyneRevolution{};
     // About as much as the last frame: no regrowing as it comes.
-    frame_.firings.reserve(firings + firings / 16);
-    frame_.packets.reserve(bytes + bytes / 16);
+    frame_.firings.reserve(last_firings_ + last_firings_ / 16);
+    frame_.packets.reserve(last_bytes_ + last_bytes_ / 16);
     frame_.index = next_index_++;
     frame_.capture_time_ns = capture_time_ns;
     frame_.tables = tables_;
@@ -293,6 +292,7 @@ void VelodyneDecoder::add_firing(const Group& g, int seq, const uint8_t* packet,
 void VelodyneDecoder::end_frame() {
   active_ = false;
   const size_t firings = frame_.firings.size();
+  last_firings_ = firings, last_bytes_ = frame_.packets.size();  // frame_ may be moved to the sink below
   const double thr = firings ? 4 * 36000.0 / double(firings) : 0;
   const bool complete = firings >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;
   if (!complete) return void(++stats_.frames_incomplete);

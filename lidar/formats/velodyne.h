@@ -133,6 +133,7 @@ class VelodyneDecoder {
   VelodyneRevolution frame_;
   size_t copied_ = 0;  // stats_.packets when frame_.packets last took a packet (0: none yet)
   double first_az_ = 0, last_az_ = 0, max_gap_ = 0;
+  size_t last_firings_ = 0, last_bytes_ = 0;  // the last frame's, to reserve the next one's
 };
 
 }  // namespace tulip
