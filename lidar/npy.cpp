@@ -247,14 +247,14 @@ NpyArray parse_npy(const std::string& b, const std::string& name) {
 
 NpyArray read_npy(const std::string& path) { return parse_npy(read_file(path), path); }
 
-std::string encode_npy(const float* data, const std::vector<size_t>& shape) {
+namespace {
+// The v1 header of a '<f4' C-order array of `shape`.
+std::string npy_header(const std::vector<size_t>& shape) {
   std::string sh = "(";
-  size_t n = 1;
   for (size_t i = 0; i < shape.size(); ++i) {
     sh += std::to_string(shape[i]);
     sh += (shape.size() == 1 || i + 1 < shape.size()) ? "," : "";
     if (i + 1 < shape.size()) sh += " ";
-    n *= shape[i];
   }
   sh += ")";
   std::string h = "{'descr': '<f4', 'fortran_order': False, 'shape': " + sh + ", }";
@@ -267,12 +267,19 @@ std::string encode_npy(const float* data, const std::vector<size_t>& shape) {
   out += char(h.size() & 0xff);
   out += char((h.size() >> 8) & 0xff);
   out += h;
-  out.append(reinterpret_cast<const char*>(data), n * sizeof(float));
   return out;
+}
+}  // namespace
+
+std::string encode_npy(const float* data, const std::vector<size_t>& shape) {
+  const size_t n = element_count(shape, sizeof(float), "npy array");
+  return npy_header(shape).append(reinterpret_cast<const char*>(data), n * sizeof(float));
 }
 
 void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape) {
-  write_atomic(path, encode_npy(data, shape));
+  const std::string head = npy_header(shape);
+  const size_t n = element_count(shape, sizeof(float), path);
+  write_atomic(path, {{head.data(), head.size()}, {data, n * sizeof(float)}});
 }
 
 }  // namespace tulip

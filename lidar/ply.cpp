@@ -217,12 +217,15 @@ PointCloud parse_ply(const std::string& b, const std::string& path) {
   return read_vertices(b, pos, elems[vi], fields, h.binary, later_data, path);
 }
 
+std::string ply_header(const PointCloud& c, bool binary) {
+  return std::string("ply\nformat ") + (binary ? "binary_little_endian" : "ascii") +
+         " 1.0\ncomment written by tulip\nelement vertex " + std::to_string(c.size()) +
+         "\nproperty float x\nproperty float y\nproperty float z\n" +
+         (c.has_intensity ? "property float intensity\n" : "") + "end_header\n";
+}
+
 std::string encode_ply(const PointCloud& c, bool binary) {
-  const bool in = c.has_intensity;
-  std::string s = std::string("ply\nformat ") + (binary ? "binary_little_endian" : "ascii") +
-                  " 1.0\ncomment written by tulip\nelement vertex " + std::to_string(c.size()) +
-                  "\nproperty float x\nproperty float y\nproperty float z\n" + (in ? "property float intensity\n" : "") +
-                  "end_header\n";
+  std::string s = ply_header(c, binary);
   append_points(s, c, binary);
   return s;
 }

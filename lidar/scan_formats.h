@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "lidar/point_cloud.h"
+#include "util/atomic_file.h"
 
 namespace tulip {
 
@@ -19,6 +20,7 @@ std::string encode_bin(const PointCloud& cloud, const std::string& path, const s
 
 PointCloud parse_ply(const std::string& bytes, const std::string& path);
 std::string encode_ply(const PointCloud& cloud, bool binary);
+std::string ply_header(const PointCloud& cloud, bool binary);  // what encode_ply puts before the points
 
 // Shared by the text formats: the next whitespace-separated token of `s`
 // from `pos` as a number; DataError naming `path` and `what` otherwise.
@@ -29,6 +31,11 @@ bool next_line(const std::string& s, size_t& pos, std::string& line);
 
 // Appends the points as float32 records (x y z [intensity]) or "%.9g" text lines.
 void append_points(std::string& out, const PointCloud& cloud, bool binary);
+
+// The points' own memory: x y z intensity float32 records, little-endian,
+// which is what binary files with those four fields hold, so it is written
+// as it is.
+ByteSpan xyzi_records(const PointCloud& cloud);
 
 // Rings are stored as uint16 by our PCD writer, and as exact floats in .bin.
 constexpr int kMaxRing = 65535;

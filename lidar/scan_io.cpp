@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cerrno>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
@@ -67,6 +68,13 @@ double read_scalar(const char* p, char kind, int size) {
   }
 }
 
+static_assert(sizeof(Point) == 16 && offsetof(Point, x) == 0 && offsetof(Point, y) == 4 && offsetof(Point, z) == 8 &&
+                  offsetof(Point, intensity) == 12,
+              "Point is x, y, z, intensity float32, unpadded");
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "files hold little-endian floats, as this host's memory");
+
+ByteSpan xyzi_records(const PointCloud& c) { return {c.points.data(), c.size() * sizeof(Point)}; }
+
 void append_points(std::string& s, const PointCloud& c, bool binary) {
   const size_t fields = c.has_intensity ? 4 : 3;
   if (binary) {
@@ -74,7 +82,7 @@ void append_points(std::string& s, const PointCloud& c, bool binary) {
     s.resize(start + c.size() * fields * 4);
     char* p = &s[start];
     for (const Point& q : c.points) {
-      std::memcpy(p, &q, fields * 4);  // Point is x, y, z, intensity floats
+      std::memcpy(p, &q, fields * 4);  // the first `fields` floats of the record
       p += fields * 4;
     }
     return;
@@ -253,15 +261,46 @@ PointCloud read_scan(const std::string& path, const ReadOptions& opt) {
   }
 }
 
+namespace {
+// Files whose records are x y z intensity float32 are written from the
+// points' own memory; other layouts are encoded first.
+void write_bin_file(const std::string& path, const PointCloud& cloud, const std::string& layout) {
+  if (cloud.has_intensity && layout == "xyzi") {
+    check_channels(cloud, path);
+    write_atomic(path, {xyzi_records(cloud)});
+  } else {
+    write_atomic(path, encode_bin(cloud, path, layout));
+  }
+}
+
+void write_ply_file(const std::string& path, const PointCloud& cloud, bool binary) {
+  if (cloud.has_intensity && binary) {
+    const std::string head = ply_header(cloud, true);
+    write_atomic(path, {{head.data(), head.size()}, xyzi_records(cloud)});
+  } else {
+    write_atomic(path, encode_ply(cloud, binary));
+  }
+}
+
+void write_npy_cloud(const std::string& path, const PointCloud& cloud) {
+  if (cloud.has_intensity) {
+    write_npy(path, &cloud.points.data()->x, {cloud.size(), 4});
+    return;
+  }
+  std::vector<float> flat;
+  flat.reserve(cloud.size() * 3);
+  for (const Point& q : cloud.points) flat.insert(flat.end(), {q.x, q.y, q.z});
+  write_npy(path, flat.data(), {cloud.size(), 3});
+}
+}  // namespace
+
 void write_scan(const std::string& path, const PointCloud& cloud, const WriteOptions& opt) {
   const ScanFormat f = format_from_extension(path);
   if (f == ScanFormat::Unknown) unknown_format(path);
   if (f == ScanFormat::Rimg) throw UsageError(path + ": .rimg holds range images, not point clouds");
   if (cloud.size() == 0) throw file_error(path, "refusing to write an empty point cloud");
   switch (f) {
-    case ScanFormat::Bin:
-      write_atomic(path, encode_bin(cloud, path, bin_layout(path, opt.bin_fields)));
-      break;
+    case ScanFormat::Bin: write_bin_file(path, cloud, bin_layout(path, opt.bin_fields)); break;
     case ScanFormat::Pcd: {
       if (opt.compress && !opt.binary)
         throw UsageError(path + ": PCD binary_compressed cannot also be ascii");
@@ -269,17 +308,8 @@ void write_scan(const std::string& path, const PointCloud& cloud, const WriteOpt
       write_atomic(path, encode_pcd(cloud, d, path));
       break;
     }
-    case ScanFormat::Ply: write_atomic(path, encode_ply(cloud, opt.binary)); break;
-    default: {
-      const size_t k = cloud.has_intensity ? 4 : 3;
-      std::vector<float> flat;
-      flat.reserve(cloud.size() * k);
-      for (const Point& q : cloud.points) {
-        flat.insert(flat.end(), {q.x, q.y, q.z});
-        if (k == 4) flat.push_back(q.intensity);
-      }
-      write_npy(path, flat.data(), {cloud.size(), k});
-    }
+    case ScanFormat::Ply: write_ply_file(path, cloud, opt.binary); break;
+    default: write_npy_cloud(path, cloud);
   }
 }
 

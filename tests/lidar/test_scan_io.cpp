@@ -6,7 +6,9 @@
 #include <cstring>
 
 #include "lidar/npy.h"
+#include "lidar/scan_formats.h"
 #include "lidar/scan_io.h"
+#include "util/atomic_file.h"
 #include "tests/lidar/lidar_test_util.h"
 
 using namespace tulip;
@@ -77,6 +79,36 @@ TEST(ScanIo, WrittenHeadersAreTheStandardOnes) {
   EXPECT_EQ(ply.size() - ply.find("end_header\n") - 11, 3u * 12u);
   write_scan(dir / "a.npy", sample_cloud(true, 3));
   EXPECT_EQ(read_npy(dir / "a.npy").shape, (std::vector<size_t>{3, 4}));
+}
+
+// Binary files whose records are the points' own memory are written from it:
+// the same bytes as the encoders give.
+TEST(ScanIo, WrittenFilesAreTheEncodersBytes) {
+  Scratch dir;
+  for (bool intensity : {true, false}) {
+    const PointCloud c = sample_cloud(intensity, 1000);
+    for (bool binary : {true, false}) {
+      write_scan(dir / "a.ply", c, WriteOptions{binary});
+      EXPECT_TRUE(read_file(dir / "a.ply") == encode_ply(c, binary)) << intensity << binary;
+    }
+    for (const std::string fields : {"", "xyz", "xyzi", "ixyz"}) {
+      WriteOptions w;
+      w.bin_fields = fields;
+      write_scan(dir / "a.bin", c, w);
+      EXPECT_TRUE(read_file(dir / "a.bin") == encode_bin(c, dir / "a.bin", bin_layout(dir / "a.bin", fields)))
+          << intensity << " " << fields;
+    }
+    write_scan(dir / "a.npy", c);
+    const NpyArray back = read_npy(dir / "a.npy");
+    ASSERT_EQ(back.shape, (std::vector<size_t>{c.size(), intensity ? 4u : 3u}));
+    std::vector<float> want;
+    for (const Point& q : c.points) {
+      want.insert(want.end(), {q.x, q.y, q.z});
+      if (intensity) want.push_back(q.intensity);
+    }
+    EXPECT_TRUE(read_file(dir / "a.npy") == encode_npy(want.data(), back.shape)) << intensity;
+  }
+  EXPECT_EQ(dir.count(), 3u);  // no temporaries left behind
 }
 
 TEST(ScanIo, ReadsForeignPlyLayouts) {

@@ -70,3 +70,38 @@ TEST(ReadFile, FoldersAndMissingFilesAreErrorsNamingThePath) {
   }
   fs::remove_all(dir.parent_path());
 }
+
+TEST(WriteAtomic, WritesPiecesInOrderStraightFromTheirMemory) {
+  // More pieces than one gather write takes (IOV_MAX is 1024), empty ones
+  // among them, and one of several MiB.
+  const std::string big = bytes_of(size_t(5) << 20);
+  std::vector<std::string> small;
+  for (size_t i = 0; i < 3000; ++i) small.push_back(bytes_of(i % 7).substr(0, i % 5));
+  std::vector<ByteSpan> parts;
+  std::string want;
+  for (size_t i = 0; i < small.size(); ++i) {
+    parts.push_back({small[i].data(), small[i].size()});
+    want += small[i];
+    if (i == 1500) {
+      parts.push_back({big.data(), big.size()});
+      want += big;
+    }
+  }
+  const fs::path dir = scratch("pieces");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string path = (dir / "out.bin").string();
+  write_atomic(path, parts);
+  EXPECT_TRUE(read_file(path) == want);
+  write_atomic(path, std::vector<ByteSpan>{});  // nothing: an empty file replaces it
+  EXPECT_EQ(read_file(path), "");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);  // no temporaries
+  const std::string nowhere = (dir / "no/such/dir/out.bin").string();
+  try {
+    write_atomic(nowhere, parts);
+    ADD_FAILURE() << nowhere << " was written";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find(nowhere + ": cannot open for writing"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir.parent_path());
+}
