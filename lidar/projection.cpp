@@ -9,6 +9,7 @@
 #include <mutex>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "lidar/fast_angles.h"
 #include "util/error.h"
@@ -279,14 +280,20 @@ __attribute__((always_inline)) inline int kitti_fast_row(const Point& q, int ful
   return exact ? kNearEdge : (int(row >= 0) & int(row < full_rows)) ? row : -1;
 }
 
-// Fast rows and columns (or kNearEdge) and float32 ranges of every point, in
-// one pass the compiler vectorizes: most of a scan's projection. (The library
-// is built without FMA contraction, clones included: ranges as the reference.)
+// Fast full-grid rows (or kNearEdge) of every point, in one pass the compiler
+// vectorizes.
 TULIP_CLONES
-void kitti_fast_bins(const Point* q, size_t n, int W, int full_rows, int* row, int* col, float* range) {
+void kitti_fast_rows(const Point* q, size_t n, int full_rows, int* row) {
+  for (size_t i = 0; i < n; ++i) row[i] = kitti_fast_row(q[i], full_rows);
+}
+
+// Fast columns (or kNearEdge) and float32 ranges of the points, the same way.
+// (The library is built without FMA contraction, clones included: ranges as
+// the reference.)
+TULIP_CLONES
+void kitti_fast_cols(const Point* q, size_t n, int W, int* col, float* range) {
   for (size_t i = 0; i < n; ++i) {
     range[i] = std::sqrt(q[i].x * q[i].x + q[i].y * q[i].y + q[i].z * q[i].z);
-    row[i] = kitti_fast_row(q[i], full_rows);
     col[i] = kitti_fast_col(q[i], W);
   }
 }
@@ -418,97 +425,117 @@ inline float point_range(const Point& q, const SensorProfile& p) {
   return range;
 }
 
-// Per point: the full-grid row by elevation (-1 outside), the range, and for
-// KITTI the column from the fast angle (kNearEdge: the exact rule decides;
-// other models' columns are computed for the points kept).
-struct Bins {
-  std::vector<int> row, col;
-  std::vector<float> range;
+// The finite points whose row is on the image (row >= 0), in cloud order,
+// with their rows; the others are counted in `st`. Columns and ranges are
+// then worked out for these alone: a full scan keeps one ring in row_stride.
+struct OnGrid {
+  std::vector<Point> points;
+  std::vector<int> row;
 };
 
-Bins kitti_bins(const PointCloud& cloud, const SensorProfile& p) {
+// Points with x, y, z finite, and of those the ones on a row (row >= 0).
+struct GridCounts {
+  size_t finite = 0, kept = 0;
+};
+
+TULIP_CLONES
+GridCounts count_on_grid(const Point* q, const int* row, size_t n) {
+  size_t finite = 0, kept = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const size_t fin = finite_xyz(q[i]);
+    finite += fin;
+    kept += fin & size_t(row[i] >= 0);
+  }
+  return {finite, kept};
+}
+
+OnGrid on_grid(const PointCloud& cloud, const std::vector<int>& row, ProjectStats& st) {
   const size_t n = cloud.size();
-  Bins b;
-  b.row.resize(n);
-  b.col.resize(n);
-  b.range.resize(n);
-  kitti_fast_bins(cloud.points.data(), n, p.cols, p.full_rows, b.row.data(), b.col.data(), b.range.data());
-  return b;
-}
-
-// Point i's column by the profile's rule; KITTI's from its bins.
-int column_of(const Bins& b, size_t i, const Point& q, const SensorProfile& p) {
-  switch (p.model) {
-    case BeamModel::Kitti: return b.col[i] == kNearEdge ? kitti_col_exact(q, p.cols) : b.col[i];
-    case BeamModel::Ouster: return ouster_column(q, p);
-    default: return geometric_column(q, p);
-  }
-}
-
-Bins elevation_bins(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
-  if (p.model == BeamModel::Kitti) {
-    Bins b = kitti_bins(cloud, p);
-    for (size_t i = 0; i < cloud.size(); ++i)
-      if (b.row[i] == kNearEdge) b.row[i] = finite_xyz(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
-    return b;
-  }
-  Bins b;
-  b.row.resize(cloud.size());
-  b.range.resize(cloud.size());
-  for (size_t i = 0; i < cloud.size(); ++i)
-    b.row[i] = nearest_row(t.full_elev, point_elevation(cloud.points[i], p, b.range[i]));
-  return b;
-}
-
-void project_by_ring(const PointCloud& cloud, const SensorProfile& p, const std::vector<int>& ring_rows, RangeImage& img,
-                     ProjectStats& st) {
-  if (cloud.ring.size() != cloud.size())
-    throw DataError("the ring field has " + std::to_string(cloud.ring.size()) + " entries for " +
-                    std::to_string(cloud.size()) + " points");
-  std::vector<char> written(img.size(), 0);
-  const Bins b = p.model == BeamModel::Kitti ? kitti_bins(cloud, p) : Bins{};
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    const Point& q = cloud.points[i];
-    const int row = ring_row(cloud.ring[i], i, p, ring_rows);
-    if (!finite_xyz(q)) {
-      ++st.non_finite;
-      continue;
+  const Point* q = cloud.points.data();
+  const GridCounts c = count_on_grid(q, row.data(), n);  // first, so the copies below never regrow
+  st.non_finite += n - c.finite;
+  st.out_of_view += c.finite - c.kept;
+  OnGrid g;
+  g.points.reserve(c.kept);
+  g.row.reserve(c.kept);
+  for (size_t i = 0; i < n; ++i)
+    if (row[i] >= 0 && finite_xyz(q[i])) {
+      g.points.push_back(q[i]);
+      g.row.push_back(row[i]);
     }
-    const int col = row < 0 ? -1 : column_of(b, i, q, p);
-    if (col < 0) {
-      ++st.out_of_view;
-      continue;
-    }
-    store(img, written, st, size_t(row) * p.cols + col, b.range.empty() ? point_range(q, p) : b.range[i], q.intensity, p);
-  }
-}
-
-// This grid's row of each full-grid row, -1 off it (rows 0, f, 2f, ... kept).
-std::vector<int> grid_row_table(const SensorProfile& p) {
-  std::vector<int> g(size_t(p.full_rows), -1);
-  for (int r = 0; r < p.rows && r * p.row_stride < p.full_rows; ++r) g[size_t(r * p.row_stride)] = r;
   return g;
 }
 
-void project_by_elevation(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t, RangeImage& img,
-                          ProjectStats& st) {
-  std::vector<char> written(img.size(), 0);
-  const Bins b = elevation_bins(cloud, p, t);
-  const std::vector<int> grid = grid_row_table(p);
-  for (size_t i = 0; i < cloud.size(); ++i) {
-    const Point& q = cloud.points[i];
-    if (!finite_xyz(q)) {
-      ++st.non_finite;
-      continue;
+// The points of g into their pixels by the profile's column rule, in order
+// (a later point wins a pixel).
+void place(const OnGrid& g, const SensorProfile& p, RangeImage& img, ProjectStats& st) {
+  const size_t m = g.points.size();
+  std::vector<int> col(m);
+  std::vector<float> range(m);
+  if (p.model == BeamModel::Kitti) {
+    kitti_fast_cols(g.points.data(), m, p.cols, col.data(), range.data());
+    for (size_t k = 0; k < m; ++k)
+      if (col[k] == kNearEdge) col[k] = kitti_col_exact(g.points[k], p.cols);
+  } else {
+    for (size_t k = 0; k < m; ++k) {
+      col[k] = p.model == BeamModel::Ouster ? ouster_column(g.points[k], p) : geometric_column(g.points[k], p);
+      range[k] = point_range(g.points[k], p);
     }
-    const int row = b.row[i] < 0 ? -1 : grid[size_t(b.row[i])];
-    const int col = row < 0 ? -1 : column_of(b, i, q, p);
-    if (col < 0) {
+  }
+  std::vector<char> written(img.size(), 0);
+  for (size_t k = 0; k < m; ++k) {
+    if (col[k] < 0) {
       ++st.out_of_view;
       continue;
     }
-    store(img, written, st, size_t(row) * p.cols + col, b.range[i], q.intensity, p);
+    store(img, written, st, size_t(g.row[k]) * p.cols + col[k], range[k], g.points[k].intensity, p);
   }
+}
+
+// Each point's image row from its ring (-1: not on this grid); ring_row's
+// DataError for the first point whose ring is not one of the sensor's.
+std::vector<int> rows_of_rings(const PointCloud& cloud, const SensorProfile& p, const std::vector<int>& ring_rows) {
+  if (cloud.ring.size() != cloud.size())
+    throw DataError("the ring field has " + std::to_string(cloud.ring.size()) + " entries for " +
+                    std::to_string(cloud.size()) + " points");
+  constexpr int kBad = -2;
+  std::vector<int> table(ring_rows.empty() ? size_t(p.full_rows) : ring_rows.size());
+  for (size_t r = 0; r < table.size(); ++r) table[r] = ring_row(int(r), 0, p, ring_rows);
+  std::vector<int> row(cloud.size());
+  const int* ring = cloud.ring.data();
+  const unsigned rings = unsigned(table.size());
+  for (size_t i = 0; i < row.size(); ++i) row[i] = unsigned(ring[i]) < rings ? table[size_t(ring[i])] : kBad;
+  const auto bad = std::find(row.begin(), row.end(), kBad);
+  if (bad != row.end()) {
+    const size_t i = size_t(bad - row.begin());
+    ring_row(ring[i], i, p, ring_rows);  // throws, naming the point
+  }
+  return row;
+}
+
+// Full-grid rows to this image's: rows 0, f, 2f, ... kept, -1 elsewhere.
+TULIP_CLONES
+void grid_rows_of(int* row, size_t n, const int* grid, int full_rows) {
+  for (size_t i = 0; i < n; ++i) row[i] = unsigned(row[i]) < unsigned(full_rows) ? grid[row[i]] : -1;
+}
+
+// Each point's image row from its elevation: rows 0, f, 2f, ... of the full
+// grid kept, -1 elsewhere.
+std::vector<int> rows_of_elevations(const PointCloud& cloud, const SensorProfile& p, const BeamTable& t) {
+  const size_t n = cloud.size();
+  std::vector<int> row(n);
+  if (p.model == BeamModel::Kitti) {
+    kitti_fast_rows(cloud.points.data(), n, p.full_rows, row.data());
+    for (size_t i = 0; i < n; ++i)
+      if (row[i] == kNearEdge) row[i] = finite_xyz(cloud.points[i]) ? kitti_row_exact(cloud.points[i], p) : -1;
+  } else {
+    float range;
+    for (size_t i = 0; i < n; ++i) row[i] = nearest_row(t.full_elev, point_elevation(cloud.points[i], p, range));
+  }
+  std::vector<int> grid(size_t(p.full_rows), -1);
+  for (int r = 0; r < p.rows && r * p.row_stride < p.full_rows; ++r) grid[size_t(r * p.row_stride)] = r;
+  grid_rows_of(row.data(), n, grid.data(), p.full_rows);
+  return row;
 }
 
 }  // namespace
@@ -524,8 +551,9 @@ RangeImage project(const PointCloud& cloud, const SensorProfile& p, const Projec
     img = project_ouster(cloud, p, t, st);
   } else {
     img = RangeImage(p.rows, p.cols);
-    if (st.rows_from == RowSource::Ring) project_by_ring(cloud, p, opt.ring_rows, img, st);
-    else project_by_elevation(cloud, p, t, img, st);
+    const std::vector<int> row = st.rows_from == RowSource::Ring ? rows_of_rings(cloud, p, opt.ring_rows)
+                                                                 : rows_of_elevations(cloud, p, t);
+    place(on_grid(cloud, row, st), p, img, st);
   }
   if (stats) *stats = st;
   return img;
