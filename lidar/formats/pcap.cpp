@@ -3,6 +3,8 @@
 #include <pcap/pcap.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
 #include <cstring>
 
 #include "util/bytes.h"
@@ -42,9 +44,20 @@ struct PcapReader::Pending {
 };
 
 PcapReader::PcapReader(const std::string& path) : path_(path) {
+  // libpcap reads through stdio, whose own buffer is a disk block: one read
+  // call per 4 KiB, most of the time spent splitting a capture into frames.
+  // glibc takes a larger size only with a buffer given.
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) throw file_error(path, std::string("cannot open: ") + std::strerror(errno));
+  constexpr size_t kBuffer = size_t(1) << 20;
+  buffer_.reset(new char[kBuffer]);  // not zeroed: small captures touch only what they fill
+  std::setvbuf(f, buffer_.get(), _IOFBF, kBuffer);
   char err[PCAP_ERRBUF_SIZE] = {0};
-  pcap_t* p = pcap_open_offline_with_tstamp_precision(path.c_str(), PCAP_TSTAMP_PRECISION_NANO, err);
-  if (!p) throw file_error(path, std::string("cannot read as a pcap/pcapng capture: ") + err);
+  pcap_t* p = pcap_fopen_offline_with_tstamp_precision(f, PCAP_TSTAMP_PRECISION_NANO, err);
+  if (!p) {
+    std::fclose(f);  // pcap_close closes it once libpcap has taken it
+    throw file_error(path, std::string("cannot read as a pcap/pcapng capture: ") + err);
+  }
   handle_ = p;
   link_type_ = pcap_datalink(p);
   if (!supported_link(link_type_)) {

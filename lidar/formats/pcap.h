@@ -66,7 +66,8 @@ class PcapReader {
   void expire_fragments();
 
   std::string path_;
-  void* handle_ = nullptr;  // pcap_t*, kept out of this header
+  std::unique_ptr<char[]> buffer_;  // the stdio buffer libpcap reads through; outlives handle_ (closed first)
+  void* handle_ = nullptr;          // pcap_t*, kept out of this header
   int link_type_ = 0;
   PcapStats stats_;
   std::map<Key, std::unique_ptr<Pending>> pending_;

@@ -172,15 +172,22 @@ TEST(PcapReader, DamagedFilesAreDataErrorsNamingTheFile) {
     write_bytes(dir / name, bytes);
     expect_error([&] { read_all(dir / name); }, dir / name, what);
   };
-  expect_bad("empty.pcap", "", "");
-  expect_bad("garbage.pcap", payload_of(500, 12), "");
-  expect_bad("cut_header.pcap", good.substr(0, 10), "");
+  expect_bad("empty.pcap", "", "cannot read as a pcap/pcapng capture");
+  expect_bad("garbage.pcap", payload_of(500, 12), "cannot read as a pcap/pcapng capture");
+  expect_bad("cut_header.pcap", good.substr(0, 10), "cannot read as a pcap/pcapng capture");
   expect_bad("cut_record.pcap", good.substr(0, good.size() - 100), "truncated");
   expect_bad("cut_record_header.pcap", good + std::string(7, '\0'), "truncated");
   std::string wifi = good;
   put_le(wifi, 20, 105, 4);  // 802.11
   expect_bad("wifi.pcap", wifi, "link type 105");
-  expect_error([&] { read_all(dir / "missing.pcap"); }, dir / "missing.pcap", "");
+  expect_error([&] { read_all(dir / "missing.pcap"); }, dir / "missing.pcap", "cannot open: No such file");
+  // Frames larger than the reader's buffer read the same (records straddle its refills).
+  PcapBuilder big;
+  for (int i = 0; i < 2000; ++i) big.datagram(payload_of(1206, i), 2368, 1000 * uint64_t(i));
+  write_bytes(dir / "big.pcap", big.bytes);
+  const auto all = read_all(dir / "big.pcap");
+  ASSERT_EQ(all.size(), 2000u);
+  for (int i : {0, 869, 870, 1999}) EXPECT_EQ(as_string(all[size_t(i)].payload), payload_of(1206, i)) << i;
 }
 
 TEST(PcapReader, NeverCrashesOnDamagedBytes) {
