@@ -54,6 +54,7 @@ PointCloud returned_points(const RangeImage& image, const SensorProfile& profile
   const PointCloud all = unproject(image, profile);  // a point for every pixel
   PointCloud cloud;
   cloud.has_intensity = true;
+  cloud.points.reserve(size_t(std::count_if(image.range.begin(), image.range.end(), [](float r) { return r > 0.f; })));
   for (int row = 0; row < profile.rows; ++row)
     for (int c = 0; c < profile.cols; ++c)
       if (image.at(row, c) > 0.f) cloud.points.push_back(all.points[point_index(profile, row, c)]);
