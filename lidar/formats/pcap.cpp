@@ -1,6 +1,7 @@
 #include "lidar/formats/pcap.h"
 
 #include <pcap/pcap.h>
+#include <sys/stat.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -49,9 +50,13 @@ PcapReader::PcapReader(const std::string& path) : path_(path) {
   // glibc takes a larger size only with a buffer given.
   FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) throw file_error(path, std::string("cannot open: ") + std::strerror(errno));
-  constexpr size_t kBuffer = size_t(1) << 20;
-  buffer_.reset(new char[kBuffer]);  // not zeroed: small captures touch only what they fill
-  std::setvbuf(f, buffer_.get(), _IOFBF, kBuffer);
+  // Up to 1 MiB; a smaller file's size (plus the byte that finds its end), so
+  // small captures allocate little.
+  size_t size = size_t(1) << 20;
+  struct stat st {};
+  if (::fstat(::fileno(f), &st) == 0 && S_ISREG(st.st_mode)) size = std::min(size, size_t(st.st_size) + 1);
+  buffer_.reset(new char[size]);
+  std::setvbuf(f, buffer_.get(), _IOFBF, size);
   char err[PCAP_ERRBUF_SIZE] = {0};
   pcap_t* p = pcap_fopen_offline_with_tstamp_precision(f, PCAP_TSTAMP_PRECISION_NANO, err);
   if (!p) {
