@@ -500,7 +500,7 @@ std::vector<int> rows_of_rings(const PointCloud& cloud, const SensorProfile& p, 
                     std::to_string(cloud.size()) + " points");
   constexpr int kBad = -2;
   std::vector<int> table(ring_rows.empty() ? size_t(p.full_rows) : ring_rows.size());
-  for (size_t r = 0; r < table.size(); ++r) table[r] = ring_row(int(r), 0, p, ring_rows);
+  for (size_t r = 0; r < table.size(); ++r) table[r] = std::max(-1, ring_row(int(r), 0, p, ring_rows));
   std::vector<int> row(cloud.size());
   const int* ring = cloud.ring.data();
   const unsigned rings = unsigned(table.size());

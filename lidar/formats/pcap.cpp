@@ -45,13 +45,12 @@ struct PcapReader::Pending {
 };
 
 PcapReader::PcapReader(const std::string& path) : path_(path) {
-  // libpcap reads through stdio, whose own buffer is a disk block: one read
-  // call per 4 KiB, most of the time spent splitting a capture into frames.
-  // glibc takes a larger size only with a buffer given.
+  // libpcap reads through stdio, whose own buffer is a disk block: a read
+  // call per 4 KiB was most of the time spent splitting a capture into
+  // frames. glibc takes a larger size only with a buffer given: up to 1 MiB,
+  // a smaller file's size (plus the byte that finds its end).
   FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) throw file_error(path, std::string("cannot open: ") + std::strerror(errno));
-  // Up to 1 MiB; a smaller file's size (plus the byte that finds its end), so
-  // small captures allocate little.
   size_t size = size_t(1) << 20;
   struct stat st {};
   if (::fstat(::fileno(f), &st) == 0 && S_ISREG(st.st_mode)) size = std::min(size, size_t(st.st_size) + 1);
