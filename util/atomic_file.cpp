@@ -11,7 +11,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
-#include <fstream>
+#include <sstream>
 
 #include "util/error.h"
 
@@ -65,28 +65,14 @@ bool write_all(int fd, const std::vector<ByteSpan>& parts) {
 }
 }  // namespace
 
+// The stream's bytes go through the gather writer: one way to write a file
+// atomically. (Nothing is created when `fill` throws.)
 void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill) {
-  const std::string tmp = temp_name(path);
-  try {
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      if (!out) throw file_error(path, std::string("cannot open for writing: ") + std::strerror(errno));
-      fill(out);
-      out.flush();
-      if (!out) throw file_error(path, std::string("write failed: ") + std::strerror(errno));
-      out.close();
-      if (!out) throw file_error(path, std::string("write failed on close: ") + std::strerror(errno));
-    }
-    // The data must be on disk before the rename makes it the file: a crash
-    // in between would otherwise leave an empty file under the old name.
-    if (!fsync_path(tmp)) throw file_error(path, std::string("write failed on fsync: ") + std::strerror(errno));
-    if (std::rename(tmp.c_str(), path.c_str()) != 0)
-      throw file_error(path, std::string("cannot rename temporary file: ") + std::strerror(errno));
-    fsync_path(parent_of(path));  // the rename itself; best effort (some filesystems refuse)
-  } catch (...) {
-    std::remove(tmp.c_str());
-    throw;
-  }
+  std::ostringstream out;
+  fill(out);
+  if (!out) throw file_error(path, "write failed: the stream reported an error");
+  const std::string bytes = out.str();
+  write_atomic(path, bytes);
 }
 
 void write_atomic(const std::string& path, const std::vector<ByteSpan>& parts) {

@@ -9,9 +9,10 @@
 
 namespace tulip {
 
-// Calls `fill` with a stream on "<path>.tmp-<pid>-<n>", flushes, fsyncs and
-// renames it to `path`. Any exception (or a stream failure) removes the
-// temporary and propagates as DataError naming `path`.
+// Calls `fill` with a stream in memory, then writes its bytes to
+// "<path>.tmp-<pid>-<n>", fsyncs and renames it to `path`. Any exception (or
+// a stream failure) leaves no temporary and propagates as DataError naming
+// `path`.
 void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill);
 
 // A piece of the bytes to write; the memory is the caller's.
