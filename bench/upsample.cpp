@@ -81,7 +81,37 @@ std::vector<std::string> write_scans(const SensorProfile& p, int n, int every, c
   return files;
 }
 
-std::string out_of(const fs::path& dir, size_t i) { return (dir / ("out" + std::to_string(i) + ".ply")).string(); }
+// Frame i's output, written as `tulip upsample` writes a folder's or a
+// capture's: into a StagedFolder, committed about once a second.
+void write_output(StagedFolder& out, size_t i, const UpsampleResult& r) {
+  WriteOptions wo;
+  wo.durability = Durability::Deferred;
+  write_scan(out.file("out" + std::to_string(i) + ".ply"), r.cloud, wo);
+  out.commit_if_due();
+}
+
+// A stream's stats, with the time of publishing its folder at the end
+// (counted in stats.wall_s too).
+struct Streamed {
+  StreamStats stats;
+  double publish_s = 0;
+};
+
+// run(out) with its files in a StagedFolder at `target`, as `tulip upsample`
+// writes: a folder input's into the output folder it creates first, files
+// revealed at each commit; a capture's into a new folder revealed whole.
+Streamed staged_stream(const fs::path& target, StagedFolder::Reveal reveal,
+                       const std::function<StreamStats(StagedFolder&)>& run) {
+  if (reveal == StagedFolder::Reveal::AtEachCommit) fs::create_directories(target);
+  StagedFolder out(target, reveal);
+  Streamed s{run(out)};
+  const double t = now_s();
+  out.publish();
+  s.publish_s = now_s() - t;
+  s.stats.wall_s += s.publish_s;
+  fs::remove_all(target);
+  return s;
+}
 
 // Seconds a frame: the network alone on the frames' inputs (after one warm-up call).
 double network_only(Upsampler& up, const std::vector<std::string>& files, int batch) {
@@ -101,6 +131,8 @@ struct SerialTimes {
 SerialTimes one_after_another(Upsampler& up, const std::vector<std::string>& files, const fs::path& dir, int batch) {
   const size_t n = files.size();
   SerialTimes s;
+  fs::create_directories(dir / "serial");
+  StagedFolder out(dir / "serial", StagedFolder::Reveal::AtEachCommit);
   const double t0 = now_s();
   for (size_t first = 0; first < n; first += size_t(batch)) {
     double t = now_s();
@@ -116,21 +148,27 @@ SerialTimes one_after_another(Upsampler& up, const std::vector<std::string>& fil
     std::vector<UpsampleResult> rs;
     for (size_t k = 0; k < b.size(); ++k) rs.push_back(up.finish(b[k], preds[k]));
     s.finish += now_s() - t, t = now_s();
-    for (size_t k = 0; k < rs.size(); ++k) write_scan(out_of(dir, first + k), rs[k].cloud);
+    for (size_t k = 0; k < rs.size(); ++k) write_output(out, first + k, rs[k]);
     s.write += now_s() - t;
   }
+  const double t = now_s();
+  out.publish();
+  s.write += now_s() - t;
   s.all = now_s() - t0;
+  fs::remove_all(dir / "serial");
   for (double* v : {&s.all, &s.read, &s.network, &s.finish, &s.write}) *v /= double(n);
   return s;
 }
 
-StreamStats overlapped(Upsampler& up, const std::vector<std::string>& files, const fs::path& dir, int batch) {
+Streamed overlapped(Upsampler& up, const std::vector<std::string>& files, const fs::path& dir, int batch) {
   StreamOptions so;
   so.batch = batch;
-  return upsample_stream(
-      up, files.size(), [&](size_t i) { return up.read_input(files[i]); },
-      [&](size_t i, const UpsampleResult& r) { write_scan(out_of(dir, i), r.cloud); },
-      [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+  return staged_stream(dir / "folder", StagedFolder::Reveal::AtEachCommit, [&](StagedFolder& out) {
+    return upsample_stream(
+        up, files.size(), [&](size_t i) { return up.read_input(files[i]); },
+        [&](size_t i, const UpsampleResult& r) { write_output(out, i, r); },
+        [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+  });
 }
 
 double median(std::vector<double> v) {
@@ -143,16 +181,16 @@ double median(std::vector<double> v) {
 struct Rounds {
   double network = 0, stream = 0, ratio = 0;  // seconds a frame, medians
   std::string ratios;                         // each round's, in %
-  StreamStats last;
+  Streamed last;
 };
 
-Rounds alternate(int rounds, const std::function<double()>& network_s, const std::function<StreamStats()>& stream) {
+Rounds alternate(int rounds, const std::function<double()>& network_s, const std::function<Streamed()>& stream) {
   std::vector<double> network, per_frame, ratio;
   Rounds r;
   for (int i = 0; i < rounds; ++i) {
     network.push_back(network_s());
     r.last = stream();
-    per_frame.push_back(r.last.wall_s / double(std::max<size_t>(1, r.last.frames)));
+    per_frame.push_back(r.last.stats.wall_s / double(std::max<size_t>(1, r.last.stats.frames)));
     ratio.push_back(network.back() / per_frame.back());
     r.ratios += (r.ratios.empty() ? "" : ", ") + std::to_string(int(std::lround(100 * ratio.back()))) + "%";
   }
@@ -165,10 +203,11 @@ void print_rounds(const Rounds& r, int rounds, const char* overlapped, double se
               1 / r.network, rounds);
   std::printf("  %-17s %7.1f ms a frame  %6.2f frames/s  = %3.0f%% of the network's rate (rounds: %s)\n", overlapped,
               1e3 * r.stream, 1 / r.stream, 100 * r.ratio, r.ratios.c_str());
-  const double n = double(std::max<size_t>(1, r.last.frames));
+  const StreamStats& last = r.last.stats;
+  const double n = double(std::max<size_t>(1, last.frames));
   std::printf("    busy per frame (last round, sharing the cores): read+project %.1f ms, network %.1f ms, "
-              "unproject+write %.1f ms\n",
-              1e3 * r.last.read_s / n, 1e3 * r.last.network_s / n, 1e3 * r.last.write_s / n);
+              "unproject+write %.1f ms; publishing the folder at the end %.0f ms (in the time above)\n",
+              1e3 * last.read_s / n, 1e3 * last.network_s / n, 1e3 * last.write_s / n, 1e3 * r.last.publish_s);
   std::printf("  a %.0f Hz sensor: %s (%.2f frames/s overlapped)\n", sensor_hz,
               1 / r.stream >= sensor_hz ? "real time" : "NOT real time", 1 / r.stream);
 }
@@ -264,9 +303,12 @@ void measure_capture(Upsampler& up, const std::string& path, const CaptureOption
     return (now_s() - t0) / double(inputs.size());
   };
   auto stream = [&] {
-    return upsample_capture(
-        up, path, opt, [&](size_t i, const UpsampleResult& r) { write_scan(out_of(dir, i), r.cloud); },
-        [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+    return staged_stream(dir / "capture", StagedFolder::Reveal::AtPublish, [&](StagedFolder& out) {
+      return upsample_capture(
+          up, path, opt,
+          [&](size_t i, const UpsampleResult& r) { write_output(out, i, r); },
+          [](size_t i, const std::string& why) { std::fprintf(stderr, "frame %zu: %s\n", i, why.c_str()); }, {}, so);
+    });
   };
   std::printf("  %zu complete frame%s; decoding alone %.1f ms a frame (clouds, one thread)\n", frames,
               frames == 1 ? "" : "s", 1e3 * decode);

@@ -276,10 +276,10 @@ std::string encode_npy(const float* data, const std::vector<size_t>& shape) {
   return npy_header(shape).append(reinterpret_cast<const char*>(data), n * sizeof(float));
 }
 
-void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape) {
+void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape, Durability durability) {
   const std::string head = npy_header(shape);
   const size_t n = element_count(shape, sizeof(float), path);
-  write_atomic(path, {{head.data(), head.size()}, {data, n * sizeof(float)}});
+  write_atomic(path, {{head.data(), head.size()}, {data, n * sizeof(float)}}, durability);
 }
 
 }  // namespace tulip

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "util/atomic_file.h"  // Durability
+
 namespace tulip {
 
 struct NpyArray {
@@ -27,7 +29,8 @@ float half_to_float(uint16_t h);
 uint16_t float_to_half(float f);
 
 // Atomic write (temporary + rename).
-void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape);
+void write_npy(const std::string& path, const float* data, const std::vector<size_t>& shape,
+               Durability durability = Durability::Now);
 inline void write_npy(const std::string& path, const NpyArray& a) { write_npy(path, a.data.data(), a.shape); }
 std::string encode_npy(const float* data, const std::vector<size_t>& shape);
 

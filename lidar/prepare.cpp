@@ -1,13 +1,13 @@
 #include "lidar/prepare.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <exception>
 #include <filesystem>
+#include <map>
+#include <memory>
 #include <mutex>
 #include <random>
 #include <set>
@@ -219,73 +219,37 @@ PreparePlan plan_durlar(const std::string& raw, const std::function<void(const s
 
 namespace {
 
-// Splits written into out/.<split>.partial-<pid> and renamed into place by
-// commit(): a failure (or a destructor before commit) leaves no dataset.
+// Splits written into hidden folders beside them and moved into place (in
+// place of an old one) by publish(name): a failure, or a split never
+// published, leaves nothing.
 class StagedSplits {
  public:
   StagedSplits(const std::string& out, const std::vector<std::string>& names, bool force) {
     for (const std::string& name : names) {
-      Split s{name, fs::path(out) / ("." + name + ".partial-" + std::to_string(::getpid())), fs::path(out) / name};
+      const fs::path dir = fs::path(out) / name;
       std::error_code ec;
-      if (fs::exists(s.final_dir, ec) && !fs::is_empty(s.final_dir, ec) && !force)
-        throw OutputExists(s.final_dir.string() + ": already exists and is not empty (replacing it was not allowed)");
-      splits_.push_back(s);
+      if (fs::exists(dir, ec) && !fs::is_empty(dir, ec) && !force)
+        throw OutputExists(dir.string() + ": already exists and is not empty (replacing it was not allowed)");
     }
-    std::error_code ec;
-    fs::create_directories(out, ec);
-    if (ec) throw file_error(out, "cannot create the output folder: " + ec.message());
-    for (const Split& s : splits_) {
-      fs::remove_all(s.staging, ec);
-      fs::create_directories(s.staging, ec);
-      if (ec) {
-        remove();
-        throw file_error(s.staging.string(), "cannot create: " + ec.message());
-      }
-    }
+    for (const std::string& name : names)
+      splits_.emplace(name, std::make_unique<StagedFolder>(fs::path(out) / name, StagedFolder::Reveal::AtPublishReplacing));
   }
-  ~StagedSplits() {
-    if (!committed_) remove();
-  }
-  StagedSplits(const StagedSplits&) = delete;
-  StagedSplits& operator=(const StagedSplits&) = delete;
 
-  // Where frame `index` of split `name` is written.
-  fs::path file(const std::string& name, size_t index) const {
+  // Where frame `index` of split `name` is written (Durability::Deferred).
+  std::string file(const std::string& name, size_t index) const {
     char base[32];
     std::snprintf(base, sizeof base, "%08zu.npy", index);
-    for (const Split& s : splits_)
-      if (s.name == name) return s.staging / base;
-    throw UsageError("no split " + name);
+    return split(name).file(base);
   }
-
-  void commit() {
-    std::error_code ec;
-    for (const Split& s : splits_) {
-      if (fs::is_empty(s.staging, ec)) {  // a split that got no frame is not published
-        fs::remove_all(s.staging, ec);
-        continue;
-      }
-      fs::remove_all(s.final_dir, ec);
-      fs::rename(s.staging, s.final_dir, ec);
-      if (ec) {
-        remove();
-        throw file_error(s.final_dir.string(), "cannot move the finished split into place: " + ec.message());
-      }
-    }
-    committed_ = true;
-  }
+  void publish(const std::string& name) { split(name).publish(); }
 
  private:
-  struct Split {
-    std::string name;
-    fs::path staging, final_dir;
-  };
-  void remove() {
-    std::error_code ec;
-    for (const Split& s : splits_) fs::remove_all(s.staging, ec);
+  StagedFolder& split(const std::string& name) const {
+    const auto it = splits_.find(name);
+    if (it == splits_.end()) throw UsageError("no split " + name);
+    return *it->second;
   }
-  std::vector<Split> splits_;
-  bool committed_ = false;
+  std::map<std::string, std::unique_ptr<StagedFolder>> splits_;
 };
 
 void check_val_every(int val_every) {
@@ -341,7 +305,7 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
   StagedSplits staged(out, names, force);
   struct Job {
     const std::string* src;
-    fs::path dst;
+    std::string dst;
   };
   std::vector<Job> jobs;
   for (auto [name, src] : {std::pair{"train", &plan.train}, std::pair{"val", &plan.val}})
@@ -351,12 +315,13 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
   std::mutex mu;
   size_t done = 0;
   parallel_for_each(jobs.size(), std::max(1, threads), [&](size_t j) {
-    write_range_image(jobs[j].dst.string(), project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src));
+    write_range_image(jobs[j].dst, project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src),
+                      Durability::Deferred);
     std::lock_guard<std::mutex> lock(mu);
     ++done;
     if (progress) progress(done, jobs.size());
   });
-  staged.commit();
+  for (const std::string& name : names) staged.publish(name);
   PrepareResult r;
   r.frames = jobs.size();
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -375,15 +340,16 @@ PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureO
   read_capture(pcap, capture, [&](CaptureFrame& f) {
     const std::string source = pcap + " (frame " + std::to_string(f.frame_id) + ")";
     const bool to_val = is_val_frame(frames++, val_every);
-    const fs::path dst = to_val ? staged.file("val", val++) : staged.file("train", train++);
-    write_range_image(dst.string(), project_source(f.cloud, profile, source));
+    const std::string dst = to_val ? staged.file("val", val++) : staged.file("train", train++);
+    write_range_image(dst, project_source(f.cloud, profile, source), Durability::Deferred);
     if (progress) progress(frames, 0);
     return true;
   });
   if (train == 0)
     throw file_error(pcap, std::to_string(frames) + " complete frames leave none for training" +
                                (val_every > 0 ? " with every " + std::to_string(val_every) + " in val" : ""));
-  staged.commit();
+  staged.publish("train");
+  if (val > 0) staged.publish("val");  // too few frames for one: no val split
   PrepareResult r;
   r.frames = frames;
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -264,33 +264,33 @@ PointCloud read_scan(const std::string& path, const ReadOptions& opt) {
 namespace {
 // Files whose records are x y z intensity float32 are written from the
 // points' own memory; other layouts are encoded first.
-void write_bin_file(const std::string& path, const PointCloud& cloud, const std::string& layout) {
+void write_bin_file(const std::string& path, const PointCloud& cloud, const std::string& layout, Durability d) {
   if (cloud.has_intensity && layout == "xyzi") {
     check_channels(cloud, path);
-    write_atomic(path, {xyzi_records(cloud)});
+    write_atomic(path, {xyzi_records(cloud)}, d);
   } else {
-    write_atomic(path, encode_bin(cloud, path, layout));
+    write_atomic(path, encode_bin(cloud, path, layout), d);
   }
 }
 
-void write_ply_file(const std::string& path, const PointCloud& cloud, bool binary) {
+void write_ply_file(const std::string& path, const PointCloud& cloud, bool binary, Durability d) {
   if (cloud.has_intensity && binary) {
     const std::string head = ply_header(cloud, true);
-    write_atomic(path, {{head.data(), head.size()}, xyzi_records(cloud)});
+    write_atomic(path, {{head.data(), head.size()}, xyzi_records(cloud)}, d);
   } else {
-    write_atomic(path, encode_ply(cloud, binary));
+    write_atomic(path, encode_ply(cloud, binary), d);
   }
 }
 
-void write_npy_cloud(const std::string& path, const PointCloud& cloud) {
+void write_npy_cloud(const std::string& path, const PointCloud& cloud, Durability d) {
   if (cloud.has_intensity) {
-    write_npy(path, &cloud.points.data()->x, {cloud.size(), 4});
+    write_npy(path, &cloud.points.data()->x, {cloud.size(), 4}, d);
     return;
   }
   std::vector<float> flat;
   flat.reserve(cloud.size() * 3);
   for (const Point& q : cloud.points) flat.insert(flat.end(), {q.x, q.y, q.z});
-  write_npy(path, flat.data(), {cloud.size(), 3});
+  write_npy(path, flat.data(), {cloud.size(), 3}, d);
 }
 }  // namespace
 
@@ -300,16 +300,16 @@ void write_scan(const std::string& path, const PointCloud& cloud, const WriteOpt
   if (f == ScanFormat::Rimg) throw UsageError(path + ": .rimg holds range images, not point clouds");
   if (cloud.size() == 0) throw file_error(path, "refusing to write an empty point cloud");
   switch (f) {
-    case ScanFormat::Bin: write_bin_file(path, cloud, bin_layout(path, opt.bin_fields)); break;
+    case ScanFormat::Bin: write_bin_file(path, cloud, bin_layout(path, opt.bin_fields), opt.durability); break;
     case ScanFormat::Pcd: {
       if (opt.compress && !opt.binary)
         throw UsageError(path + ": PCD binary_compressed cannot also be ascii");
       const PcdData d = opt.compress ? PcdData::Compressed : opt.binary ? PcdData::Binary : PcdData::Ascii;
-      write_atomic(path, encode_pcd(cloud, d, path));
+      write_atomic(path, encode_pcd(cloud, d, path), opt.durability);
       break;
     }
-    case ScanFormat::Ply: write_ply_file(path, cloud, opt.binary); break;
-    default: write_npy_cloud(path, cloud);
+    case ScanFormat::Ply: write_ply_file(path, cloud, opt.binary, opt.durability); break;
+    default: write_npy_cloud(path, cloud, opt.durability);
   }
 }
 
@@ -331,12 +331,12 @@ RangeImage read_range_image(const std::string& path, bool normalized, float max_
   return img;
 }
 
-void write_range_image(const std::string& path, const RangeImage& img) {
+void write_range_image(const std::string& path, const RangeImage& img, Durability durability) {
   if (img.rows <= 0 || img.cols <= 0 || img.range.size() != img.size())
     throw file_error(path, "refusing to write an empty or malformed range image");
   const ScanFormat f = format_from_extension(path);
   if (f == ScanFormat::Rimg) {
-    write_atomic(path, encode_rimg(img));
+    write_atomic(path, encode_rimg(img), durability);
     return;
   }
   if (f != ScanFormat::Npy) throw UsageError(path + ": range images are written as .npy or .rimg");
@@ -345,7 +345,7 @@ void write_range_image(const std::string& path, const RangeImage& img) {
     hw2[2 * i] = img.range[i];
     hw2[2 * i + 1] = img.intensity.empty() ? 0.f : img.intensity[i];
   }
-  write_npy(path, hw2.data(), {size_t(img.rows), size_t(img.cols), 2});
+  write_npy(path, hw2.data(), {size_t(img.rows), size_t(img.cols), 2}, durability);
 }
 
 }  // namespace tulip

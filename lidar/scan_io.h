@@ -4,6 +4,7 @@
 #include <string>
 
 #include "lidar/point_cloud.h"
+#include "util/atomic_file.h"  // Durability
 #include "lidar/profile.h"
 
 namespace tulip {
@@ -19,6 +20,7 @@ struct WriteOptions {
   bool binary = true;      // PCD/PLY: binary (default) or ascii
   bool compress = false;   // PCD: DATA binary_compressed (PCL's LZF); needs `binary`
   std::string bin_fields{};  // .bin layout (see bin_layout); empty: by name
+  Durability durability = Durability::Now;  // Deferred only into a StagedFolder
 };
 
 // Point clouds: .bin (raw float32 records, see bin_layout), .pcd (v0.7
@@ -50,6 +52,6 @@ bool is_range_image_file(const std::string& path);
 RangeImage read_range_image(const std::string& path, bool normalized = false, float max_range = 1.f);
 // .npy: H x W x 2 float32 (range, intensity), the reference dataset layout;
 // .rimg: CARLA's float16 layout (range only).
-void write_range_image(const std::string& path, const RangeImage& image);
+void write_range_image(const std::string& path, const RangeImage& image, Durability durability = Durability::Now);
 
 }  // namespace tulip

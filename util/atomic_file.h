@@ -1,7 +1,10 @@
 // Write a file so that readers never see a half-written one: the bytes go to
 // a temporary name beside the target and are renamed over it on success.
+// A folder written whole or not at all: StagedFolder.
 #pragma once
+#include <chrono>
 #include <cstddef>
+#include <filesystem>
 #include <functional>
 #include <ostream>
 #include <string>
@@ -9,11 +12,19 @@
 
 namespace tulip {
 
+// When a written file's bytes must be on disk. Now: before the rename, so
+// the file survives a crash once write_atomic returns. Deferred: the
+// kernel's writeback is started but not waited for; only for files in a
+// StagedFolder, whose commit makes them durable together (an fsync a file
+// costs the writer more than encoding it).
+enum class Durability { Now, Deferred };
+
 // Calls `fill` with a stream in memory, then writes its bytes to
 // "<path>.tmp-<pid>-<n>", fsyncs and renames it to `path`. Any exception (or
 // a stream failure) leaves no temporary and propagates as DataError naming
 // `path`.
-void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill);
+void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill,
+                  Durability durability = Durability::Now);
 
 // A piece of the bytes to write; the memory is the caller's.
 struct ByteSpan {
@@ -23,10 +34,54 @@ struct ByteSpan {
 
 // Same for pieces written one after another, straight from the caller's
 // memory (one gather write, no copy into a stream or a joined buffer).
-void write_atomic(const std::string& path, const std::vector<ByteSpan>& parts);
+void write_atomic(const std::string& path, const std::vector<ByteSpan>& parts,
+                  Durability durability = Durability::Now);
 
 // Same for a whole byte buffer.
-void write_atomic(const std::string& path, const std::string& bytes);
+void write_atomic(const std::string& path, const std::string& bytes, Durability durability = Durability::Now);
+
+// A folder output whose files appear only complete and on disk: they are
+// written into a hidden folder (with Durability::Deferred), and commit()
+// syncs those written since the last one (one journal commit for all, not
+// one a file). The hidden folder is inside `target` when that is a folder
+// to add to, else beside it (".<name>.partial-<pid>"): the same filesystem
+// either way, so moving is renaming. Destroyed unpublished, it removes the
+// hidden folder with what is in it. Files may be written from several
+// threads, but not while a commit or the publish runs.
+class StagedFolder {
+ public:
+  enum class Reveal {
+    AtPublish,           // all at once: a new `target` is the hidden folder renamed
+    AtPublishReplacing,  // the same, in place of what `target` held
+    AtEachCommit,        // each commit moves its files into `target` (a long run's appear as it goes)
+  };
+  StagedFolder(const std::filesystem::path& target, Reveal reveal);  // creates the hidden folder
+  ~StagedFolder();
+  StagedFolder(const StagedFolder&) = delete;
+  StagedFolder& operator=(const StagedFolder&) = delete;
+
+  // Where to write `name` before it is published.
+  std::string file(const std::string& name) const { return (staging_ / name).string(); }
+  const std::filesystem::path& target() const { return target_; }
+  // DataError naming what could not be synced or moved.
+  void commit();
+  // commit() once `seconds` have passed since the last one (or the start),
+  // so that syncing keeps up with a long run a batch at a time.
+  void commit_if_due(double seconds = 0.25);
+  // The last commit, all files in `target` (created when missing), and the
+  // hidden folder gone.
+  void publish();
+
+ private:
+  void sync_new_files();
+  void move_into_target();
+
+  std::filesystem::path target_, staging_;
+  Reveal reveal_;
+  std::vector<std::string> synced_;  // names synced and still in the hidden folder, sorted
+  bool published_ = false;
+  std::chrono::steady_clock::time_point last_commit_;
+};
 
 // Read a whole file; DataError naming the path when it cannot be read.
 std::string read_file(const std::string& path);

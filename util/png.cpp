@@ -30,7 +30,8 @@ void turbo(float t, uint8_t* out) {
 }
 }  // namespace
 
-void write_png_rgb(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
+void write_png_rgb(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb,
+                   Durability durability) {
   if (width <= 0 || height <= 0 || rgb.size() != size_t(width) * height * 3)
     throw file_error(path, "PNG buffer does not match " + std::to_string(width) + "x" + std::to_string(height));
   write_atomic(path, [&](std::ostream& os) {
@@ -49,7 +50,7 @@ void write_png_rgb(const std::string& path, int width, int height, const std::ve
       png_write_row(png, const_cast<png_bytep>(rgb.data() + size_t(y) * width * 3));
     png_write_end(png, nullptr);
     png_destroy_write_struct(&png, &info);
-  });
+  }, durability);
 }
 
 std::vector<uint8_t> colorize(const std::vector<float>& values, int rows, int cols, float lo, float hi) {
@@ -64,7 +65,7 @@ std::vector<uint8_t> colorize(const std::vector<float>& values, int rows, int co
 }
 
 void write_range_png(const std::string& path, const std::vector<float>& values, int rows, int cols, float hi,
-                     bool row0_bottom) {
+                     bool row0_bottom, Durability durability) {
   std::vector<float> v = values;
   if (row0_bottom)
     for (int r = 0; r < rows; ++r)
@@ -72,7 +73,7 @@ void write_range_png(const std::string& path, const std::vector<float>& values, 
                 v.begin() + size_t(r) * cols);
   // Sqrt scaling shows near structure and far range on one picture.
   for (auto& x : v) x = x > 0 ? std::sqrt(std::min(x, hi) / hi) : 0.f;
-  write_png_rgb(path, cols, rows, colorize(v, rows, cols, 0.f, 1.f));
+  write_png_rgb(path, cols, rows, colorize(v, rows, cols, 0.f, 1.f), durability);
 }
 
 }  // namespace tulip

@@ -1,6 +1,7 @@
 // `tulip upsample`: dense point clouds out of sparse scans (infer/upsampler.h).
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -51,16 +52,18 @@ std::string ext_of(const fs::path& p) {
 
 // Writes the cloud at `cloud_path` and the requested side files beside it
 // (<base>_range.npy/.png, <base>_sigma.npy).
-void write_outputs(const Args& a, const Upsampler& up, const UpsampleResult& r, const fs::path& cloud_path) {
-  write_scan(cloud_path.string(), r.cloud);
+void write_outputs(const Args& a, const Upsampler& up, const UpsampleResult& r, const fs::path& cloud_path,
+                   Durability d = Durability::Now) {
+  WriteOptions wo;
+  wo.durability = d;
+  write_scan(cloud_path.string(), r.cloud, wo);
   const fs::path base = cloud_path.parent_path() / cloud_path.stem();
   const SensorProfile& p = up.high_profile();
   if (a.range_image) {
-    write_range_image(base.string() + "_range.npy", r.image);
-    write_range_png(base.string() + "_range.png", r.image.range, p.rows, p.cols, p.max_range,
-                    p.rows_ascend());
+    write_range_image(base.string() + "_range.npy", r.image, d);
+    write_range_png(base.string() + "_range.png", r.image.range, p.rows, p.cols, p.max_range, p.rows_ascend(), d);
   }
-  if (a.sigma) write_npy(base.string() + "_sigma.npy", r.sigma.data(), {size_t(p.rows), size_t(p.cols)});
+  if (a.sigma) write_npy(base.string() + "_sigma.npy", r.sigma.data(), {size_t(p.rows), size_t(p.cols)}, d);
 }
 
 void print_result(const std::string& in, const UpsampleResult& r, const Upsampler& up, const fs::path& out,
@@ -89,6 +92,16 @@ int run_file(const Args& a, Upsampler& up) {
   return 0;
 }
 
+// A failed commit stops the run: it is not one frame's failure, the frames
+// before it are in it too.
+void commit_or_stop(StagedFolder& staged) {
+  try {
+    staged.commit_if_due();
+  } catch (const DataError& e) {
+    throw std::runtime_error(e.what());
+  }
+}
+
 int run_folder(const Args& a, Upsampler& up) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
@@ -111,40 +124,54 @@ int run_folder(const Args& a, Upsampler& up) {
   std::mutex rows_mu;
   std::map<std::string, int> stems;
   for (const auto& f : files) ++stems[f.stem().string()];
-  auto out_path = [&](const fs::path& in) {
+  auto out_name = [&](const fs::path& in) {
     // Stems shared by several inputs (a.bin, a.npy) keep the whole name.
     const std::string name = stems[in.stem().string()] > 1 ? in.filename().string() : in.stem().string();
-    return fs::path(a.output) / (name + "." + fmt);
+    return name + "." + fmt;
   };
-  // A batch at a time, written while the next is read and run (infer/upsample_stream.h).
+  // A batch at a time, written while the next is read and run
+  // (infer/upsample_stream.h); the files are synced together and appear
+  // about once a second.
+  StagedFolder staged(a.output, StagedFolder::Reveal::AtEachCommit);
   size_t points = 0;
   Progress line;
   std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files
   StreamOptions so;
   so.batch = a.batch;
-  const StreamStats st = upsample_stream(
-      up, files.size(),
-      [&](size_t i) {
-        std::string how;
-        RangeImage low = up.read_input(files[i].string(), &how, a.read);
-        std::lock_guard<std::mutex> lock(rows_mu);
-        ++rows_from[how];
-        return low;
-      },
-      [&](size_t i, const UpsampleResult& r) {
-        write_outputs(a, up, r, out_path(files[i]));
-        points += r.cloud.size();
-      },
-      [&](size_t, const std::string& why) {
-        line.finish();
-        std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
-      },
-      [&](const StreamStats& s) {
-        if (!a.quiet)
-          line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", s.frames + s.failed,
-                                files.size(), s.failed, s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
-      },
-      so);
+  auto run_stream = [&] {
+    return upsample_stream(
+        up, files.size(),
+        [&](size_t i) {
+          std::string how;
+          RangeImage low = up.read_input(files[i].string(), &how, a.read);
+          std::lock_guard<std::mutex> lock(rows_mu);
+          ++rows_from[how];
+          return low;
+        },
+        [&](size_t i, const UpsampleResult& r) {
+          write_outputs(a, up, r, staged.file(out_name(files[i])), Durability::Deferred);
+          points += r.cloud.size();
+          commit_or_stop(staged);
+        },
+        [&](size_t, const std::string& why) {
+          line.finish();
+          std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
+        },
+        [&](const StreamStats& s) {
+          if (!a.quiet)
+            line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", s.frames + s.failed,
+                                  files.size(), s.failed, s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
+        },
+        so);
+  };
+  StreamStats st;
+  try {
+    st = run_stream();
+  } catch (...) {
+    staged.publish();  // the files finished before the error are kept
+    throw;
+  }
+  staged.publish();
   const size_t failed = st.failed;
   line.finish();
   for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
@@ -165,39 +192,36 @@ int run_capture(const Args& a, Upsampler& up) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
   const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
-  const fs::path target = cli::folder_target(a.output), staging = cli::staging_folder(target);
+  StagedFolder staged(cli::folder_target(a.output), StagedFolder::Reveal::AtPublish);
   std::map<std::string, size_t> rows_from;
   Progress line;
-  StreamStats st;
   StreamOptions so;
   so.batch = a.batch;
-  try {
-    fs::create_directories(staging);
-    st = upsample_capture(
-        up, a.input, opt,
-        [&](size_t i, const UpsampleResult& r) { write_outputs(a, up, r, staging / (strprintf("%06zu.", i) + fmt)); },
-        [&](size_t, const std::string& why) {
-          line.finish();
-          std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
-        },
-        [&](const StreamStats& s) {
-          if (!a.quiet)
-            line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
-                                  s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
-        },
-        so, &rows_from);
-    if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
-  } catch (...) {
-    std::error_code ec;
-    fs::remove_all(staging, ec);
-    throw;
-  }
-  cli::publish_folder(staging, target);
+  const StreamStats st = upsample_capture(
+      up, a.input, opt,
+      [&](size_t i, const UpsampleResult& r) {
+        write_outputs(a, up, r, staged.file(strprintf("%06zu.", i) + fmt), Durability::Deferred);
+        commit_or_stop(staged);
+      },
+      [&](size_t, const std::string& why) {
+        line.finish();
+        std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
+      },
+      [&](const StreamStats& s) {
+        if (!a.quiet)
+          line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
+                                s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
+      },
+      so, &rows_from);
+  if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
+  const auto publish_start = std::chrono::steady_clock::now();
+  staged.publish();
+  const double wall_s = st.wall_s + std::chrono::duration<double>(std::chrono::steady_clock::now() - publish_start).count();
   line.finish();
   for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu frames\n", how.c_str(), n);
   std::printf("upsampled %zu of %zu complete frames of %s to %s/ (%s, %.2f frames/s)\n", st.frames,
-              st.frames + st.failed, a.input.c_str(), target.string().c_str(), fmt.c_str(),
-              st.wall_s > 0 ? double(st.frames) / st.wall_s : 0.0);
+              st.frames + st.failed, a.input.c_str(), staged.target().string().c_str(), fmt.c_str(),
+              wall_s > 0 ? double(st.frames) / wall_s : 0.0);
   if (st.failed) std::fprintf(stderr, "error: %zu of %zu frames failed\n", st.failed, st.frames + st.failed);
   return st.failed ? 1 : 0;
 }

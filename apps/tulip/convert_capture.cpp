@@ -1,7 +1,5 @@
 #include "apps/tulip/convert_capture.h"
 
-#include <unistd.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -36,7 +34,7 @@ bool writes_image(const std::string& path, bool npy_points) {
 
 void write_frame(const std::string& path, const CaptureFrame& f, const WriteOptions& wo, bool npy_points) {
   if (writes_image(path, npy_points))
-    write_range_image(path, f.image);
+    write_range_image(path, f.image, wo.durability);
   else
     write_scan(path, f.cloud, wo);
 }
@@ -84,34 +82,26 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
   if (a.frame >= 0) throw UsageError("--frame picks one frame for a file output; " + out + " is a folder");
   const std::string ext = "." + a.format;
   check_output("x" + ext, wo);
-  const fs::path target = folder_target(out), staging = staging_folder(target);
+  StagedFolder staged(folder_target(out), StagedFolder::Reveal::AtPublish);
+  WriteOptions deferred = wo;
+  deferred.durability = Durability::Deferred;
   size_t n = 0;
   uint64_t first_id = 0, last_id = 0;
-  try {
-    fs::create_directories(staging);
-    const CaptureStats st = read_capture(in, opt, [&](CaptureFrame& f) {
-      char name[32];
-      std::snprintf(name, sizeof name, "%06zu", n);
-      write_frame((staging / (name + ext)).string(), f, wo, npy_points);
-      if (n++ == 0) first_id = f.frame_id;
-      last_id = f.frame_id;
-      return true;
-    });
-    if (n == 0) throw file_error(in, no_frame(st));
-    publish_folder(staging, target);
-    char last[32];
-    std::snprintf(last, sizeof last, "%06zu", n - 1);
-    std::cout << in << " -> " << target.string() << "/: " << n << " frames, 000000" << ext << " to " << last << ext
-              << " (sensor frames " << first_id << " to " << last_id << "); " << stats_words(st) << "\n";
-  } catch (const fs::filesystem_error& e) {
-    std::error_code ec;
-    fs::remove_all(staging, ec);
-    throw file_error(target.string(), std::string("cannot write the frames: ") + e.what());
-  } catch (...) {
-    std::error_code ec;
-    fs::remove_all(staging, ec);
-    throw;
-  }
+  const CaptureStats st = read_capture(in, opt, [&](CaptureFrame& f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%06zu", n);
+    write_frame(staged.file(name + ext), f, deferred, npy_points);
+    staged.commit_if_due();
+    if (n++ == 0) first_id = f.frame_id;
+    last_id = f.frame_id;
+    return true;
+  });
+  if (n == 0) throw file_error(in, no_frame(st));
+  staged.publish();
+  char last[32];
+  std::snprintf(last, sizeof last, "%06zu", n - 1);
+  std::cout << in << " -> " << staged.target().string() << "/: " << n << " frames, 000000" << ext << " to " << last
+            << ext << " (sensor frames " << first_id << " to " << last_id << "); " << stats_words(st) << "\n";
   return 0;
 }
 
@@ -120,22 +110,6 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
 std::filesystem::path folder_target(const std::string& out) {
   std::filesystem::path target(out);
   return target.has_filename() ? target : target.parent_path();
-}
-
-std::filesystem::path staging_folder(const std::filesystem::path& target) {
-  return target.parent_path() / ("." + target.filename().string() + ".partial-" + std::to_string(::getpid()));
-}
-
-void publish_folder(const std::filesystem::path& staging, const std::filesystem::path& out) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  if (!fs::exists(out, ec)) {
-    fs::rename(staging, out);
-    return;
-  }
-  if (!fs::is_directory(out)) throw file_error(out.string(), "exists and is not a folder");
-  for (const auto& e : fs::directory_iterator(staging)) fs::rename(e.path(), out / e.path().filename());
-  fs::remove(staging);
 }
 
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols) {

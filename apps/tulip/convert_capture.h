@@ -23,12 +23,9 @@ void add_capture_reader_options(CLI::App& app, CaptureConvertArgs& a);
 // Those and convert's --frame and --format.
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a);
 
-// A folder output written whole or not at all: into staging_folder(target)
-// (hidden, beside it) first, then publish_folder moves it there (a rename
-// when `target` is new). folder_target: `out` without a trailing slash.
+// A folder output (written whole, through a StagedFolder): `out` without a
+// trailing slash.
 std::filesystem::path folder_target(const std::string& out);
-std::filesystem::path staging_folder(const std::filesystem::path& target);
-void publish_folder(const std::filesystem::path& staging, const std::filesystem::path& target);
 
 // The reader's options of a capture input `in` (UsageError for what does not fit).
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols);

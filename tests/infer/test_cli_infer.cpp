@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "lidar/npy.h"
@@ -123,14 +124,16 @@ TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
   write_atomic(in / "c.bin", std::string("12345"));                         // not a multiple of 16 bytes
   write_atomic(in / "notes.txt", std::string("ignored"));
   const CliRun r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + in.path().string() + " --output " +
-                             (out / "dense") + " --batch 2");
+                             (out / "dense") + " --batch 2 --range-image");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_TRUE(contains(r.out, in / "c.bin")) << r.out;
   EXPECT_TRUE(contains(r.out, "1 of 3 files failed")) << r.out;
   EXPECT_GT(read_scan(out / "dense/a.ply").size(), 0u);
   EXPECT_GT(read_scan(out / "dense/b.ply").size(), 0u);
-  EXPECT_FALSE(fs::exists(out / "dense/c.ply"));
-  EXPECT_FALSE(fs::exists(out / "dense/notes.ply"));
+  // Each result's files and nothing else: no temporaries, no hidden folder.
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(out / "dense")) names.insert(e.path().filename().string());
+  EXPECT_EQ(names, (std::set<std::string>{"a.ply", "a_range.npy", "a_range.png", "b.ply", "b_range.npy", "b_range.png"}));
 }
 
 TEST_F(EndToEnd, UpsampleErrors) {

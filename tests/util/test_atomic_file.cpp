@@ -1,6 +1,6 @@
-// read_file and write_atomic (util/atomic_file.h): every byte back, from
-// regular files of any size and from pipes; folders and missing files are
-// errors naming the path.
+// read_file, write_atomic and StagedFolder (util/atomic_file.h): every byte
+// back, from regular files of any size and from pipes; folders and missing
+// files are errors naming the path; a staged folder appears whole or not at all.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -22,6 +22,17 @@ std::string bytes_of(size_t n) {
   std::string s(n, '\0');
   for (size_t i = 0; i < n; ++i) s[i] = char((i * 131 + 7) % 251);
   return s;
+}
+
+size_t entries(const fs::path& dir) {
+  return size_t(std::distance(fs::directory_iterator(dir), fs::directory_iterator()));
+}
+
+// The hidden folders StagedFolder leaves in `dir` (none once it is done).
+size_t staging_left(const fs::path& dir) {
+  size_t n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) n += e.path().filename().string().find(".partial-") != std::string::npos;
+  return n;
 }
 
 fs::path scratch(const std::string& name) {
@@ -104,4 +115,118 @@ TEST(WriteAtomic, WritesPiecesInOrderStraightFromTheirMemory) {
     EXPECT_NE(std::string(e.what()).find(nowhere + ": cannot open for writing"), std::string::npos) << e.what();
   }
   fs::remove_all(dir.parent_path());
+}
+
+TEST(StagedFolder, RevealedAtPublishANewTargetAppearsWhole) {
+  const fs::path dir = scratch("staged_new");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const fs::path target = dir / "frames";
+  const std::string a = bytes_of(70000), b = bytes_of(3);
+  {
+    StagedFolder staged(target, StagedFolder::Reveal::AtPublish);
+    EXPECT_EQ(staged.target(), target);
+    write_atomic(staged.file("000000.bin"), a, Durability::Deferred);
+    staged.commit();  // synced, still hidden
+    write_atomic(staged.file("000001.bin"), std::vector<ByteSpan>{{b.data(), 1}, {b.data() + 1, 2}},
+                 Durability::Deferred);
+    staged.commit_if_due(0);
+    EXPECT_FALSE(fs::exists(target));
+    EXPECT_EQ(staging_left(dir), 1u);
+    staged.publish();
+  }
+  ASSERT_TRUE(fs::is_directory(target));
+  EXPECT_EQ(entries(target), 2u);  // no temporaries
+  EXPECT_TRUE(read_file((target / "000000.bin").string()) == a);
+  EXPECT_EQ(read_file((target / "000001.bin").string()), b);
+  EXPECT_EQ(entries(dir), 1u);  // the hidden folder became the target
+  fs::remove_all(dir);
+}
+
+TEST(StagedFolder, RevealedAtEachCommitFilesAppearAsCommitted) {
+  const fs::path dir = scratch("staged_commits");
+  fs::remove_all(dir);
+  fs::create_directories(dir / "out");
+  StagedFolder staged(dir / "out", StagedFolder::Reveal::AtEachCommit);
+  EXPECT_EQ(staging_left(dir / "out"), 1u);  // inside the existing folder: the same filesystem
+  write_atomic(staged.file("a.ply"), std::string("A"), Durability::Deferred);
+  write_atomic(staged.file("b.ply"), std::string("B"), Durability::Deferred);
+  staged.commit_if_due(3600);  // not due: nothing moves
+  EXPECT_FALSE(fs::exists(dir / "out/a.ply"));
+  staged.commit();
+  EXPECT_EQ(read_file((dir / "out/a.ply").string()), "A");
+  EXPECT_EQ(read_file((dir / "out/b.ply").string()), "B");
+  write_atomic(staged.file("c.ply"), std::string("C"), Durability::Deferred);
+  EXPECT_FALSE(fs::exists(dir / "out/c.ply"));
+  staged.publish();
+  EXPECT_EQ(read_file((dir / "out/c.ply").string()), "C");
+  EXPECT_EQ(entries(dir / "out"), 3u);  // the hidden folder is gone
+  EXPECT_EQ(entries(dir), 1u);
+  fs::remove_all(dir);
+}
+
+
+TEST(StagedFolder, PublishesIntoAnExistingFolderKeepingItsOtherFiles) {
+  const fs::path dir = scratch("staged_existing");
+  fs::remove_all(dir);
+  fs::create_directories(dir / "frames");
+  write_atomic((dir / "frames/000000.ply").string(), std::string("old"));
+  write_atomic((dir / "frames/notes.txt").string(), std::string("mine"));
+  StagedFolder staged(dir / "frames", StagedFolder::Reveal::AtPublish);
+  write_atomic(staged.file("000000.ply"), std::string("new"), Durability::Deferred);
+  write_atomic(staged.file("000001.ply"), std::string("new too"), Durability::Deferred);
+  EXPECT_EQ(read_file((dir / "frames/000000.ply").string()), "old");
+  staged.publish();
+  EXPECT_EQ(read_file((dir / "frames/000000.ply").string()), "new");
+  EXPECT_EQ(read_file((dir / "frames/000001.ply").string()), "new too");
+  EXPECT_EQ(read_file((dir / "frames/notes.txt").string()), "mine");
+  EXPECT_EQ(staging_left(dir), 0u);
+  EXPECT_EQ(staging_left(dir / "frames"), 0u);
+  fs::remove_all(dir);
+}
+
+TEST(StagedFolder, RevealedReplacingTheOldFolderHoldsOnlyTheNewFiles) {
+  const fs::path dir = scratch("staged_replacing");
+  fs::remove_all(dir);
+  fs::create_directories(dir / "train");
+  write_atomic((dir / "train/00000000.npy").string(), std::string("old"));
+  write_atomic((dir / "train/00000001.npy").string(), std::string("old too"));
+  StagedFolder staged(dir / "train", StagedFolder::Reveal::AtPublishReplacing);
+  EXPECT_EQ(staging_left(dir), 1u);  // beside the folder it replaces
+  write_atomic(staged.file("00000000.npy"), std::string("new"), Durability::Deferred);
+  EXPECT_EQ(read_file((dir / "train/00000001.npy").string()), "old too");  // untouched until published
+  staged.publish();
+  EXPECT_EQ(entries(dir / "train"), 1u);
+  EXPECT_EQ(read_file((dir / "train/00000000.npy").string()), "new");
+  EXPECT_EQ(entries(dir), 1u);
+  fs::remove_all(dir);
+}
+
+TEST(StagedFolder, LeavesNothingWhenNotPublishedOrWhenTheTargetIsAFile) {
+  const fs::path dir = scratch("staged_unpublished");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  {
+    StagedFolder staged(dir / "frames", StagedFolder::Reveal::AtPublish);
+    write_atomic(staged.file("000000.npy"), bytes_of(1000), Durability::Deferred);
+    staged.commit();
+    // the work failed here: never published
+  }
+  EXPECT_EQ(entries(dir), 0u);
+  write_atomic((dir / "taken").string(), std::string("a file"));
+  {
+    StagedFolder staged(dir / "taken", StagedFolder::Reveal::AtEachCommit);
+    write_atomic(staged.file("000000.npy"), bytes_of(10), Durability::Deferred);
+    try {
+      staged.publish();
+      ADD_FAILURE() << "published over a file";
+    } catch (const DataError& e) {
+      EXPECT_NE(std::string(e.what()).find((dir / "taken").string() + ": exists and is not a folder"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_EQ(read_file((dir / "taken").string()), "a file");
+  EXPECT_EQ(staging_left(dir), 0u);
+  fs::remove_all(dir);
 }
