@@ -112,66 +112,66 @@ void write_atomic(const std::string& path, const std::string& bytes, Durability 
 }
 
 namespace {
-std::filesystem::path staging_path(const std::filesystem::path& target, StagedFolder::Reveal reveal) {
+namespace fs = std::filesystem;
+
+fs::path hidden_folder(const fs::path& target, StagedFolder::Reveal reveal) {
   const std::string pid = std::to_string(::getpid());
   std::error_code ec;
-  if (reveal != StagedFolder::Reveal::AtPublishReplacing && std::filesystem::is_directory(target, ec))
+  if (reveal != StagedFolder::Reveal::AtPublishReplacing && fs::is_directory(target, ec))
     return target / (".partial-" + pid);
   return target.parent_path() / ("." + target.filename().string() + ".partial-" + pid);
 }
+
+// `dir` itself, made when missing (its parent exists); DataError otherwise.
+void need_folder(const fs::path& dir) {
+  std::error_code ec;
+  if (fs::is_directory(dir, ec)) return;
+  if (fs::exists(dir, ec)) throw file_error(dir.string(), "exists and is not a folder");
+  fs::create_directory(dir, ec);
+  if (ec) throw file_error(dir.string(), "cannot create the folder: " + ec.message());
+}
+
+// Every regular file of `from` renamed into `to`, then `to` synced (best
+// effort, as for files).
+void move_files(const fs::path& from, const fs::path& to) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(from)) {
+    if (!e.is_regular_file()) continue;
+    fs::rename(e.path(), to / e.path().filename(), ec);
+    if (ec)
+      throw file_error((to / e.path().filename()).string(), "cannot move it here from " + from.string() + ": " + ec.message());
+  }
+  fsync_path(to.string());
+}
 }  // namespace
 
-StagedFolder::StagedFolder(const std::filesystem::path& target, Reveal reveal)
-    : target_(target), staging_(staging_path(target, reveal)), reveal_(reveal), last_commit_(std::chrono::steady_clock::now()) {
+StagedFolder::StagedFolder(const fs::path& target, Reveal reveal)
+    : target_(target), reveal_(reveal), last_commit_(std::chrono::steady_clock::now()) {
+  const fs::path hidden = hidden_folder(target, reveal);
+  ready_ = reveal == Reveal::AtEachCommit ? target : hidden;
+  incoming_ = reveal == Reveal::AtEachCommit ? hidden : hidden / ".incoming";
   std::error_code ec;
-  std::filesystem::create_directories(staging_, ec);
-  if (ec) throw file_error(target_.string(), "cannot create the folder " + staging_.string() + ": " + ec.message());
+  fs::create_directories(incoming_, ec);
+  if (ec) throw file_error(target_.string(), "cannot create the folder " + incoming_.string() + ": " + ec.message());
 }
 
 StagedFolder::~StagedFolder() {
   std::error_code ec;
-  if (!published_) std::filesystem::remove_all(staging_, ec);
+  if (published_) return;
+  fs::remove_all(incoming_, ec);
+  if (reveal_ != Reveal::AtEachCommit) fs::remove_all(ready_, ec);
 }
 
-// fsync of each file not synced before (an fsync of a clean file still costs
-// a system call or three), then of the hidden folder.
-void StagedFolder::sync_new_files() {
-  std::vector<std::string> fresh;
-  for (const auto& e : std::filesystem::directory_iterator(staging_)) {
-    const std::string name = e.path().filename().string();
-    if (e.is_regular_file() && !std::binary_search(synced_.begin(), synced_.end(), name)) fresh.push_back(name);
-  }
-  for (const std::string& name : fresh)
-    if (!fsync_path((staging_ / name).string()))
-      throw file_error((staging_ / name).string(), std::string("write failed on fsync: ") + std::strerror(errno));
-  if (!fsync_path(staging_.string()))
-    throw file_error(staging_.string(), std::string("cannot sync the folder: ") + std::strerror(errno));
-  synced_.insert(synced_.end(), fresh.begin(), fresh.end());
-  std::sort(synced_.begin(), synced_.end());
-}
-
-void StagedFolder::move_into_target() {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  if (!fs::exists(target_, ec)) {
-    fs::create_directory(target_, ec);
-    if (ec) throw file_error(target_.string(), "cannot create the folder: " + ec.message());
-  } else if (!fs::is_directory(target_, ec)) {
-    throw file_error(target_.string(), "exists and is not a folder");
-  }
-  for (const std::string& name : synced_) {
-    fs::rename(staging_ / name, target_ / name, ec);
-    if (ec) throw file_error((target_ / name).string(), "cannot move it here from " + staging_.string() + ": " + ec.message());
-  }
-  synced_.clear();
-  fsync_path(target_.string());  // the renames; best effort, as for files
-}
-
+// The files written since the last commit are all in incoming_: an fsync
+// each (the first commits the journal for all), then renamed on.
 void StagedFolder::commit() try {
-  sync_new_files();
-  if (reveal_ == Reveal::AtEachCommit) move_into_target();
+  for (const auto& e : fs::directory_iterator(incoming_))
+    if (e.is_regular_file() && !fsync_path(e.path().string()))
+      throw file_error(e.path().string(), std::string("write failed on fsync: ") + std::strerror(errno));
+  need_folder(ready_);
+  move_files(incoming_, ready_);
   last_commit_ = std::chrono::steady_clock::now();
-} catch (const std::filesystem::filesystem_error& e) {
+} catch (const fs::filesystem_error& e) {
   throw file_error(target_.string(), std::string("cannot commit the files: ") + e.what());
 }
 
@@ -180,19 +180,23 @@ void StagedFolder::commit_if_due(double seconds) {
 }
 
 void StagedFolder::publish() try {
-  sync_new_files();
+  commit();
   std::error_code ec;
-  if (reveal_ == Reveal::AtPublishReplacing) std::filesystem::remove_all(target_);
-  if (reveal_ != Reveal::AtEachCommit && !std::filesystem::exists(target_, ec)) {
-    std::filesystem::rename(staging_, target_, ec);
-    if (ec) throw file_error(target_.string(), "cannot move " + staging_.string() + " here: " + ec.message());
-  } else {
-    move_into_target();
-    std::filesystem::remove(staging_, ec);
+  fs::remove(incoming_, ec);
+  if (reveal_ != Reveal::AtEachCommit) {
+    if (reveal_ == Reveal::AtPublishReplacing) fs::remove_all(target_);
+    if (!fs::exists(target_, ec)) {
+      fs::rename(ready_, target_, ec);
+      if (ec) throw file_error(target_.string(), "cannot move " + ready_.string() + " here: " + ec.message());
+    } else {
+      need_folder(target_);
+      move_files(ready_, target_);
+      fs::remove(ready_, ec);
+    }
   }
   published_ = true;
-  fsync_path(parent_of(staging_.string()));  // the hidden folder's rename or removal
-} catch (const std::filesystem::filesystem_error& e) {
+  fsync_path(parent_of(target_.string()));  // the hidden folder's rename or removal
+} catch (const fs::filesystem_error& e) {
   throw file_error(target_.string(), std::string("cannot publish the folder: ") + e.what());
 }
 

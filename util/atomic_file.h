@@ -43,11 +43,13 @@ void write_atomic(const std::string& path, const std::string& bytes, Durability 
 // A folder output whose files appear only complete and on disk: they are
 // written into a hidden folder (with Durability::Deferred), and commit()
 // syncs those written since the last one (one journal commit for all, not
-// one a file). The hidden folder is inside `target` when that is a folder
-// to add to, else beside it (".<name>.partial-<pid>"): the same filesystem
-// either way, so moving is renaming. Destroyed unpublished, it removes the
-// hidden folder with what is in it. Files may be written from several
-// threads, but not while a commit or the publish runs.
+// one a file) and moves them on: into `target`, or into a second hidden
+// folder that publish() renames to `target`. The hidden folders are inside
+// `target` when that is a folder to add to, else beside it
+// (".<name>.partial-<pid>"): the same filesystem either way, so moving is
+// renaming. Destroyed unpublished, it removes the hidden folders with what
+// is in them. Files may be written from several threads, but not while a
+// commit or the publish runs.
 class StagedFolder {
  public:
   enum class Reveal {
@@ -55,13 +57,13 @@ class StagedFolder {
     AtPublishReplacing,  // the same, in place of what `target` held
     AtEachCommit,        // each commit moves its files into `target` (a long run's appear as it goes)
   };
-  StagedFolder(const std::filesystem::path& target, Reveal reveal);  // creates the hidden folder
+  StagedFolder(const std::filesystem::path& target, Reveal reveal);  // creates the hidden folder(s)
   ~StagedFolder();
   StagedFolder(const StagedFolder&) = delete;
   StagedFolder& operator=(const StagedFolder&) = delete;
 
-  // Where to write `name` before it is published.
-  std::string file(const std::string& name) const { return (staging_ / name).string(); }
+  // Where to write `name` before it is committed.
+  std::string file(const std::string& name) const { return (incoming_ / name).string(); }
   const std::filesystem::path& target() const { return target_; }
   // DataError naming what could not be synced or moved.
   void commit();
@@ -69,16 +71,14 @@ class StagedFolder {
   // so that syncing keeps up with a long run a batch at a time.
   void commit_if_due(double seconds = 0.25);
   // The last commit, all files in `target` (created when missing), and the
-  // hidden folder gone.
+  // hidden folders gone.
   void publish();
 
  private:
-  void sync_new_files();
-  void move_into_target();
-
-  std::filesystem::path target_, staging_;
+  std::filesystem::path target_;
   Reveal reveal_;
-  std::vector<std::string> synced_;  // names synced and still in the hidden folder, sorted
+  std::filesystem::path ready_;     // where commits move files: target_, or the folder published as it
+  std::filesystem::path incoming_;  // where files are written
   bool published_ = false;
   std::chrono::steady_clock::time_point last_commit_;
 };
