@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -92,6 +93,14 @@ int run_file(const Args& a, Upsampler& up) {
   return 0;
 }
 
+// A frame that failed: its error on a line of its own, and the run goes on.
+std::function<void(size_t, const std::string&)> report_skipped(Progress& line) {
+  return [&line](size_t, const std::string& why) {
+    line.finish();
+    std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
+  };
+}
+
 // A failed commit stops the run: it is not one frame's failure, the frames
 // before it are in it too.
 void commit_or_stop(StagedFolder& staged) {
@@ -138,8 +147,9 @@ int run_folder(const Args& a, Upsampler& up) {
   std::map<std::string, size_t> rows_from;  // how each file's rows were placed -> files
   StreamOptions so;
   so.batch = a.batch;
-  auto run_stream = [&] {
-    return upsample_stream(
+  StreamStats st;
+  try {
+    st = upsample_stream(
         up, files.size(),
         [&](size_t i) {
           std::string how;
@@ -153,20 +163,13 @@ int run_folder(const Args& a, Upsampler& up) {
           points += r.cloud.size();
           commit_or_stop(staged);
         },
-        [&](size_t, const std::string& why) {
-          line.finish();
-          std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
-        },
+        report_skipped(line),
         [&](const StreamStats& s) {
           if (!a.quiet)
             line.update(strprintf("upsample: %zu/%zu files, %zu failed, %.2f files/s", s.frames + s.failed,
                                   files.size(), s.failed, s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
         },
         so);
-  };
-  StreamStats st;
-  try {
-    st = run_stream();
   } catch (...) {
     staged.publish();  // the files finished before the error are kept
     throw;
@@ -203,10 +206,7 @@ int run_capture(const Args& a, Upsampler& up) {
         write_outputs(a, up, r, staged.file(strprintf("%06zu.", i) + fmt), Durability::Deferred);
         commit_or_stop(staged);
       },
-      [&](size_t, const std::string& why) {
-        line.finish();
-        std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
-      },
+      report_skipped(line),
       [&](const StreamStats& s) {
         if (!a.quiet)
           line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
