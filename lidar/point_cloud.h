@@ -29,6 +29,10 @@ struct PointCloud {
   bool has_time() const { return !time.empty(); }
 };
 
+// DataError unless `ring` (the cloud's own ring field, or one found for it)
+// has an entry for each point.
+void check_ring_field(const PointCloud& cloud, const std::vector<int>& ring);
+
 // Row-major rows x cols image, two channels. range in metres, 0 = no return.
 struct RangeImage {
   int rows = 0, cols = 0;

@@ -495,9 +495,7 @@ void place(const OnGrid& g, const SensorProfile& p, RangeImage& img, ProjectStat
 // Each point's image row from its ring (-1: not on this grid); ring_row's
 // DataError for the first point whose ring is not one of the sensor's.
 std::vector<int> rows_of_rings(const PointCloud& cloud, const SensorProfile& p, const std::vector<int>& ring_rows) {
-  if (cloud.ring.size() != cloud.size())
-    throw DataError("the ring field has " + std::to_string(cloud.ring.size()) + " entries for " +
-                    std::to_string(cloud.size()) + " points");
+  check_ring_field(cloud, cloud.ring);
   constexpr int kBad = -2;
   std::vector<int> table(ring_rows.empty() ? size_t(p.full_rows) : ring_rows.size());
   for (size_t r = 0; r < table.size(); ++r) table[r] = std::max(-1, ring_row(int(r), 0, p, ring_rows));

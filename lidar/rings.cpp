@@ -275,12 +275,6 @@ RingOrder rings_from_order(const PointCloud& cloud, const RingOrderOptions& opt)
 
 namespace {
 
-void check_ring_field(const PointCloud& cloud, const std::vector<int>& ring) {
-  if (ring.size() != cloud.size())
-    throw DataError("the ring field has " + std::to_string(ring.size()) + " entries for " +
-                    std::to_string(cloud.size()) + " points");
-}
-
 // The largest ring value; DataError naming the first point whose ring is
 // outside 0..65535. One pass the compiler vectorizes, the search only on failure.
 size_t checked_max_ring(const std::vector<int>& ring) {

@@ -457,7 +457,8 @@ TEST(Projection, RingFieldErrorsNameTheField) {
   bad.ring[5] = 64;
   tulip::testing::expect_error([&] { project(bad, p); }, "point 5 has ring 64", "outside 0..63 of profile pandar64");
   bad.ring.pop_back();
-  EXPECT_THROW(project(bad, p), DataError);
+  tulip::testing::expect_error([&] { project(bad, p); }, "the ring field has " + std::to_string(c.size() - 1),
+                               "entries for " + std::to_string(c.size()) + " points");
   // Rows by elevation on request need no ring; a ring map decides rows itself.
   ProjectOptions o;
   o.row_source = RowSource::Elevation;
