@@ -82,7 +82,7 @@ std::vector<std::string> write_scans(const SensorProfile& p, int n, int every, c
 }
 
 // Frame i's output, written as `tulip upsample` writes a folder's or a
-// capture's: into a StagedFolder, committed about once a second.
+// capture's: into a StagedFolder, committed every quarter second or so.
 void write_output(StagedFolder& out, size_t i, const UpsampleResult& r) {
   WriteOptions wo;
   wo.durability = Durability::Deferred;

@@ -140,7 +140,7 @@ int run_folder(const Args& a, Upsampler& up) {
   };
   // A batch at a time, written while the next is read and run
   // (infer/upsample_stream.h); the files are synced together and appear
-  // about once a second.
+  // about every 0.25 s.
   StagedFolder staged(a.output, StagedFolder::Reveal::AtEachCommit);
   size_t points = 0;
   Progress line;
