@@ -1,21 +1,10 @@
 #include "train/stop_policy.h"
 
 #include <algorithm>
-#include <atomic>
-#include <csignal>
+
+#include "util/stop_signal.h"
 
 namespace tulip {
-namespace {
-std::atomic<bool> g_stop{false};
-void on_signal(int) { g_stop = true; }
-}  // namespace
-
-void install_stop_handlers() {
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
-}
-bool stop_requested() { return g_stop; }
-void request_stop() { g_stop = true; }
 
 StopPolicy::StopPolicy(const TrainOptions& opt)
     : epochs_(opt.epochs),
@@ -36,7 +25,7 @@ bool StopPolicy::agreed_stop(Distributed& dist, const TrainState& st, bool bound
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
   const bool out_of_time = max_minutes_ > 0 && wall > max_minutes_ * 60;
   const bool out_of_steps = max_steps_ > 0 && st.global_step >= max_steps_;
-  const double want = dist.sum((g_stop || out_of_time || out_of_steps) ? 1.0 : 0.0);
+  const double want = dist.sum((stop_requested() || out_of_time || out_of_steps) ? 1.0 : 0.0);
   return want > 0 && boundary;
 }
 

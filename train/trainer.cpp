@@ -22,6 +22,7 @@
 #include "train/validation.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/stop_signal.h"
 
 namespace fs = std::filesystem;
 

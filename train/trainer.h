@@ -73,10 +73,7 @@ struct TrainResult {
 // Runs the loop on this process's rank of `dist`. Only rank 0 writes.
 TrainResult train(const TrainOptions& opt, Distributed& dist);
 
-// Installs SIGINT/SIGTERM handlers that ask the loop to stop after the
-// current step (it saves and returns with `interrupted`).
-void install_stop_handlers();
-bool stop_requested();
-void request_stop();
+// A stop request (util/stop_signal.h) ends the loop after the current step:
+// it saves and returns with `interrupted`.
 
 }  // namespace tulip

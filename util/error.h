@@ -21,6 +21,12 @@ struct OutputExists : UsageError {
   using UsageError::UsageError;
 };
 
+// The user stopped the run (SIGINT or SIGTERM, util/stop_signal.h); the CLI
+// exits 130, as a shell does for a process ended by SIGINT.
+struct Interrupted : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
 // "path: message", the form every file error takes.
 inline DataError file_error(const std::string& path, const std::string& msg) {
   return DataError(path + ": " + msg);

@@ -23,6 +23,7 @@
 #include "train/trainer.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/stop_signal.h"
 #include "util/progress.h"
 
 namespace fs = std::filesystem;

@@ -24,6 +24,7 @@
 #include "util/atomic_file.h"
 #include "util/config_file.h"
 #include "util/error.h"
+#include "util/stop_signal.h"
 
 namespace tulip::cli {
 namespace cmd_train {  // named per file: the CLI is a unity build

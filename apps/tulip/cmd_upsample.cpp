@@ -21,6 +21,7 @@
 #include "util/error.h"
 #include "util/png.h"
 #include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace tulip {
 namespace cmd_upsample {  // named per file: the CLI is a unity build
@@ -101,9 +102,11 @@ std::function<void(size_t, const std::string&)> report_skipped(Progress& line) {
   };
 }
 
-// A failed commit stops the run: it is not one frame's failure, the frames
-// before it are in it too.
+// After each frame: a stop request (SIGINT, SIGTERM) or a failed commit
+// stops the run (neither is that frame's failure: the frames before it are
+// in the commit too); else the frames so far are committed when due.
 void commit_or_stop(StagedFolder& staged) {
+  if (stop_requested()) throw Interrupted("a stop was requested");
   try {
     staged.commit_if_due();
   } catch (const DataError& e) {
@@ -149,6 +152,7 @@ int run_folder(const Args& a, Upsampler& up) {
   so.batch = a.batch;
   StreamStats st;
   try {
+    install_stop_handlers();
     st = upsample_stream(
         up, files.size(),
         [&](size_t i) {
@@ -170,6 +174,10 @@ int run_folder(const Args& a, Upsampler& up) {
                                   files.size(), s.failed, s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
         },
         so);
+  } catch (const Interrupted&) {
+    staged.publish();
+    line.finish();
+    throw Interrupted("the files finished so far are in " + a.output);
   } catch (...) {
     staged.publish();  // the files finished before the error are kept
     throw;
@@ -200,19 +208,26 @@ int run_capture(const Args& a, Upsampler& up) {
   Progress line;
   StreamOptions so;
   so.batch = a.batch;
-  const StreamStats st = upsample_capture(
-      up, a.input, opt,
-      [&](size_t i, const UpsampleResult& r) {
-        write_outputs(a, up, r, staged.file(strprintf("%06zu.", i) + fmt), Durability::Deferred);
-        commit_or_stop(staged);
-      },
-      report_skipped(line),
-      [&](const StreamStats& s) {
-        if (!a.quiet)
-          line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
-                                s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
-      },
-      so, &rows_from);
+  StreamStats st;
+  try {
+    install_stop_handlers();
+    st = upsample_capture(
+        up, a.input, opt,
+        [&](size_t i, const UpsampleResult& r) {
+          write_outputs(a, up, r, staged.file(strprintf("%06zu.", i) + fmt), Durability::Deferred);
+          commit_or_stop(staged);
+        },
+        report_skipped(line),
+        [&](const StreamStats& s) {
+          if (!a.quiet)
+            line.update(strprintf("upsample: %zu frames, %zu failed, %.2f frames/s", s.frames + s.failed, s.failed,
+                                  s.wall_s > 0 ? double(s.frames) / s.wall_s : 0.0));
+        },
+        so, &rows_from);
+  } catch (const Interrupted&) {
+    line.finish();
+    throw Interrupted("nothing written to " + staged.target().string() + " (a capture's frames appear all together)");
+  }
   if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
   const auto publish_start = std::chrono::steady_clock::now();
   staged.publish();

@@ -97,6 +97,9 @@ int main(int argc, char** argv) {
   } catch (const DataError& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 1;
+  } catch (const Interrupted& e) {
+    std::cerr << "stopped: " << e.what() << "\n";
+    return 130;
   } catch (const std::exception& e) {
     std::cerr << "error: " << e.what() << "\n";
     return 1;

@@ -136,6 +136,45 @@ TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
   EXPECT_EQ(names, (std::set<std::string>{"a.ply", "a_range.npy", "a_range.png", "b.ply", "b_range.npy", "b_range.png"}));
 }
 
+TEST_F(EndToEnd, UpsampleFolderStoppedBySigintKeepsTheFinishedFiles) {
+  // 1000 names for one scan (hard links): seconds of work with the shipped
+  // model, stopped as soon as the first results appear.
+  tulip::testing::Scratch in, out;
+  for (int i = 0; i < 1000; ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "s%04d.bin", i);
+    fs::create_hard_link(bins_[0], in / name);
+  }
+  const fs::path dense = out.path() / "dense";
+  const pid_t pid = tulip::testing::spawn_tulip(
+      {"upsample", "--input", in.str(), "--output", dense.string(), "--batch", "2", "--quiet"}, out / "log.txt");
+  auto results = [&] {
+    std::error_code ec;
+    size_t n = 0;
+    for (auto it = fs::directory_iterator(dense, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+      n += it->path().extension() == ".ply";
+    return n;
+  };
+  for (int k = 0; k < 3000 && results() == 0; ++k) ::usleep(10000);
+  ASSERT_GT(results(), 0u) << read_file(out / "log.txt");
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(tulip::testing::wait_exit(pid), 130) << read_file(out / "log.txt");
+  EXPECT_TRUE(contains(read_file(out / "log.txt"), "stopped: the files finished so far are in " + dense.string()))
+      << read_file(out / "log.txt");
+  // Whole results only, the first ones in order, and nothing hidden left.
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dense)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  ASSERT_FALSE(names.empty());
+  EXPECT_LT(names.size(), 1000u);
+  for (size_t i = 0; i < names.size(); ++i) {
+    char want[32];
+    std::snprintf(want, sizeof want, "s%04zu.ply", i);
+    EXPECT_EQ(names[i], want);
+  }
+  EXPECT_EQ(read_scan((dense / names.back()).string()).size(), read_scan((dense / names.front()).string()).size());
+}
+
 TEST_F(EndToEnd, UpsampleErrors) {
   tulip::testing::Scratch in, out;
   // Empty folder.

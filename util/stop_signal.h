@@ -1,0 +1,13 @@
+// SIGINT / SIGTERM as a request to stop: long runs (training, upsampling a
+// folder or a capture) check it between steps, finish what they hold and
+// return, instead of dying with their output half-written.
+#pragma once
+
+namespace tulip {
+
+// Installs handlers for SIGINT and SIGTERM that set the request.
+void install_stop_handlers();
+bool stop_requested();
+void request_stop();
+
+}  // namespace tulip
