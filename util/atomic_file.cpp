@@ -163,7 +163,9 @@ StagedFolder::~StagedFolder() {
 }
 
 // The files written since the last commit are all in incoming_: an fsync
-// each (the first commits the journal for all), then renamed on.
+// each, all before any rename (the first commits the journal for all of
+// them; a rename between two fsyncs would make the next one commit again),
+// then renamed on.
 void StagedFolder::commit() try {
   for (const auto& e : fs::directory_iterator(incoming_))
     if (e.is_regular_file() && !fsync_path(e.path().string()))

@@ -3,17 +3,18 @@
 // files are errors naming the path; a staged folder appears whole or not at all.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <string>
 #include <thread>
 
+#include "tests/support/scratch.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
 
 using namespace tulip;
+using tulip::testing::Scratch;
 namespace fs = std::filesystem;
 
 namespace {
@@ -35,25 +36,20 @@ size_t staging_left(const fs::path& dir) {
   return n;
 }
 
-fs::path scratch(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("tulip_test_atomic_file_" + std::to_string(getpid()));
-  fs::create_directories(d);
-  return d / name;
-}
-
 }  // namespace
 
 TEST(ReadFile, GivesEveryByteOfFilesOfAnySize) {
+  Scratch dir;
   for (size_t n : {size_t(0), size_t(1), size_t(4095), size_t(65536), size_t(3) << 20}) {
-    const std::string path = scratch("f" + std::to_string(n)).string(), want = bytes_of(n);
+    const std::string path = dir / ("f" + std::to_string(n)), want = bytes_of(n);
     write_atomic(path, want);
     EXPECT_EQ(read_file(path), want) << n << " bytes";
   }
 }
 
 TEST(ReadFile, ReadsPipesOfUnknownSize) {
-  const std::string path = scratch("fifo").string();
-  std::remove(path.c_str());
+  Scratch dir;
+  const std::string path = dir / "fifo";
   ASSERT_EQ(::mkfifo(path.c_str(), 0600), 0);
   const std::string want = bytes_of(300000);  // several chunks
   std::thread writer([&] {
@@ -69,9 +65,8 @@ TEST(ReadFile, ReadsPipesOfUnknownSize) {
 }
 
 TEST(ReadFile, FoldersAndMissingFilesAreErrorsNamingThePath) {
-  const fs::path dir = scratch("a_folder");
-  fs::create_directories(dir);
-  for (const std::string& p : {dir.string(), scratch("missing.bin").string()}) {
+  Scratch dir;
+  for (const std::string& p : {dir.str(), dir / "missing.bin"}) {
     try {
       read_file(p);
       ADD_FAILURE() << p << " was read";
@@ -79,7 +74,6 @@ TEST(ReadFile, FoldersAndMissingFilesAreErrorsNamingThePath) {
       EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
     }
   }
-  fs::remove_all(dir.parent_path());
 }
 
 TEST(WriteAtomic, WritesPiecesInOrderStraightFromTheirMemory) {
@@ -98,29 +92,25 @@ TEST(WriteAtomic, WritesPiecesInOrderStraightFromTheirMemory) {
       want += big;
     }
   }
-  const fs::path dir = scratch("pieces");
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  const std::string path = (dir / "out.bin").string();
+  Scratch dir;
+  const std::string path = dir / "out.bin";
   write_atomic(path, parts);
   EXPECT_TRUE(read_file(path) == want);
   write_atomic(path, std::vector<ByteSpan>{});  // nothing: an empty file replaces it
   EXPECT_EQ(read_file(path), "");
-  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 1);  // no temporaries
-  const std::string nowhere = (dir / "no/such/dir/out.bin").string();
+  EXPECT_EQ(dir.count(), 1u);  // no temporaries
+  const std::string nowhere = dir / "no/such/dir/out.bin";
   try {
     write_atomic(nowhere, parts);
     ADD_FAILURE() << nowhere << " was written";
   } catch (const DataError& e) {
     EXPECT_NE(std::string(e.what()).find(nowhere + ": cannot open for writing"), std::string::npos) << e.what();
   }
-  fs::remove_all(dir.parent_path());
 }
 
 TEST(StagedFolder, RevealedAtPublishANewTargetAppearsWhole) {
-  const fs::path dir = scratch("staged_new");
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
   const fs::path target = dir / "frames";
   const std::string a = bytes_of(70000), b = bytes_of(3);
   {
@@ -140,12 +130,11 @@ TEST(StagedFolder, RevealedAtPublishANewTargetAppearsWhole) {
   EXPECT_TRUE(read_file((target / "000000.bin").string()) == a);
   EXPECT_EQ(read_file((target / "000001.bin").string()), b);
   EXPECT_EQ(entries(dir), 1u);  // the hidden folder became the target
-  fs::remove_all(dir);
 }
 
 TEST(StagedFolder, RevealedAtEachCommitFilesAppearAsCommitted) {
-  const fs::path dir = scratch("staged_commits");
-  fs::remove_all(dir);
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
   fs::create_directories(dir / "out");
   StagedFolder staged(dir / "out", StagedFolder::Reveal::AtEachCommit);
   EXPECT_EQ(staging_left(dir / "out"), 1u);  // inside the existing folder: the same filesystem
@@ -162,13 +151,12 @@ TEST(StagedFolder, RevealedAtEachCommitFilesAppearAsCommitted) {
   EXPECT_EQ(read_file((dir / "out/c.ply").string()), "C");
   EXPECT_EQ(entries(dir / "out"), 3u);  // the hidden folder is gone
   EXPECT_EQ(entries(dir), 1u);
-  fs::remove_all(dir);
 }
 
 
 TEST(StagedFolder, PublishesIntoAnExistingFolderKeepingItsOtherFiles) {
-  const fs::path dir = scratch("staged_existing");
-  fs::remove_all(dir);
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
   fs::create_directories(dir / "frames");
   write_atomic((dir / "frames/000000.ply").string(), std::string("old"));
   write_atomic((dir / "frames/notes.txt").string(), std::string("mine"));
@@ -182,12 +170,11 @@ TEST(StagedFolder, PublishesIntoAnExistingFolderKeepingItsOtherFiles) {
   EXPECT_EQ(read_file((dir / "frames/notes.txt").string()), "mine");
   EXPECT_EQ(staging_left(dir), 0u);
   EXPECT_EQ(staging_left(dir / "frames"), 0u);
-  fs::remove_all(dir);
 }
 
 TEST(StagedFolder, RevealedReplacingTheOldFolderHoldsOnlyTheNewFiles) {
-  const fs::path dir = scratch("staged_replacing");
-  fs::remove_all(dir);
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
   fs::create_directories(dir / "train");
   write_atomic((dir / "train/00000000.npy").string(), std::string("old"));
   write_atomic((dir / "train/00000001.npy").string(), std::string("old too"));
@@ -199,13 +186,11 @@ TEST(StagedFolder, RevealedReplacingTheOldFolderHoldsOnlyTheNewFiles) {
   EXPECT_EQ(entries(dir / "train"), 1u);
   EXPECT_EQ(read_file((dir / "train/00000000.npy").string()), "new");
   EXPECT_EQ(entries(dir), 1u);
-  fs::remove_all(dir);
 }
 
 TEST(StagedFolder, LeavesNothingWhenNotPublishedOrWhenTheTargetIsAFile) {
-  const fs::path dir = scratch("staged_unpublished");
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
   {
     StagedFolder staged(dir / "frames", StagedFolder::Reveal::AtPublish);
     write_atomic(staged.file("000000.npy"), bytes_of(1000), Durability::Deferred);
@@ -228,5 +213,4 @@ TEST(StagedFolder, LeavesNothingWhenNotPublishedOrWhenTheTargetIsAFile) {
   }
   EXPECT_EQ(read_file((dir / "taken").string()), "a file");
   EXPECT_EQ(staging_left(dir), 0u);
-  fs::remove_all(dir);
 }
