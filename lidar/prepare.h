@@ -48,8 +48,8 @@ struct PrepareResult {
 };
 
 // Projects every planned scan with `profile` and writes the dataset under
-// `out`. Splits are built in out/.train.partial (etc.) and renamed into place
-// when complete, so a failure leaves no partial dataset. An existing train/
+// `out`. Splits are built in hidden folders (StagedFolder) and renamed into
+// place when all are complete, so a failure leaves no partial dataset. An existing train/
 // or val/ is replaced only with `force`. progress(done, total) is called from
 // worker threads under a lock.
 PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profile, const std::string& out, int threads,

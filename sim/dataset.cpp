@@ -5,6 +5,8 @@
 #include <cstdio>
 #include <exception>
 #include <filesystem>
+#include <map>
+#include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -90,23 +92,43 @@ nlohmann::json describe(const DatasetSpec& s) {
   return j;
 }
 
-void prepare_out_dir(const DatasetSpec& s) {
+// out_dir itself: made when missing; a non-empty one only with overwrite.
+void check_out_dir(const DatasetSpec& s) {
   const fs::path root(s.out_dir);
   std::error_code ec;
   if (fs::exists(root, ec) && !fs::is_directory(root, ec)) throw file_error(s.out_dir, "exists and is not a folder");
-  if (fs::exists(root, ec) && !fs::is_empty(root, ec)) {
-    if (!s.overwrite) throw OutputExists(s.out_dir + ": folder is not empty (replacing its dataset was not allowed)");
-    for (const char* sub : {"train", "val", "previews", "dataset.json"}) fs::remove_all(root / sub, ec);
-  }
-  for (const char* sub : {"train", "val"}) {
-    fs::create_directories(root / sub, ec);
-    if (ec) throw file_error((root / sub).string(), "cannot create folder: " + ec.message());
-  }
-  if (s.previews > 0) {
-    fs::create_directories(root / "previews", ec);
-    if (ec) throw file_error((root / "previews").string(), "cannot create folder: " + ec.message());
-  }
+  if (fs::exists(root, ec) && !fs::is_empty(root, ec) && !s.overwrite)
+    throw OutputExists(s.out_dir + ": folder is not empty (replacing its dataset was not allowed)");
+  fs::create_directories(root, ec);
+  if (ec) throw file_error(s.out_dir, "cannot create folder: " + ec.message());
 }
+
+// The dataset's folders (train, val, previews when asked for), each written
+// into a hidden folder and put in place of the old one only once every scan
+// is written: a run that fails or is killed leaves the old dataset.
+class StagedDataset {
+ public:
+  explicit StagedDataset(const DatasetSpec& s) : root_(s.out_dir), previews_(s.previews > 0) {
+    for (const char* name : {"train", "val", "previews"})
+      if (previews_ || std::string(name) != "previews")
+        folders_.emplace(name, std::make_unique<StagedFolder>(root_ / name, StagedFolder::Reveal::AtPublishReplacing));
+  }
+  std::string file(const std::string& folder, const std::string& name) const { return folders_.at(folder)->file(name); }
+  // dataset.json goes first (a dataset without it is not complete), then
+  // each folder replaces the old one; describe() is written last.
+  void publish(const std::string& description) {
+    std::error_code ec;
+    fs::remove(root_ / "dataset.json", ec);
+    for (auto& [name, folder] : folders_) folder->publish();
+    if (!previews_) fs::remove_all(root_ / "previews", ec);
+    write_atomic((root_ / "dataset.json").string(), description);
+  }
+
+ private:
+  fs::path root_;
+  bool previews_;
+  std::map<std::string, std::unique_ptr<StagedFolder>> folders_;
+};
 
 }  // namespace
 
@@ -141,11 +163,13 @@ std::vector<RangeImage> simulate_split(const DatasetSpec& spec, Split split, con
 
 void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
   check_spec(spec);
-  prepare_out_dir(spec);
+  check_out_dir(spec);
+  StagedDataset staged(spec);
   const RayTable rays = make_ray_table(spec.profile);
-  const fs::path root(spec.out_dir);
   const int total = spec.train + spec.val;
   const bool row0_bottom = spec.profile.rows_ascend();
+  WriteOptions deferred;
+  deferred.durability = Durability::Deferred;  // synced together when published
   parallel_scans(
       total, spec.threads,
       [&](int k) {
@@ -154,25 +178,25 @@ void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
         const uint64_t seed = scan_seed(spec.seed, split, i);
         char name[32];
         std::snprintf(name, sizeof name, "%08d.", i);
-        const fs::path file = root / split_name(split) / (name + spec.format);
+        const std::string file = staged.file(split_name(split), name + spec.format);
         RangeImage img;
         if (spec.format != "npy" && uses_lasers(rays, spec.sim)) {  // the lasers' own points, as the sensor's files
           const PointCloud cloud = simulate_sample_points(rays, spec.scene, spec.sim, seed);
-          write_scan(file.string(), cloud);
+          write_scan(file, cloud, deferred);
           img = project(cloud, spec.profile);
         } else {
           img = simulate_sample(rays, spec.scene, spec.sim, seed);
-          if (spec.format == "npy") write_range_image(file.string(), img);
-          else write_scan(file.string(), scan_points(img, spec.profile));
+          if (spec.format == "npy") write_range_image(file, img, Durability::Deferred);
+          else write_scan(file, scan_points(img, spec.profile), deferred);
         }
         if (k < spec.previews) {
           std::snprintf(name, sizeof name, "_%08d.png", i);
-          write_range_png((root / "previews" / (split_name(split) + std::string(name))).string(),
-                          img.range, img.rows, img.cols, spec.profile.max_range, row0_bottom);
+          write_range_png(staged.file("previews", split_name(split) + std::string(name)), img.range, img.rows,
+                          img.cols, spec.profile.max_range, row0_bottom, Durability::Deferred);
         }
       },
       progress);
-  write_atomic((root / "dataset.json").string(), describe(spec).dump(2) + "\n");
+  staged.publish(describe(spec).dump(2) + "\n");
 }
 
 }  // namespace tulip

@@ -45,9 +45,11 @@ using ProgressFn = std::function<void(const DatasetProgress&)>;
 // In memory: the scans of one split, as simulate_dataset would write them.
 std::vector<RangeImage> simulate_split(const DatasetSpec& spec, Split split, const ProgressFn& progress = {});
 
-// Writes the dataset (files atomically, dataset.json last). UsageError for a
-// bad spec or a non-empty out_dir without overwrite; DataError naming the
-// path when a file cannot be written.
+// Writes the dataset: train/, val/ and previews/ each appear whole, in place
+// of the old ones, once every scan is written, and dataset.json last (a run
+// that fails or is killed before then leaves the old dataset). UsageError
+// for a bad spec or a non-empty out_dir without overwrite; DataError naming
+// the path when a file cannot be written.
 void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress = {});
 
 }  // namespace tulip

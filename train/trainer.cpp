@@ -215,7 +215,10 @@ Trainer::Trainer(const TrainOptions& opt, Distributed& dist, const torch::Device
   dist_.broadcast(params);
   restore();
   flat_ = std::make_unique<FlatAdamW>(optim_);  // after the restore: it moves the restored state into its buffers
-  if (main_) write_run_json(opt_, dist_, autocast_on(opt_, device_));
+  if (main_) {
+    remove_abandoned_temporaries(opt_.out);  // checkpoints half-written by a killed run
+    write_run_json(opt_, dist_, autocast_on(opt_, device_));
+  }
   loader_ = std::make_unique<Loader>(*data_.train, loader_options(opt_, dist_));
   if (loader_->batches() == 0) throw DataError(opt_.data + ": no full batch per rank; lower the batch size");
   report_ = std::make_unique<TrainReport>(opt_, stop_, main_, loader_->batches());

@@ -2,16 +2,19 @@
 
 #include <fcntl.h>
 #include <limits.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <sstream>
+#include <utility>
 
 #include "util/error.h"
 
@@ -114,12 +117,53 @@ void write_atomic(const std::string& path, const std::string& bytes, Durability 
 namespace {
 namespace fs = std::filesystem;
 
-fs::path hidden_folder(const fs::path& target, StagedFolder::Reveal reveal) {
-  const std::string pid = std::to_string(::getpid());
+// This host's name as it may stand in a file name.
+std::string host_tag() {
+  char h[256] = {};
+  if (::gethostname(h, sizeof h - 1) != 0 || !h[0]) return "host";
+  std::string s(h);
+  for (char& c : s)
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '-' && c != '_') c = '_';
+  return s.substr(0, 64);
+}
+
+// Where the hidden folder goes and its name up to the pid: inside a target
+// folder to add to, else beside the target.
+std::pair<fs::path, std::string> staging_place(const fs::path& target, StagedFolder::Reveal reveal) {
   std::error_code ec;
-  if (reveal != StagedFolder::Reveal::AtPublishReplacing && fs::is_directory(target, ec))
-    return target / (".partial-" + pid);
-  return target.parent_path() / ("." + target.filename().string() + ".partial-" + pid);
+  const std::string tag = ".partial-" + host_tag() + "-";
+  if (reveal != StagedFolder::Reveal::AtPublishReplacing && fs::is_directory(target, ec)) return {target, tag};
+  return {target.parent_path(), "." + target.filename().string() + tag};
+}
+
+// Whether `digits` name a process that left its files behind: one gone
+// (SIGKILL, the OOM killer: no destructor ran), or an earlier one with this
+// process's pid (containers reuse pids). A running process's are its own.
+bool abandoned_by(const std::string& digits) {
+  if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) return false;
+  const pid_t pid = pid_t(std::stol(digits));
+  return pid == ::getpid() || (::kill(pid, 0) != 0 && errno == ESRCH);
+}
+
+using OwnerFn = std::function<std::string(const fs::directory_entry&)>;
+
+// Each entry of `dir` that `owner` maps to the digits of an abandoning pid
+// ("" for entries that are not of the kind), with what it holds.
+void remove_abandoned_entries(const fs::path& dir, const OwnerFn& owner) {
+  std::vector<fs::path> gone;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec))
+    if (abandoned_by(owner(*it))) gone.push_back(it->path());
+  for (const fs::path& p : gone) fs::remove_all(p, ec);
+}
+
+// Hidden folders of `prefix` + pid: they hold only files never committed.
+void remove_abandoned(const fs::path& dir, const std::string& prefix) {
+  remove_abandoned_entries(dir, [&](const fs::directory_entry& e) {
+    const std::string name = e.path().filename().string();
+    std::error_code ec;
+    return name.compare(0, prefix.size(), prefix) == 0 && e.is_directory(ec) ? name.substr(prefix.size()) : std::string();
+  });
 }
 
 // `dir` itself, made when missing (its parent exists); DataError otherwise.
@@ -147,7 +191,9 @@ void move_files(const fs::path& from, const fs::path& to) {
 
 StagedFolder::StagedFolder(const fs::path& target, Reveal reveal)
     : target_(target), reveal_(reveal), last_commit_(std::chrono::steady_clock::now()) {
-  const fs::path hidden = hidden_folder(target, reveal);
+  const auto [dir, prefix] = staging_place(target, reveal);
+  remove_abandoned(dir, prefix);
+  const fs::path hidden = dir / (prefix + std::to_string(::getpid()));
   ready_ = reveal == Reveal::AtEachCommit ? target : hidden;
   incoming_ = reveal == Reveal::AtEachCommit ? hidden : hidden / ".incoming";
   std::error_code ec;
@@ -200,6 +246,21 @@ void StagedFolder::publish() try {
   fsync_path(parent_of(target_.string()));  // the hidden folder's rename or removal
 } catch (const fs::filesystem_error& e) {
   throw file_error(target_.string(), std::string("cannot publish the folder: ") + e.what());
+}
+
+void remove_abandoned_temporaries(const fs::path& dir) {
+  remove_abandoned_entries(dir, [](const fs::directory_entry& e) {
+    const std::string name = e.path().filename().string();
+    const size_t tag = name.rfind(".tmp-");
+    std::error_code ec;
+    if (tag == std::string::npos || !e.is_regular_file(ec)) return std::string();
+    const std::string rest = name.substr(tag + 5);  // <pid>-<n>
+    const size_t dash = rest.find('-');
+    if (dash == std::string::npos || dash + 1 == rest.size() ||
+        rest.find_first_not_of("0123456789", dash + 1) != std::string::npos)
+      return std::string();
+    return rest.substr(0, dash);
+  });
 }
 
 // One read of the whole file into a string sized by fstat (a stream's

@@ -45,11 +45,13 @@ void write_atomic(const std::string& path, const std::string& bytes, Durability 
 // syncs those written since the last one (one journal commit for all, not
 // one a file) and moves them on: into `target`, or into a second hidden
 // folder that publish() renames to `target`. The hidden folders are inside
-// `target` when that is a folder to add to, else beside it
-// (".<name>.partial-<pid>"): the same filesystem either way, so moving is
-// renaming. Destroyed unpublished, it removes the hidden folders with what
-// is in them. Files may be written from several threads, but not while a
-// commit or the publish runs.
+// `target` when that is a folder to add to (".partial-<host>-<pid>"), else
+// beside it (".<name>.partial-<host>-<pid>"): the same filesystem either
+// way, so moving is renaming. Destroyed unpublished, it removes the hidden
+// folders with what is in them; those of a killed process are removed by
+// the next StagedFolder of the same target on that host. One StagedFolder
+// per target at a time in a process. Files may be written from several
+// threads, but not while a commit or the publish runs.
 class StagedFolder {
  public:
   enum class Reveal {
@@ -82,6 +84,12 @@ class StagedFolder {
   bool published_ = false;
   std::chrono::steady_clock::time_point last_commit_;
 };
+
+// Removes the temporaries write_atomic left in `dir` ("<name>.tmp-<pid>-<n>")
+// when its process was killed mid-write: those of processes that are gone,
+// and those of this process's pid (an earlier process had it, as in
+// containers), so call it before this process writes into `dir`.
+void remove_abandoned_temporaries(const std::filesystem::path& dir);
 
 // Read a whole file; DataError naming the path when it cannot be read.
 std::string read_file(const std::string& path);

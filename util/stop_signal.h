@@ -5,7 +5,8 @@
 
 namespace tulip {
 
-// Installs handlers for SIGINT and SIGTERM that set the request.
+// Installs handlers for SIGINT and SIGTERM that set the request (and say so
+// on stderr); a second signal ends the process at once.
 void install_stop_handlers();
 bool stop_requested();
 void request_stop();

@@ -226,7 +226,7 @@ int run_capture(const Args& a, Upsampler& up) {
         so, &rows_from);
   } catch (const Interrupted&) {
     line.finish();
-    throw Interrupted("nothing written to " + staged.target().string() + " (a capture's frames appear all together)");
+    throw cli::capture_stopped(staged.target());
   }
   if (st.frames == 0) throw file_error(a.input, "no frame could be upsampled (" + std::to_string(st.failed) + " failed)");
   const auto publish_start = std::chrono::steady_clock::now();

@@ -6,6 +6,7 @@
 
 #include "lidar/formats/capture.h"
 #include "util/error.h"
+#include "util/stop_signal.h"
 
 namespace tulip::cli {
 namespace convert_capture_impl {  // named per file: the CLI is a unity build
@@ -76,7 +77,8 @@ int to_file(const CaptureConvertArgs& a, const CaptureOptions& opt, const std::s
 }
 
 // Every frame goes to a hidden folder beside `out` first, so a capture that
-// turns out damaged halfway leaves nothing behind.
+// turns out damaged halfway, or a run stopped by SIGINT / SIGTERM, leaves
+// nothing behind.
 int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std::string& in, const std::string& out,
               const WriteOptions& wo, bool npy_points) {
   if (a.frame >= 0) throw UsageError("--frame picks one frame for a file output; " + out + " is a folder");
@@ -87,7 +89,9 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
   deferred.durability = Durability::Deferred;
   size_t n = 0;
   uint64_t first_id = 0, last_id = 0;
+  install_stop_handlers();
   const CaptureStats st = read_capture(in, opt, [&](CaptureFrame& f) {
+    if (stop_requested()) throw capture_stopped(staged.target());
     char name[32];
     std::snprintf(name, sizeof name, "%06zu", n);
     write_frame(staged.file(name + ext), f, deferred, npy_points);
@@ -96,6 +100,7 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
     last_id = f.frame_id;
     return true;
   });
+  if (stop_requested()) throw capture_stopped(staged.target());
   if (n == 0) throw file_error(in, no_frame(st));
   staged.publish();
   char last[32];
@@ -106,6 +111,10 @@ int to_folder(const CaptureConvertArgs& a, const CaptureOptions& opt, const std:
 }
 
 }  // namespace convert_capture_impl
+
+Interrupted capture_stopped(const std::filesystem::path& target) {
+  return Interrupted("nothing written to " + target.string() + " (a capture's frames appear all together)");
+}
 
 std::filesystem::path folder_target(const std::string& out) {
   std::filesystem::path target(out);

@@ -9,6 +9,7 @@
 
 #include "lidar/formats/capture.h"  // is_capture_path
 #include "lidar/scan_io.h"
+#include "util/error.h"  // Interrupted
 
 namespace tulip::cli {
 
@@ -26,6 +27,9 @@ void add_capture_options(CLI::App& app, CaptureConvertArgs& a);
 // A folder output (written whole, through a StagedFolder): `out` without a
 // trailing slash.
 std::filesystem::path folder_target(const std::string& out);
+// What a capture run stopped by SIGINT / SIGTERM reports: its staged frames
+// are removed, none reach `target`.
+Interrupted capture_stopped(const std::filesystem::path& target);
 
 // The reader's options of a capture input `in` (UsageError for what does not fit).
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols);

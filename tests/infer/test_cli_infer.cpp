@@ -136,27 +136,39 @@ TEST_F(EndToEnd, UpsampleFolderReportsBadFilesAndGoesOn) {
   EXPECT_EQ(names, (std::set<std::string>{"a.ply", "a_range.npy", "a_range.png", "b.ply", "b_range.npy", "b_range.png"}));
 }
 
-TEST_F(EndToEnd, UpsampleFolderStoppedBySigintKeepsTheFinishedFiles) {
-  // 1000 names for one scan (hard links): seconds of work with the shipped
-  // model, stopped as soon as the first results appear.
-  tulip::testing::Scratch in, out;
+namespace {
+
+// .ply results in `dense` so far.
+size_t results_in(const fs::path& dense) {
+  std::error_code ec;
+  size_t n = 0;
+  for (auto it = fs::directory_iterator(dense, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+    n += it->path().extension() == ".ply";
+  return n;
+}
+
+// `tulip upsample` of 1000 names for one scan (hard links: seconds of work
+// with the shipped model) into `dense`, returned once the first results appear.
+pid_t long_upsample(const std::string& scan, const tulip::testing::Scratch& in, const fs::path& dense,
+                    const std::string& log) {
   for (int i = 0; i < 1000; ++i) {
     char name[16];
     std::snprintf(name, sizeof name, "s%04d.bin", i);
-    fs::create_hard_link(bins_[0], in / name);
+    fs::create_hard_link(scan, in / name);
   }
-  const fs::path dense = out.path() / "dense";
   const pid_t pid = tulip::testing::spawn_tulip(
-      {"upsample", "--input", in.str(), "--output", dense.string(), "--batch", "2", "--quiet"}, out / "log.txt");
-  auto results = [&] {
-    std::error_code ec;
-    size_t n = 0;
-    for (auto it = fs::directory_iterator(dense, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
-      n += it->path().extension() == ".ply";
-    return n;
-  };
-  for (int k = 0; k < 3000 && results() == 0; ++k) ::usleep(10000);
-  ASSERT_GT(results(), 0u) << read_file(out / "log.txt");
+      {"upsample", "--input", in.str(), "--output", dense.string(), "--batch", "2", "--quiet"}, log);
+  for (int k = 0; k < 3000 && results_in(dense) == 0; ++k) ::usleep(10000);
+  return pid;
+}
+
+}  // namespace
+
+TEST_F(EndToEnd, UpsampleFolderStoppedBySigintKeepsTheFinishedFiles) {
+  tulip::testing::Scratch in, out;
+  const fs::path dense = out.path() / "dense";
+  const pid_t pid = long_upsample(bins_[0], in, dense, out / "log.txt");
+  ASSERT_GT(results_in(dense), 0u) << read_file(out / "log.txt");
   ::kill(pid, SIGINT);
   EXPECT_EQ(tulip::testing::wait_exit(pid), 130) << read_file(out / "log.txt");
   EXPECT_TRUE(contains(read_file(out / "log.txt"), "stopped: the files finished so far are in " + dense.string()))
@@ -173,6 +185,28 @@ TEST_F(EndToEnd, UpsampleFolderStoppedBySigintKeepsTheFinishedFiles) {
     EXPECT_EQ(names[i], want);
   }
   EXPECT_EQ(read_scan((dense / names.back()).string()).size(), read_scan((dense / names.front()).string()).size());
+}
+
+// SIGKILL (or the OOM killer) leaves the run's hidden folder of files not
+// yet committed; the next run into the same folder removes it.
+TEST_F(EndToEnd, UpsampleFolderKilledOutrightIsTidiedByTheNextRun) {
+  tulip::testing::Scratch in, out, small;
+  const fs::path dense = out.path() / "dense";
+  const pid_t pid = long_upsample(bins_[0], in, dense, out / "log.txt");
+  ASSERT_GT(results_in(dense), 0u) << read_file(out / "log.txt");
+  ::kill(pid, SIGKILL);
+  tulip::testing::wait_exit(pid);
+  auto hidden = [&] {
+    size_t n = 0;
+    for (const auto& e : fs::directory_iterator(dense)) n += e.path().filename().string().rfind(".partial-", 0) == 0;
+    return n;
+  };
+  EXPECT_EQ(hidden(), 1u);
+  fs::copy_file(bins_[1], small / "t.bin");
+  const CliRun r = tulip_cli("upsample --input " + small.str() + " --output " + dense.string() + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(hidden(), 0u);
+  EXPECT_GT(read_scan((dense / "t.ply").string()).size(), 0u);
 }
 
 TEST_F(EndToEnd, UpsampleErrors) {

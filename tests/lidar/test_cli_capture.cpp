@@ -1,8 +1,14 @@
 // `tulip convert CAPTURE.pcap ...` through the binary: one frame, a folder of
 // frames, and failures that leave nothing behind.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <filesystem>
+#include <set>
+#include <thread>
 
 #include "lidar/formats/capture.h"
 #include "lidar/npy.h"
@@ -216,4 +222,150 @@ TEST(CliCapture, UpsampleACaptureAsItsFramesInFiles) {
     EXPECT_EQ(e.path().filename().string().find(".cut.partial"), std::string::npos) << e.path();
   // A capture without its sensor is a usage error.
   EXPECT_EQ(tulip_cli("upsample --input " + (dir / "v.pcap") + " --out " + (dir / "x")).code, 2);
+}
+
+namespace {
+
+// Opens the FIFO `path` for writing once a reader has it open (false after
+// `seconds`, so a reader that never comes cannot hang the test).
+int open_fifo_writer(const std::string& path, double seconds) {
+  for (int k = 0; k < int(seconds * 100); ++k) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_NONBLOCK);
+    if (fd >= 0) {
+      ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) & ~O_NONBLOCK);
+      return fd;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return -1;
+}
+
+bool write_fd(int fd, const std::string& bytes) {
+  for (size_t done = 0; done < bytes.size();) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n <= 0) return false;
+    done += size_t(n);
+  }
+  return true;
+}
+
+// Files of the hidden folders a run stages `target` in (beside it).
+size_t staged_files(const fs::path& target) {
+  size_t n = 0;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(target.parent_path(), ec))
+    if (e.path().filename().string().rfind("." + target.filename().string() + ".partial-", 0) == 0)
+      for (auto it = fs::recursive_directory_iterator(e.path(), ec); !ec && it != fs::recursive_directory_iterator();
+           it.increment(ec))
+        n += it->is_regular_file();
+  return n;
+}
+
+// A VLP-16 capture of 14 turns, and where its first six frames are complete
+// (the packet that starts the seventh).
+struct LongCapture {
+  std::string bytes;
+  size_t first_part = 0;
+};
+LongCapture long_capture() {
+  VeloSpec s;
+  s.model = VelodyneModel::Vlp16, s.mode = 0x37, s.step = 40, s.start = 0;
+  const int turn = 36000 / s.step / 12;  // packets
+  s.packets = 14 * turn;
+  PcapBuilder b;
+  LongCapture c;
+  for (int p = 0; p < s.packets; ++p) {
+    b.datagram(velodyne_packet(s, p), 2368, 1000);
+    if (p == 6 * turn) c.first_part = b.bytes.size();
+  }
+  c.bytes = b.bytes;
+  return c;
+}
+
+// `args` reading the FIFO dir/v.pcap, fed the capture's first part; the
+// pid once the run has staged `files` files of `frames`, the FIFO's fd in `fd`.
+pid_t start_on_fifo(const Scratch& dir, const std::vector<std::string>& args, const LongCapture& cap,
+                    const fs::path& frames, size_t files, int& fd) {
+  ::signal(SIGPIPE, SIG_IGN);  // a reader gone early fails the writes, not the test
+  EXPECT_EQ(::mkfifo((dir / "v.pcap").c_str(), 0600), 0);
+  const pid_t pid = spawn_tulip(args, dir / "log.txt");
+  fd = open_fifo_writer(dir / "v.pcap", 60);
+  EXPECT_GE(fd, 0) << read_file(dir / "log.txt");
+  EXPECT_TRUE(write_fd(fd, cap.bytes.substr(0, cap.first_part)));
+  for (int k = 0; k < 6000 && staged_files(frames) < files; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  EXPECT_GE(staged_files(frames), files) << read_file(dir / "log.txt");
+  return pid;
+}
+
+std::set<std::string> names_in(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+
+}  // namespace
+
+// SIGINT while a capture is read (from a FIFO, so the stop comes in the
+// middle for certain): convert and upsample both exit 130 saying nothing was
+// written, and leave neither the folder nor its staging.
+TEST(CliCapture, StoppedBySigintWritesNothing) {
+  const LongCapture cap = long_capture();
+  for (const std::string cmd : {"convert", "upsample"}) {
+    Scratch dir;
+    const fs::path frames = dir.path() / "frames";
+    const std::string fifo = dir / "v.pcap";
+    const std::vector<std::string> args =
+        cmd == "convert" ? std::vector<std::string>{"convert", fifo, frames.string() + "/", "--sensor", "vlp16"}
+                         : std::vector<std::string>{"upsample", "--input", fifo, "--sensor", "vlp16", "--out",
+                                                    frames.string(), "--batch", "2", "--quiet"};
+    int fd = -1;
+    const pid_t pid = start_on_fifo(dir, args, cap, frames, 1, fd);
+    ::kill(pid, SIGINT);
+    write_fd(fd, cap.bytes.substr(cap.first_part));  // the rest, for a run still reading (one that stopped does not)
+    ::close(fd);
+    EXPECT_EQ(wait_exit(pid), 130) << cmd;
+    const std::string log = read_file(dir / "log.txt");
+    EXPECT_NE(log.find("stopped: nothing written to " + frames.string()), std::string::npos) << cmd << ": " << log;
+    EXPECT_EQ(names_in(dir.path()), (std::set<std::string>{"log.txt", "v.pcap"})) << cmd;  // no frames/, no staging
+  }
+}
+
+// A second SIGINT quits at once (the run here waits for input that does
+// not come); the staging it leaves is removed by the next run of that
+// output on this host.
+TEST(CliCapture, SecondSigintQuitsAtOnceAndTheNextRunTidiesUp) {
+  const LongCapture cap = long_capture();
+  Scratch dir;
+  const fs::path frames = dir.path() / "frames";
+  int fd = -1;
+  // All six frames of the first part staged: the run then waits for more.
+  const pid_t pid = start_on_fifo(dir, {"convert", dir / "v.pcap", frames.string() + "/", "--sensor", "vlp16"}, cap,
+                                  frames, 6, fd);
+  ::kill(pid, SIGINT);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  int status = 0;
+  EXPECT_EQ(::waitpid(pid, &status, WNOHANG), 0);  // still waiting for the next frame
+  ::kill(pid, SIGINT);
+  bool ended = false;
+  for (int k = 0; k < 1000 && !ended; ++k) {
+    ended = ::waitpid(pid, &status, WNOHANG) == pid;
+    if (!ended) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  if (!ended) {  // still waiting after 10 s: the second SIGINT did nothing
+    ::kill(pid, SIGKILL);
+    ::waitpid(pid, &status, 0);
+  }
+  ASSERT_TRUE(ended) << read_file(dir / "log.txt");
+  EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGINT) << status;
+  ::close(fd);
+  EXPECT_NE(read_file(dir / "log.txt").find("stopping after the work in hand"), std::string::npos)
+      << read_file(dir / "log.txt");
+  EXPECT_GT(staged_files(frames), 0u);
+  fs::remove(dir / "v.pcap");
+  write_bytes(dir / "v.pcap", cap.bytes);
+  const CliRun r = tulip_cli("convert " + (dir / "v.pcap") + " " + frames.string() + "/ --sensor vlp16");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(staged_files(frames), 0u);
+  EXPECT_EQ(names_in(dir.path()), (std::set<std::string>{"frames", "log.txt", "v.pcap"}));
+  EXPECT_EQ(names_in(frames).size(), 14u) << r.out;  // a frame a turn
 }

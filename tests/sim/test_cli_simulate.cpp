@@ -1,12 +1,17 @@
-// `tulip simulate` end to end through the binary (skipped when the CLI has
-// not been built, e.g. a test_sim-only build).
+// `tulip simulate` end to end through the binary (failing with a note when
+// the CLI has not been built, e.g. a test_sim-only build).
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <unistd.h>
+
 #include <filesystem>
+#include <set>
 #include <string>
 
 #include "tests/support/cli.h"
 #include "tests/support/scratch.h"
+#include "util/atomic_file.h"
 
 namespace fs = std::filesystem;
 
@@ -18,6 +23,20 @@ fs::path fresh_dir(const std::string& name) {
   fs::path d = tulip::testing::fresh_path("cli_sim_" + name);
   fs::remove_all(d);
   return d;
+}
+
+// Names in `dir`, and of the hidden folders among them the regular files.
+std::set<std::string> names_in(const fs::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
+size_t staged_files(const fs::path& dir) {
+  size_t n = 0;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().find(".partial-") != std::string::npos)
+      for (const auto& f : fs::recursive_directory_iterator(e.path())) n += f.is_regular_file();
+  return n;
 }
 
 }  // namespace
@@ -55,4 +74,30 @@ TEST(SimCli, UnwritableOutputIsADataError) {
   { std::FILE* f = std::fopen(file.c_str(), "w"); std::fputs("x", f); std::fclose(f); }
   EXPECT_EQ(run("simulate --out " + file.string() + " --train 1"), 1);
   fs::remove(file);
+}
+
+// A replacing run killed outright (SIGKILL) leaves the old dataset as it
+// was, beside a hidden folder the next run into that folder removes.
+TEST(SimCli, KilledWhileReplacingKeepsTheOldDataset) {
+  tulip::testing::Scratch dir;
+  const fs::path out = dir.path() / "ds";
+  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 2 --val 1 --seed 3 --quiet"), 0);
+  const std::string scan = tulip::read_file((out / "train/00000001.npy").string());
+  const std::string about = tulip::read_file((out / "dataset.json").string());
+  const pid_t pid = tulip::testing::spawn_tulip({"simulate", "--profile", "kitti", "--out", out.string(), "--train",
+                                                 "400", "--seed", "4", "--threads", "1", "--force", "--quiet"},
+                                                dir / "log.txt");
+  for (int k = 0; k < 6000 && staged_files(out) == 0; ++k) ::usleep(10000);
+  ASSERT_GT(staged_files(out), 0u) << tulip::read_file(dir / "log.txt");
+  ::kill(pid, SIGKILL);
+  tulip::testing::wait_exit(pid);
+  EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy", "00000001.npy"}));
+  EXPECT_EQ(tulip::read_file((out / "train/00000001.npy").string()), scan);
+  EXPECT_EQ(tulip::read_file((out / "dataset.json").string()), about);
+  EXPECT_TRUE(fs::exists(out / "val/00000000.npy"));
+  EXPECT_GT(staged_files(out), 0u);
+  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --val 1 --seed 5 --force --quiet"), 0);
+  EXPECT_EQ(staged_files(out), 0u);
+  EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
+  EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
 }

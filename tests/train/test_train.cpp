@@ -2,9 +2,12 @@
 
 #include <sys/resource.h>
 #include <sys/statvfs.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <csignal>
+#include <fstream>
 #include <random>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -322,11 +325,17 @@ TEST(Train, SigkillAtTwentyMomentsAlwaysLeavesAResumableCheckpoint) {
   std::printf("20 kills: last.pth at global step %lld, %d kills left a temporary file (mid-write)\n",
               (long long)step, during_write);
   ASSERT_GT(step, 0) << "no kill came after the first save";
-  // A final resume continues from the last kept step and finishes its steps.
+  // A final resume continues from the last kept step and finishes its steps,
+  // removing what killed writes left (one planted for certain).
+  const pid_t gone = ::fork();
+  if (gone == 0) ::_exit(0);
+  ::waitpid(gone, nullptr, 0);
+  { std::ofstream((dir / "run" / ("last.pth.tmp-" + std::to_string(gone) + "-0")).string()) << "half"; }
   auto a = args;
   a.insert(a.end(), {"--resume", (dir / "run").string(), "--max-steps", std::to_string(step + 3)});
   ASSERT_EQ(run_tulip(a, (dir / "final.txt").string()), 0) << slurp((dir / "final.txt").string());
   EXPECT_EQ(global_step(last), step + 3);
+  EXPECT_FALSE(has_temporary(dir / "run"));
 }
 
 // A run whose disk fills up stops with a clear error naming the file, and

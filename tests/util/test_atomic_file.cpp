@@ -3,9 +3,12 @@
 // files are errors naming the path; a staged folder appears whole or not at all.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -34,6 +37,30 @@ size_t staging_left(const fs::path& dir) {
   size_t n = 0;
   for (const auto& e : fs::directory_iterator(dir)) n += e.path().filename().string().find(".partial-") != std::string::npos;
   return n;
+}
+
+// The hidden folder a StagedFolder of `target` uses, up to its pid
+// (".partial-<host>-" inside a folder, ".<name>.partial-<host>-" beside).
+std::string staging_prefix(const fs::path& target, StagedFolder::Reveal reveal) {
+  StagedFolder probe(target, reveal);
+  fs::path hidden = fs::path(probe.file("x")).parent_path();
+  if (reveal != StagedFolder::Reveal::AtEachCommit) hidden = hidden.parent_path();  // files go to hidden/.incoming
+  const std::string name = hidden.filename().string(), pid = std::to_string(::getpid());
+  EXPECT_EQ(name.substr(name.size() - pid.size()), pid) << name;
+  return name.substr(0, name.size() - pid.size());
+}
+
+// A pid no process has: a child's, once it has exited and been reaped.
+pid_t dead_pid() {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ::waitpid(child, nullptr, 0);
+  return child;
+}
+
+void put(const fs::path& file, const std::string& bytes) {
+  fs::create_directories(file.parent_path());
+  write_atomic(file.string(), bytes);
 }
 
 }  // namespace
@@ -153,7 +180,6 @@ TEST(StagedFolder, RevealedAtEachCommitFilesAppearAsCommitted) {
   EXPECT_EQ(entries(dir), 1u);
 }
 
-
 TEST(StagedFolder, PublishesIntoAnExistingFolderKeepingItsOtherFiles) {
   Scratch scratch;
   const fs::path& dir = scratch.path();
@@ -213,4 +239,61 @@ TEST(StagedFolder, LeavesNothingWhenNotPublishedOrWhenTheTargetIsAFile) {
   }
   EXPECT_EQ(read_file((dir / "taken").string()), "a file");
   EXPECT_EQ(staging_left(dir), 0u);
+}
+
+// A run killed outright (SIGKILL, the OOM killer) leaves its hidden folder;
+// the next run on the same target removes it, and one left by an earlier
+// process with this one's pid, but not a running process's.
+TEST(StagedFolder, RemovesTheStagingOfKilledRunsOnly) {
+  Scratch scratch;
+  const fs::path& dir = scratch.path();
+  const fs::path out = dir / "out";
+  fs::create_directories(out);
+  const std::string inside = staging_prefix(out, StagedFolder::Reveal::AtEachCommit);
+  const std::string dead = std::to_string(dead_pid()), running = std::to_string(::getppid());
+  put(out / (inside + dead) / "a.ply", "killed");
+  put(out / (inside + std::to_string(::getpid())) / "old.ply", "an earlier process of this pid");
+  put(out / (inside + running) / "b.ply", "running");
+  put(out / (".partial-elsewhere-" + dead) / "c.ply", "another host's");
+  {
+    StagedFolder staged(out, StagedFolder::Reveal::AtEachCommit);
+    write_atomic(staged.file("new.ply"), std::string("new"), Durability::Deferred);
+    EXPECT_FALSE(fs::exists(out / (inside + dead)));
+    staged.publish();
+  }
+  EXPECT_EQ(read_file((out / "new.ply").string()), "new");
+  EXPECT_FALSE(fs::exists(out / "old.ply"));
+  EXPECT_EQ(read_file((out / (inside + running) / "b.ply").string()), "running");
+  EXPECT_EQ(read_file((out / (".partial-elsewhere-" + dead) / "c.ply").string()), "another host's");
+  EXPECT_EQ(entries(out), 3u);
+
+  const fs::path frames = dir / "frames";  // not there yet: staged beside it
+  const std::string beside = staging_prefix(frames, StagedFolder::Reveal::AtPublish);
+  EXPECT_EQ(beside.rfind(".frames.partial-", 0), 0u) << beside;
+  put(dir / (beside + dead) / ".incoming/000000.ply", "killed");
+  {
+    StagedFolder staged(frames, StagedFolder::Reveal::AtPublish);
+    write_atomic(staged.file("000000.ply"), std::string("new"), Durability::Deferred);
+    staged.publish();
+  }
+  EXPECT_EQ(entries(frames), 1u);
+  EXPECT_EQ(read_file((frames / "000000.ply").string()), "new");
+  EXPECT_EQ(staging_left(dir), 0u);
+}
+
+// Temporaries of writes killed midway: removed when their process is gone
+// or had this pid; a running process's, and other names, are left.
+TEST(RemoveAbandonedTemporaries, RemovesOnlyThoseOfKilledWrites) {
+  Scratch dir;
+  const std::string dead = std::to_string(dead_pid()), running = std::to_string(::getppid());
+  const std::string own = std::to_string(::getpid());
+  for (const std::string& name : {"last.pth.tmp-" + dead + "-0", "last.pth.tmp-" + own + "-3", "last.pth.tmp-" + running + "-1",
+                                  std::string("last.pth"), std::string("notes.tmp-x"), "log.tmp-" + dead})
+    put(dir.path() / name, "x");
+  fs::create_directories(dir.path() / ("kept.tmp-" + dead + "-0"));  // a folder is not a temporary
+  remove_abandoned_temporaries(dir.path());
+  std::set<std::string> left;
+  for (const auto& e : fs::directory_iterator(dir.path())) left.insert(e.path().filename().string());
+  EXPECT_EQ(left, (std::set<std::string>{"last.pth", "last.pth.tmp-" + running + "-1", "notes.tmp-x", "log.tmp-" + dead,
+                                         "kept.tmp-" + dead + "-0"}));
 }
