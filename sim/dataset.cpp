@@ -114,8 +114,9 @@ class StagedDataset {
         folders_.emplace(name, std::make_unique<StagedFolder>(root_ / name, StagedFolder::Reveal::AtPublishReplacing));
   }
   std::string file(const std::string& folder, const std::string& name) const { return folders_.at(folder)->file(name); }
-  // dataset.json goes first (a dataset without it is not complete), then
-  // each folder replaces the old one; describe() is written last.
+  // The old dataset.json goes first (a dataset without one is not
+  // complete), then each folder replaces the old one, then the new
+  // description is written.
   void publish(const std::string& description) {
     std::error_code ec;
     fs::remove(root_ / "dataset.json", ec);
