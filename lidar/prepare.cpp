@@ -19,6 +19,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/parallel_for.h"
+#include "util/stop_signal.h"
 
 namespace fs = std::filesystem;
 
@@ -252,6 +253,10 @@ class StagedSplits {
   std::map<std::string, std::unique_ptr<StagedFolder>> splits_;
 };
 
+Interrupted prepare_stopped(const std::string& out) {
+  return Interrupted(out + " is as it was (its splits are replaced only once complete)");
+}
+
 void check_val_every(int val_every) {
   if (val_every < 0) throw UsageError("the val split's spacing must be >= 0, got " + std::to_string(val_every));
 }
@@ -315,6 +320,7 @@ PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profil
   std::mutex mu;
   size_t done = 0;
   parallel_for_each(jobs.size(), std::max(1, threads), [&](size_t j) {
+    if (stop_requested()) throw prepare_stopped(out);
     write_range_image(jobs[j].dst, project_source(read_scan(*jobs[j].src, plan.read), profile, *jobs[j].src),
                       Durability::Deferred);
     std::lock_guard<std::mutex> lock(mu);
@@ -338,6 +344,7 @@ PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureO
   StagedSplits staged(out, names, force);
   size_t frames = 0, train = 0, val = 0;
   read_capture(pcap, capture, [&](CaptureFrame& f) {
+    if (stop_requested()) throw prepare_stopped(out);
     const std::string source = pcap + " (frame " + std::to_string(f.frame_id) + ")";
     const bool to_val = is_val_frame(frames++, val_every);
     const std::string dst = to_val ? staged.file("val", val++) : staged.file("train", train++);

@@ -49,15 +49,16 @@ struct PrepareResult {
 
 // Projects every planned scan with `profile` and writes the dataset under
 // `out`. Splits are built in hidden folders (StagedFolder) and renamed into
-// place when all are complete, so a failure leaves no partial dataset. An existing train/
-// or val/ is replaced only with `force`. progress(done, total) is called from
-// worker threads under a lock.
+// place when all are complete, so a failure, or a stop requested
+// (util/stop_signal.h: Interrupted), leaves no partial dataset. An existing
+// train/ or val/ is replaced only with `force`. progress(done, total) is
+// called from worker threads under a lock.
 PrepareResult build_dataset(const PreparePlan& plan, const SensorProfile& profile, const std::string& out, int threads,
                             bool force, const std::function<void(size_t, size_t)>& progress = {});
 
 // The complete frames of a sensor capture, projected with `profile` and
-// split as plan_scans does. Nothing is left behind on an error or when the
-// capture has no complete frame.
+// split as plan_scans does. Nothing is left behind on an error, a stop
+// requested, or when the capture has no complete frame.
 PrepareResult build_dataset_from_capture(const std::string& pcap, const CaptureOptions& capture,
                                          const SensorProfile& profile, const std::string& out, int val_every,
                                          bool force, const std::function<void(size_t, size_t)>& progress = {});

@@ -18,6 +18,7 @@
 #include "util/error.h"
 #include "util/parallel_for.h"
 #include "util/png.h"
+#include "util/stop_signal.h"
 
 namespace fs = std::filesystem;
 
@@ -174,6 +175,7 @@ void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress) {
   parallel_scans(
       total, spec.threads,
       [&](int k) {
+        if (stop_requested()) throw Interrupted(spec.out_dir + " is as it was (a dataset appears only once complete)");
         const Split split = k < spec.train ? Split::Train : Split::Val;
         const int i = split == Split::Train ? k : k - spec.train;
         const uint64_t seed = scan_seed(spec.seed, split, i);

@@ -10,6 +10,7 @@
 #include "lidar/prepare.h"
 #include "util/error.h"
 #include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace tulip::cli {
 namespace cmd_prepare {  // named per file: the CLI is a unity build
@@ -40,6 +41,7 @@ int run(const PrepareArgs& a, const PreparePlan& plan, const SensorProfile& prof
             << " val frames -> " << a.out << " (" << a.threads << " threads)\n";
   Progress line;
   const auto progress = progress_of(a, line);
+  install_stop_handlers();  // Ctrl-C: the splits in hand are dropped, the old ones kept
   const PrepareResult r = build_dataset(plan, profile, a.out, a.threads, a.force, progress);
   line.finish();
   std::printf("prepared %zu frames (%zu train, %zu val) in %.2f s: %.1f frames/s\n", r.frames, plan.train.size(),
@@ -59,6 +61,7 @@ int run_scans(const PrepareArgs& a) {
     std::cerr << "prepare " << profile.name << " from the capture " << a.input << " (every " << a.val_every
               << "th frame to val) -> " << a.out << "\n";
     Progress line;
+    install_stop_handlers();
     const PrepareResult r = build_dataset_from_capture(a.input, capture_options(a.capture, a.input, profile.cols),
                                                        profile, a.out, a.val_every, a.force, progress_of(a, line));
     line.finish();

@@ -9,6 +9,7 @@
 #include "sim/dataset.h"
 #include "util/error.h"
 #include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace tulip::cli {
 namespace cmd_simulate {  // named per file: the CLI is a unity build
@@ -41,6 +42,7 @@ int run_simulate(const SimulateArgs& a) {
   spec.seed = a.seed, spec.previews = a.preview, spec.threads = a.threads, spec.overwrite = a.force;
   DatasetProgress last;
   Progress line;
+  install_stop_handlers();  // Ctrl-C: the scans in hand are dropped, the old dataset kept
   simulate_dataset(spec, [&](const DatasetProgress& p) {
     last = p;
     if (!a.quiet) line.update(strprintf("simulate: %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));

@@ -18,6 +18,7 @@
 #include "tests/support/cli.h"
 #include "tests/lidar/capture_test_util.h"
 #include "tests/lidar/lidar_test_util.h"
+#include "util/progress.h"  // strprintf
 
 using tulip::testing::CliRun;
 using tulip::testing::tulip_cli;
@@ -306,27 +307,37 @@ std::set<std::string> names_in(const fs::path& dir) {
 }  // namespace
 
 // SIGINT while a capture is read (from a FIFO, so the stop comes in the
-// middle for certain): convert and upsample both exit 130 saying nothing was
-// written, and leave neither the folder nor its staging.
+// middle for certain): convert, upsample and prepare exit 130 saying nothing
+// was written, and leave neither their output nor its staging.
 TEST(CliCapture, StoppedBySigintWritesNothing) {
   const LongCapture cap = long_capture();
-  for (const std::string cmd : {"convert", "upsample"}) {
+  for (const std::string cmd : {"convert", "upsample", "prepare"}) {
     Scratch dir;
-    const fs::path frames = dir.path() / "frames";
+    const fs::path out = dir.path() / "out";
     const std::string fifo = dir / "v.pcap";
-    const std::vector<std::string> args =
-        cmd == "convert" ? std::vector<std::string>{"convert", fifo, frames.string() + "/", "--sensor", "vlp16"}
-                         : std::vector<std::string>{"upsample", "--input", fifo, "--sensor", "vlp16", "--out",
-                                                    frames.string(), "--batch", "2", "--quiet"};
+    std::vector<std::string> args = {cmd, "--input", fifo, "--sensor", "vlp16", "--out", out.string(), "--quiet"};
+    fs::path staged = out;  // what is staged beside itself
+    std::string says = "stopped: nothing written to " + out.string();
+    if (cmd == "convert") args = {"convert", fifo, out.string() + "/", "--sensor", "vlp16"};
+    if (cmd == "upsample") args.insert(args.end(), {"--batch", "2"});
+    if (cmd == "prepare") {
+      args.insert(args.begin() + 1, "scans");
+      staged = out / "train", says = "stopped: " + out.string() + " is as it was";
+    }
     int fd = -1;
-    const pid_t pid = start_on_fifo(dir, args, cap, frames, 1, fd);
+    const pid_t pid = start_on_fifo(dir, args, cap, staged, 1, fd);
     ::kill(pid, SIGINT);
     write_fd(fd, cap.bytes.substr(cap.first_part));  // the rest, for a run still reading (one that stopped does not)
     ::close(fd);
     EXPECT_EQ(wait_exit(pid), 130) << cmd;
     const std::string log = read_file(dir / "log.txt");
-    EXPECT_NE(log.find("stopped: nothing written to " + frames.string()), std::string::npos) << cmd << ": " << log;
-    EXPECT_EQ(names_in(dir.path()), (std::set<std::string>{"log.txt", "v.pcap"})) << cmd;  // no frames/, no staging
+    EXPECT_NE(log.find(says), std::string::npos) << cmd << ": " << log;
+    std::set<std::string> left = names_in(dir.path());  // no frames, no staging
+    EXPECT_EQ(left.erase("log.txt") + left.erase("v.pcap"), 2u);
+    if (left.erase("out")) {
+      EXPECT_EQ(names_in(out), std::set<std::string>{}) << cmd;  // prepare's, made empty
+    }
+    EXPECT_EQ(left, std::set<std::string>{}) << cmd;
   }
 }
 
@@ -368,4 +379,33 @@ TEST(CliCapture, SecondSigintQuitsAtOnceAndTheNextRunTidiesUp) {
   EXPECT_EQ(staged_files(frames), 0u);
   EXPECT_EQ(names_in(dir.path()), (std::set<std::string>{"frames", "log.txt", "v.pcap"}));
   EXPECT_EQ(names_in(frames).size(), 14u) << r.out;  // a frame a turn
+}
+
+// SIGINT while a folder of scans is prepared over an old dataset: exit 130,
+// the old splits byte for byte, no hidden folder.
+TEST(CliCapture, PrepareAFolderStoppedBySigintKeepsTheOldSplits) {
+  Scratch dir;
+  write_bytes(dir / "v.pcap", long_capture().bytes);
+  ASSERT_EQ(tulip_cli("convert " + (dir / "v.pcap") + " " + (dir / "pcds/") + " --sensor vlp16 --format pcd").code, 0);
+  const fs::path ds = dir.path() / "ds";
+  CliRun r = tulip_cli("prepare scans --input " + (dir / "pcds") + " --profile vlp16 --out " + ds.string() +
+                       " --val-every 2 --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::set<std::string> train = names_in(ds / "train"), val = names_in(ds / "val");
+  const std::string first = read_file((ds / "train/00000000.npy").string());
+  fs::create_directories(dir.path() / "many");  // 5000 names for the 14 scans: seconds of work
+  for (int i = 0; i < 5000; ++i)
+    fs::create_hard_link(dir.path() / "pcds" / strprintf("%06d.pcd", i % 14), dir.path() / "many" / strprintf("%05d.pcd", i));
+  const pid_t pid = spawn_tulip({"prepare", "scans", "--input", dir / "many", "--profile", "vlp16", "--out",
+                                 ds.string(), "--force", "--quiet"},
+                                dir / "log.txt");
+  for (int k = 0; k < 6000 && staged_files(ds / "train") == 0; ++k) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(wait_exit(pid), 130) << read_file(dir / "log.txt");
+  EXPECT_NE(read_file(dir / "log.txt").find("stopped: " + ds.string() + " is as it was"), std::string::npos)
+      << read_file(dir / "log.txt");
+  EXPECT_EQ(names_in(ds), (std::set<std::string>{"train", "val"}));
+  EXPECT_EQ(names_in(ds / "train"), train);
+  EXPECT_EQ(names_in(ds / "val"), val);
+  EXPECT_EQ(read_file((ds / "train/00000000.npy").string()), first);
 }

@@ -76,28 +76,38 @@ TEST(SimCli, UnwritableOutputIsADataError) {
   fs::remove(file);
 }
 
-// A replacing run killed outright (SIGKILL) leaves the old dataset as it
-// was, beside a hidden folder the next run into that folder removes.
-TEST(SimCli, KilledWhileReplacingKeepsTheOldDataset) {
-  tulip::testing::Scratch dir;
-  const fs::path out = dir.path() / "ds";
-  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 2 --val 1 --seed 3 --quiet"), 0);
-  const std::string scan = tulip::read_file((out / "train/00000001.npy").string());
-  const std::string about = tulip::read_file((out / "dataset.json").string());
-  const pid_t pid = tulip::testing::spawn_tulip({"simulate", "--profile", "kitti", "--out", out.string(), "--train",
-                                                 "400", "--seed", "4", "--threads", "1", "--force", "--quiet"},
-                                                dir / "log.txt");
-  for (int k = 0; k < 6000 && staged_files(out) == 0; ++k) ::usleep(10000);
-  ASSERT_GT(staged_files(out), 0u) << tulip::read_file(dir / "log.txt");
-  ::kill(pid, SIGKILL);
-  tulip::testing::wait_exit(pid);
-  EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy", "00000001.npy"}));
-  EXPECT_EQ(tulip::read_file((out / "train/00000001.npy").string()), scan);
-  EXPECT_EQ(tulip::read_file((out / "dataset.json").string()), about);
-  EXPECT_TRUE(fs::exists(out / "val/00000000.npy"));
-  EXPECT_GT(staged_files(out), 0u);
-  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --val 1 --seed 5 --force --quiet"), 0);
-  EXPECT_EQ(staged_files(out), 0u);
-  EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
-  EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
+// A replacing run stopped by SIGINT, or killed outright by SIGKILL, leaves
+// the old dataset as it was: SIGINT with no hidden folder, SIGKILL with one
+// the next run into that folder removes.
+TEST(SimCli, StoppedOrKilledWhileReplacingKeepsTheOldDataset) {
+  for (const int sig : {SIGINT, SIGKILL}) {
+    tulip::testing::Scratch dir;
+    const fs::path out = dir.path() / "ds";
+    ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 2 --val 1 --seed 3 --quiet"), 0);
+    const std::string scan = tulip::read_file((out / "train/00000001.npy").string());
+    const std::string about = tulip::read_file((out / "dataset.json").string());
+    const pid_t pid = tulip::testing::spawn_tulip({"simulate", "--profile", "kitti", "--out", out.string(), "--train",
+                                                   "400", "--seed", "4", "--threads", "1", "--force", "--quiet"},
+                                                  dir / "log.txt");
+    for (int k = 0; k < 6000 && staged_files(out) == 0; ++k) ::usleep(10000);
+    ASSERT_GT(staged_files(out), 0u) << tulip::read_file(dir / "log.txt");
+    ::kill(pid, sig);
+    const int code = tulip::testing::wait_exit(pid);
+    EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy", "00000001.npy"})) << sig;
+    EXPECT_EQ(tulip::read_file((out / "train/00000001.npy").string()), scan) << sig;
+    EXPECT_EQ(tulip::read_file((out / "dataset.json").string()), about) << sig;
+    EXPECT_TRUE(fs::exists(out / "val/00000000.npy")) << sig;
+    if (sig == SIGINT) {
+      EXPECT_EQ(code, 130);
+      EXPECT_NE(tulip::read_file(dir / "log.txt").find("stopped: " + out.string() + " is as it was"), std::string::npos)
+          << tulip::read_file(dir / "log.txt");
+      EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));  // no hidden folder
+      continue;
+    }
+    EXPECT_GT(staged_files(out), 0u);
+    ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --val 1 --seed 5 --force --quiet"), 0);
+    EXPECT_EQ(staged_files(out), 0u);
+    EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
+    EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
+  }
 }
