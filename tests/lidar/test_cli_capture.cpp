@@ -298,12 +298,6 @@ pid_t start_on_fifo(const Scratch& dir, const std::vector<std::string>& args, co
   return pid;
 }
 
-std::set<std::string> names_in(const fs::path& dir) {
-  std::set<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
-  return names;
-}
-
 }  // namespace
 
 // SIGINT while a capture is read (from a FIFO, so the stop comes in the

@@ -10,6 +10,7 @@
 #include <string>
 
 #include "tests/support/cli.h"
+#include "tests/support/files.h"
 #include "tests/support/scratch.h"
 #include "util/atomic_file.h"
 
@@ -25,12 +26,7 @@ fs::path fresh_dir(const std::string& name) {
   return d;
 }
 
-// Names in `dir`, and of the hidden folders among them the regular files.
-std::set<std::string> names_in(const fs::path& dir) {
-  std::set<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
-  return names;
-}
+// The regular files in the hidden folders of `dir`.
 size_t staged_files(const fs::path& dir) {
   size_t n = 0;
   for (const auto& e : fs::directory_iterator(dir))
@@ -93,7 +89,7 @@ TEST(SimCli, StoppedOrKilledWhileReplacingKeepsTheOldDataset) {
     ASSERT_GT(staged_files(out), 0u) << tulip::read_file(dir / "log.txt");
     ::kill(pid, sig);
     const int code = tulip::testing::wait_exit(pid);
-    EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy", "00000001.npy"})) << sig;
+    EXPECT_EQ(tulip::testing::names_in(out / "train"), (std::set<std::string>{"00000000.npy", "00000001.npy"})) << sig;
     EXPECT_EQ(tulip::read_file((out / "train/00000001.npy").string()), scan) << sig;
     EXPECT_EQ(tulip::read_file((out / "dataset.json").string()), about) << sig;
     EXPECT_TRUE(fs::exists(out / "val/00000000.npy")) << sig;
@@ -101,13 +97,13 @@ TEST(SimCli, StoppedOrKilledWhileReplacingKeepsTheOldDataset) {
       EXPECT_EQ(code, 130);
       EXPECT_NE(tulip::read_file(dir / "log.txt").find("stopped: " + out.string() + " is as it was"), std::string::npos)
           << tulip::read_file(dir / "log.txt");
-      EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));  // no hidden folder
+      EXPECT_EQ(tulip::testing::names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));  // no hidden folder
       continue;
     }
     EXPECT_GT(staged_files(out), 0u);
     ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --val 1 --seed 5 --force --quiet"), 0);
     EXPECT_EQ(staged_files(out), 0u);
-    EXPECT_EQ(names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
-    EXPECT_EQ(names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
+    EXPECT_EQ(tulip::testing::names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
+    EXPECT_EQ(tulip::testing::names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
   }
 }

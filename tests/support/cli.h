@@ -72,6 +72,14 @@ inline int wait_exit(pid_t pid) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
+// A pid no process has: a child's, once it has exited and been reaped.
+inline pid_t gone_pid() {
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ::waitpid(child, nullptr, 0);
+  return child;
+}
+
 inline int run_tulip(const std::vector<std::string>& args, const std::string& log) {
   return wait_exit(spawn_tulip(args, log));
 }

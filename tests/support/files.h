@@ -2,9 +2,11 @@
 #pragma once
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <set>
 #include <string>
 
 #include "util/atomic_file.h"
@@ -21,6 +23,13 @@ inline std::string slurp(const std::string& path) {
 }
 
 inline void write_bytes(const std::string& path, const std::string& bytes) { write_atomic(path, bytes); }
+
+// The names in a folder, hidden ones included.
+inline std::set<std::string> names_in(const std::filesystem::path& dir) {
+  std::set<std::string> names;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) names.insert(e.path().filename().string());
+  return names;
+}
 
 // `fn` must throw E whose message names `path` and contains `what`.
 template <class E = DataError>

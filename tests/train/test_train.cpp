@@ -2,8 +2,6 @@
 
 #include <sys/resource.h>
 #include <sys/statvfs.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <csignal>
@@ -327,10 +325,7 @@ TEST(Train, SigkillAtTwentyMomentsAlwaysLeavesAResumableCheckpoint) {
   ASSERT_GT(step, 0) << "no kill came after the first save";
   // A final resume continues from the last kept step and finishes its steps,
   // removing what killed writes left (one planted for certain).
-  const pid_t gone = ::fork();
-  if (gone == 0) ::_exit(0);
-  ::waitpid(gone, nullptr, 0);
-  { std::ofstream((dir / "run" / ("last.pth.tmp-" + std::to_string(gone) + "-0")).string()) << "half"; }
+  { std::ofstream((dir / "run" / ("last.pth.tmp-" + std::to_string(gone_pid()) + "-0")).string()) << "half"; }
   auto a = args;
   a.insert(a.end(), {"--resume", (dir / "run").string(), "--max-steps", std::to_string(step + 3)});
   ASSERT_EQ(run_tulip(a, (dir / "final.txt").string()), 0) << slurp((dir / "final.txt").string());

@@ -3,7 +3,6 @@
 // files are errors naming the path; a staged folder appears whole or not at all.
 #include <gtest/gtest.h>
 #include <sys/stat.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -12,6 +11,8 @@
 #include <string>
 #include <thread>
 
+#include "tests/support/cli.h"
+#include "tests/support/files.h"
 #include "tests/support/scratch.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
@@ -48,14 +49,6 @@ std::string staging_prefix(const fs::path& target, StagedFolder::Reveal reveal) 
   const std::string name = hidden.filename().string(), pid = std::to_string(::getpid());
   EXPECT_EQ(name.substr(name.size() - pid.size()), pid) << name;
   return name.substr(0, name.size() - pid.size());
-}
-
-// A pid no process has: a child's, once it has exited and been reaped.
-pid_t dead_pid() {
-  const pid_t child = ::fork();
-  if (child == 0) ::_exit(0);
-  ::waitpid(child, nullptr, 0);
-  return child;
 }
 
 void put(const fs::path& file, const std::string& bytes) {
@@ -250,7 +243,7 @@ TEST(StagedFolder, RemovesTheStagingOfKilledRunsOnly) {
   const fs::path out = dir / "out";
   fs::create_directories(out);
   const std::string inside = staging_prefix(out, StagedFolder::Reveal::AtEachCommit);
-  const std::string dead = std::to_string(dead_pid()), running = std::to_string(::getppid());
+  const std::string dead = std::to_string(tulip::testing::gone_pid()), running = std::to_string(::getppid());
   put(out / (inside + dead) / "a.ply", "killed");
   put(out / (inside + std::to_string(::getpid())) / "old.ply", "an earlier process of this pid");
   put(out / (inside + running) / "b.ply", "running");
@@ -285,15 +278,13 @@ TEST(StagedFolder, RemovesTheStagingOfKilledRunsOnly) {
 // or had this pid; a running process's, and other names, are left.
 TEST(RemoveAbandonedTemporaries, RemovesOnlyThoseOfKilledWrites) {
   Scratch dir;
-  const std::string dead = std::to_string(dead_pid()), running = std::to_string(::getppid());
+  const std::string dead = std::to_string(tulip::testing::gone_pid()), running = std::to_string(::getppid());
   const std::string own = std::to_string(::getpid());
   for (const std::string& name : {"last.pth.tmp-" + dead + "-0", "last.pth.tmp-" + own + "-3", "last.pth.tmp-" + running + "-1",
                                   std::string("last.pth"), std::string("notes.tmp-x"), "log.tmp-" + dead})
     put(dir.path() / name, "x");
   fs::create_directories(dir.path() / ("kept.tmp-" + dead + "-0"));  // a folder is not a temporary
   remove_abandoned_temporaries(dir.path());
-  std::set<std::string> left;
-  for (const auto& e : fs::directory_iterator(dir.path())) left.insert(e.path().filename().string());
-  EXPECT_EQ(left, (std::set<std::string>{"last.pth", "last.pth.tmp-" + running + "-1", "notes.tmp-x", "log.tmp-" + dead,
+  EXPECT_EQ(tulip::testing::names_in(dir.path()), (std::set<std::string>{"last.pth", "last.pth.tmp-" + running + "-1", "notes.tmp-x", "log.tmp-" + dead,
                                          "kept.tmp-" + dead + "-0"}));
 }
