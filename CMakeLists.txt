@@ -157,7 +157,7 @@ tulip_reuse_torch_pch(tulip_cli)
 tulip_unity(tulip_cli 9)
 set(TULIP_FRONT_SRC apps/tulip/main.cpp apps/tulip/cmd_convert.cpp apps/tulip/convert_capture.cpp
   apps/tulip/cmd_metrics.cpp apps/tulip/cmd_prepare.cpp apps/tulip/cmd_realism.cpp apps/tulip/cmd_simulate.cpp
-  apps/tulip/cmd_version.cpp)
+  apps/tulip/cmd_version.cpp apps/tulip/scan_folder.cpp)
 add_executable(tulip_front ${TULIP_FRONT_SRC})
 set_target_properties(tulip_front PROPERTIES OUTPUT_NAME tulip RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 target_compile_definitions(tulip_front PRIVATE TULIP_CLI_FRONT)

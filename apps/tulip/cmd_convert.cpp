@@ -1,16 +1,24 @@
 // `tulip convert IN OUT`: scan files to scan files, scans to range images and
 // back, chosen by extension (the projections of docs/reference.md through --profile).
+#include <cstdio>
+#include <filesystem>
 #include <iostream>
 
 #include "apps/tulip/command.h"
-#include "apps/tulip/shared_options.h"
 #include "apps/tulip/convert_capture.h"
+#include "apps/tulip/scan_folder.h"
+#include "apps/tulip/shared_options.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
+#include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace tulip::cli {
 namespace cmd_convert {  // named per file: the CLI is a unity build
+
+namespace fs = std::filesystem;
 
 struct ConvertArgs {
   std::string in, out, profile;
@@ -52,19 +60,22 @@ SensorProfile profile_for_image(const ConvertArgs& a, const RangeImage& img) {
   }
 }
 
-int run_convert(const ConvertArgs& a) {
-  if (is_capture_path(a.in) || a.capture.given())
-    return run_convert_capture(a.capture, a.in, a.out, WriteOptions{!a.ascii, a.compress, a.fields}, a.points, a.cols);
+// One file: a.in converted as a.out names (its format, and the messages),
+// written to `to` (a.out itself, or its place in a staged folder); the line
+// that says what was done.
+std::string convert_file(const ConvertArgs& a, const std::string& to, Durability durability) {
   const ScanFormat in_fmt = format_from_extension(a.in), out_fmt = format_from_extension(a.out);
   if (in_fmt == ScanFormat::Unknown)
     throw UsageError(a.in + ": unknown input format (expected .bin, .pcd, .ply, .npy or .rimg)");
   if (out_fmt == ScanFormat::Unknown)
     throw UsageError(a.out + ": unknown output format (expected .bin, .pcd, .ply, .npy or .rimg)");
   check_layout_options(a, in_fmt, out_fmt);
-  const WriteOptions wo{!a.ascii, a.compress, out_fmt == ScanFormat::Bin ? a.fields : ""};
+  WriteOptions wo{!a.ascii, a.compress, out_fmt == ScanFormat::Bin ? a.fields : ""};
+  wo.durability = durability;
   const bool in_image = is_range_image_file(a.in);
   const bool out_image = out_fmt == ScanFormat::Rimg || (out_fmt == ScanFormat::Npy && !a.points &&
                                                          (in_image || !a.profile.empty()));
+  const std::string arrow = a.in + " -> " + a.out + ": ";
 
   if (in_image) {
     if (a.profile.empty() && !out_image) throw UsageError("--profile is needed to unproject " + a.in + " to points");
@@ -76,23 +87,20 @@ int run_convert(const ConvertArgs& a) {
       if (a.normalized)
         for (float& r : img.range) r *= p.max_range;
       if (!out_image) {
-        write_scan(a.out, unproject(img, p), wo);
-        std::cout << a.in << " -> " << a.out << ": " << img.size() << " points (" << p.name << " " << p.rows << "x"
-                  << p.cols << ", zeros included)\n";
-        return 0;
+        write_scan(to, unproject(img, p), wo);
+        return arrow + std::to_string(img.size()) + " points (" + p.name + " " + std::to_string(p.rows) + "x" +
+               std::to_string(p.cols) + ", zeros included)";
       }
     }
-    write_range_image(a.out, img);
-    std::cout << a.in << " -> " << a.out << ": " << img.rows << "x" << img.cols << " range image\n";
-    return 0;
+    write_range_image(to, img, durability);
+    return arrow + std::to_string(img.rows) + "x" + std::to_string(img.cols) + " range image";
   }
 
   const PointCloud cloud = read_scan(a.in, ReadOptions{in_fmt == ScanFormat::Bin ? a.fields : ""});
   if (!out_image) {
-    write_scan(a.out, cloud, wo);
-    std::cout << a.in << " -> " << a.out << ": " << cloud.size() << " points, "
-              << layout_words(a.in, in_fmt, a, false) << " -> " << layout_words(a.out, out_fmt, a, true) << "\n";
-    return 0;
+    write_scan(to, cloud, wo);
+    return arrow + std::to_string(cloud.size()) + " points, " + layout_words(a.in, in_fmt, a, false) + " -> " +
+           layout_words(a.out, out_fmt, a, true);
   }
   if (a.profile.empty()) throw UsageError("--profile is needed to project " + a.in + " to a range image");
   const SensorProfile p = resolve_profile(a.profile, a.rows, a.cols);
@@ -103,10 +111,60 @@ int run_convert(const ConvertArgs& a) {
   } catch (const DataError& e) {
     throw file_error(a.in, e.what());
   }
-  write_range_image(a.out, img);
-  std::cout << a.in << " -> " << a.out << ": " << p.name << " " << p.rows << "x" << p.cols << ", " << st.input
-            << " points, " << st.projected << " projected, " << st.out_of_view << " out of view, " << st.non_finite
-            << " non-finite skipped, " << st.overwritten << " overwritten\n";
+  write_range_image(to, img, durability);
+  return arrow + p.name + " " + std::to_string(p.rows) + "x" + std::to_string(p.cols) + ", " +
+         std::to_string(st.input) + " points, " + std::to_string(st.projected) + " projected, " +
+         std::to_string(st.out_of_view) + " out of view, " + std::to_string(st.non_finite) + " non-finite skipped, " +
+         std::to_string(st.overwritten) + " overwritten";
+}
+
+// Every scan or range image of the folder a.in to a.out/<stem>.<format>:
+// a file that fails is reported and skipped; results appear about every
+// 0.25 s, each complete and on disk; Ctrl-C keeps those finished.
+int convert_folder(const ConvertArgs& a) {
+  if (a.capture.frame >= 0) throw UsageError("--frame picks a frame of a capture, not a file of the folder " + a.in);
+  const std::string fmt = a.capture.format;
+  if (format_from_extension("x." + fmt) == ScanFormat::Unknown)
+    throw UsageError("--format must be npy, rimg, bin, pcd or ply, not '" + fmt + "'");
+  const std::vector<fs::path> files = scan_files(a.in);
+  make_output_folder(a.in, a.out);
+  const OutputNames name_of(files);
+  StagedFolder staged(a.out, StagedFolder::Reveal::AtEachCommit);
+  Progress line;
+  size_t failed = 0;
+  install_stop_handlers();
+  try {
+    for (size_t i = 0; i < files.size(); ++i) {
+      if (stop_requested()) throw Interrupted("the files converted so far are in " + a.out);
+      ConvertArgs one = a;
+      one.in = files[i].string(), one.out = (fs::path(a.out) / name_of(files[i], fmt)).string();
+      try {
+        convert_file(one, staged.file(name_of(files[i], fmt)), Durability::Deferred);
+      } catch (const DataError& e) {
+        ++failed;
+        report_skipped(line, e.what());
+      }
+      staged.commit_if_due();
+      line.update(strprintf("convert: %zu/%zu files, %zu failed", i + 1, files.size(), failed));
+    }
+  } catch (...) {
+    staged.publish();  // the files finished before the stop or the error are kept
+    throw;
+  }
+  staged.publish();
+  line.finish();
+  std::printf("converted %zu of %zu files from %s to %s (.%s)\n", files.size() - failed, files.size(), a.in.c_str(),
+              a.out.c_str(), fmt.c_str());
+  if (failed) std::fprintf(stderr, "error: %zu of %zu files failed\n", failed, files.size());
+  return failed ? 1 : 0;
+}
+
+int run_convert(const ConvertArgs& a) {
+  if (is_capture_path(a.in) || a.capture.given())
+    return run_convert_capture(a.capture, a.in, a.out, WriteOptions{!a.ascii, a.compress, a.fields}, a.points, a.cols);
+  std::error_code ec;
+  if (fs::is_directory(a.in, ec)) return convert_folder(a);
+  std::cout << convert_file(a, a.out, Durability::Now) << "\n";
   return 0;
 }
 
@@ -114,8 +172,9 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                [](CLI::App& app) {
                  auto a = std::make_shared<ConvertArgs>();
                  // The positionals are the --input / --out of the other commands.
-                 app.add_option("IN,--input", a->in, "input scan or range image")->required();
-                 app.add_option("OUT,--out,--output", a->out, "output file; the extension picks the format")
+                 app.add_option("IN,--input", a->in, "input scan or range image, a folder of them, or a capture")->required();
+                 app.add_option("OUT,--out,--output", a->out,
+                                "output file (the extension picks the format), or folder for a folder or a capture")
                      ->required();
                  cli::add_profile(app, a->profile,
                                   "projects scans to range images (.npy/.rimg output) and unprojects images to points");
@@ -136,7 +195,8 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                      "  tulip convert scan.bin scan.pcd --fields xyzirt\n"
                      "  tulip convert scan.bin image.npy --profile kitti   (H x W x 2 range, intensity)\n"
                      "  tulip convert image.npy points.ply --profile kitti (one point per pixel)\n"
-                     "  tulip convert Town01/32_2048/0001.rimg img.npy");
+                     "  tulip convert Town01/32_2048/0001.rimg img.npy\n"
+                     "  tulip convert velodyne/ pcds/ --format pcd         (every scan of a folder)");
                  add_capture_options(app, a->capture);
                  return [a] { return run_convert(*a); };
                }});

@@ -13,6 +13,7 @@
 #include "apps/tulip/command.h"
 #include "apps/tulip/convert_capture.h"
 #include "apps/tulip/options.h"
+#include "apps/tulip/scan_folder.h"
 #include "infer/shipped_models.h"
 #include "infer/upsample_stream.h"
 #include "infer/upsampler.h"
@@ -37,7 +38,6 @@ struct Args {
   int batch = 8;
 };
 
-const std::vector<std::string> kInputExt = {".bin", ".pcd", ".ply", ".npy", ".rimg"};
 const std::vector<std::string> kCloudFormats = {"ply", "pcd", "bin", "npy"};
 
 bool known_cloud_format(const std::string& f) {
@@ -94,12 +94,9 @@ int run_file(const Args& a, Upsampler& up) {
   return 0;
 }
 
-// A frame that failed: its error on a line of its own, and the run goes on.
+// The stream's on_error: cli::report_skipped.
 std::function<void(size_t, const std::string&)> report_skipped(Progress& line) {
-  return [&line](size_t, const std::string& why) {
-    line.finish();
-    std::fprintf(stderr, "error: %s (skipped)\n", why.c_str());
-  };
+  return [&line](size_t, const std::string& why) { cli::report_skipped(line, why); };
 }
 
 // After each frame: a stop request (SIGINT, SIGTERM) or a failed commit
@@ -117,30 +114,10 @@ void commit_or_stop(StagedFolder& staged) {
 int run_folder(const Args& a, Upsampler& up) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
-  std::error_code ec;
-  if (fs::exists(a.output, ec) && !fs::is_directory(a.output, ec))
-    throw UsageError("--input is a folder, so --out must be one; " + a.output + " is a file");
-  if (fs::exists(a.output, ec) && fs::equivalent(a.input, a.output, ec))
-    throw UsageError("--out must differ from the input folder " + a.input);
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(a.input)) {
-    const std::string ext = "." + ext_of(e.path());
-    if (e.is_regular_file() && std::find(kInputExt.begin(), kInputExt.end(), ext) != kInputExt.end())
-      files.push_back(e.path());
-  }
-  std::sort(files.begin(), files.end());
-  if (files.empty()) throw file_error(a.input, "no scan or range-image files (.bin, .pcd, .ply, .npy, .rimg)");
-  fs::create_directories(a.output, ec);
-  if (ec) throw file_error(a.output, "cannot create the output folder: " + ec.message());
-
+  const std::vector<fs::path> files = cli::scan_files(a.input);
+  cli::make_output_folder(a.input, a.output);
+  const cli::OutputNames out_name(files);
   std::mutex rows_mu;
-  std::map<std::string, int> stems;
-  for (const auto& f : files) ++stems[f.stem().string()];
-  auto out_name = [&](const fs::path& in) {
-    // Stems shared by several inputs (a.bin, a.npy) keep the whole name.
-    const std::string name = stems[in.stem().string()] > 1 ? in.filename().string() : in.stem().string();
-    return name + "." + fmt;
-  };
   // A batch at a time, written while the next is read and run
   // (infer/upsample_stream.h); the files are synced together and appear
   // about every 0.25 s.
@@ -163,7 +140,7 @@ int run_folder(const Args& a, Upsampler& up) {
           return low;
         },
         [&](size_t i, const UpsampleResult& r) {
-          write_outputs(a, up, r, staged.file(out_name(files[i])), Durability::Deferred);
+          write_outputs(a, up, r, staged.file(out_name(files[i], fmt)), Durability::Deferred);
           points += r.cloud.size();
           commit_or_stop(staged);
         },

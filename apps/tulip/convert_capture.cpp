@@ -147,7 +147,8 @@ void add_capture_reader_options(CLI::App& app, CaptureConvertArgs& a) {
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
   add_capture_reader_options(app, a);
   app.add_option("--frame", a.frame, "capture to one file: the K-th complete frame (0, the default, = the first)");
-  app.add_option("--format", a.format, "capture to a folder: npy (range images, default), rimg, bin, pcd or ply");
+  app.add_option("--format", a.format, "a capture or a folder to a folder: npy (default: a capture's range images, a folder's "
+                 "files as single-file convert makes them), rimg, bin, pcd or ply");
 }
 
 int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,

@@ -3,16 +3,20 @@
 #include <gtest/gtest.h>
 
 #include "tests/support/cli.h"
+#include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <set>
 
 #include "lidar/npy.h"
 #include "lidar/projection.h"
 #include "lidar/scan_io.h"
 #include "tests/lidar/lidar_test_util.h"
+#include "util/progress.h"  // strprintf
 
 using tulip::testing::CliRun;
 using tulip::testing::tulip_cli;
@@ -95,6 +99,63 @@ TEST(CliConvert, BadInputGivesExitCodeMessageAndNoOutput) {
   const CliRun h = tulip_cli("convert --help");
   EXPECT_EQ(h.code, 0);
   EXPECT_NE(h.out.find("--profile"), std::string::npos);
+}
+
+// A folder of scans: each file as the single-file convert makes it, under
+// its stem (whole name where stems repeat); a bad file named and skipped;
+// nothing else in the output folder.
+TEST(CliConvert, AFolderFileByFile) {
+  Scratch in, out;
+  const std::string bin = kDir + "kitti_scan.bin";
+  fs::copy_file(bin, in / "a.bin");
+  ASSERT_EQ(tulip_cli("convert " + bin + " " + (in / "b.pcd")).code, 0);
+  fs::copy_file(bin, in / "b.bin");  // b.bin and b.pcd share a stem
+  write_atomic(in / "c.bin", std::string("12345"));  // not a multiple of 16 bytes
+  write_atomic(in / "notes.txt", std::string("ignored"));
+  CliRun r = tulip_cli("convert " + in.str() + " " + (out / "pcds") + " --format pcd");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(in / "c.bin"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("converted 3 of 4 files"), std::string::npos) << r.out;
+  EXPECT_EQ(tulip::testing::names_in(out.path() / "pcds"), (std::set<std::string>{"a.pcd", "b.bin.pcd", "b.pcd.pcd"}));
+  ASSERT_EQ(tulip_cli("convert " + bin + " " + (out / "one.pcd")).code, 0);
+  for (const char* f : {"pcds/a.pcd", "pcds/b.bin.pcd", "pcds/b.pcd.pcd"}) EXPECT_EQ(read_file(out / f), read_file(out / "one.pcd")) << f;
+  // Range images with --profile, as single files give them.
+  fs::remove(in / "c.bin");
+  r = tulip_cli("convert " + in.str() + " " + (out / "imgs") + " --format npy --profile kitti");
+  ASSERT_EQ(r.code, 0) << r.out;
+  ASSERT_EQ(tulip_cli("convert " + bin + " " + (out / "one.npy") + " --profile kitti").code, 0);
+  EXPECT_EQ(read_file(out / "imgs/a.npy"), read_file(out / "one.npy"));
+  // Usage errors before any work: a file as the output, the input folder itself, a format.
+  expect_failure(tulip_cli("convert " + in.str() + " " + (out / "one.pcd") + " --format pcd"), 2, out / "one.pcd",
+                 "is a file");
+  expect_failure(tulip_cli("convert " + in.str() + " " + in.str() + " --format pcd"), 2, in.str(), "must differ");
+  expect_failure(tulip_cli("convert " + in.str() + " " + (out / "x") + " --format xyz"), 2, "xyz", "--format");
+  EXPECT_FALSE(fs::exists(out / "x"));
+}
+
+// SIGINT while a folder is converted: exit 130, the files converted so far
+// (the first ones, each whole), no hidden folder.
+TEST(CliConvert, AFolderStoppedBySigintKeepsTheFinishedFiles) {
+  Scratch in, out;
+  for (int i = 0; i < 3000; ++i) fs::create_hard_link(kDir + "kitti_scan.bin", in / strprintf("s%04d.bin", i));
+  const fs::path pcds = out.path() / "pcds";
+  const pid_t pid = tulip::testing::spawn_tulip({"convert", in.str(), pcds.string(), "--format", "pcd"}, out / "log.txt");
+  auto converted = [&] {
+    std::error_code ec;
+    return fs::is_directory(pcds, ec) ? tulip::testing::names_in(pcds).size() : size_t(0);
+  };
+  for (int k = 0; k < 3000 && converted() < 2; ++k) ::usleep(10000);  // the hidden folder and a file
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(tulip::testing::wait_exit(pid), 130) << read_file(out / "log.txt");
+  EXPECT_NE(read_file(out / "log.txt").find("stopped: the files converted so far are in " + pcds.string()),
+            std::string::npos)
+      << read_file(out / "log.txt");
+  const std::set<std::string> names = tulip::testing::names_in(pcds);
+  ASSERT_FALSE(names.empty());
+  EXPECT_LT(names.size(), 3000u);
+  size_t i = 0;
+  for (const std::string& n : names) EXPECT_EQ(n, strprintf("s%04zu.pcd", i++));
+  EXPECT_EQ(read_file((pcds / *names.rbegin()).string()), read_file((pcds / "s0000.pcd").string()));
 }
 
 TEST(CliPrepare, KittiAndDurlar) {
