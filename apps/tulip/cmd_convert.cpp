@@ -174,7 +174,7 @@ Registrar reg({"convert", "Convert scans between .bin/.pcd/.ply/.npy and to/from
                  // The positionals are the --input / --out of the other commands.
                  app.add_option("IN,--input", a->in, "input scan or range image, a folder of them, or a capture")->required();
                  app.add_option("OUT,--out,--output", a->out,
-                                "output file (the extension picks the format), or folder for a folder or a capture")
+                                "output file (the extension picks the format), or a folder for a folder or a capture")
                      ->required();
                  cli::add_profile(app, a->profile,
                                   "projects scans to range images (.npy/.rimg output) and unprojects images to points");

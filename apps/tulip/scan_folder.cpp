@@ -10,20 +10,20 @@ namespace tulip::cli {
 
 namespace fs = std::filesystem;
 
-namespace {
+namespace scan_folder_impl {  // named per file: the CLI is a unity build
 // The extension with its dot, lower case.
 std::string lower_extension(const fs::path& p) {
   std::string e = p.extension().string();
   for (char& c : e) c = char(std::tolower(static_cast<unsigned char>(c)));
   return e;
 }
-}  // namespace
+}  // namespace scan_folder_impl
 
 std::vector<fs::path> scan_files(const std::string& dir) {
   static const std::vector<std::string> kInputs = {".bin", ".pcd", ".ply", ".npy", ".rimg"};
   std::vector<fs::path> files;
   for (const auto& e : fs::directory_iterator(dir)) {
-    const std::string ext = lower_extension(e.path());
+    const std::string ext = scan_folder_impl::lower_extension(e.path());
     if (e.is_regular_file() && std::find(kInputs.begin(), kInputs.end(), ext) != kInputs.end())
       files.push_back(e.path());
   }
