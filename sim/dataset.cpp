@@ -93,13 +93,16 @@ nlohmann::json describe(const DatasetSpec& s) {
   return j;
 }
 
-// out_dir itself: made when missing; a non-empty one only with overwrite.
+// out_dir itself: made when missing; one that holds a dataset (what the run
+// replaces: train/, val/, previews/, dataset.json) only with overwrite.
+// Other files, and the staging a killed run left, do not count.
 void check_out_dir(const DatasetSpec& s) {
   const fs::path root(s.out_dir);
   std::error_code ec;
   if (fs::exists(root, ec) && !fs::is_directory(root, ec)) throw file_error(s.out_dir, "exists and is not a folder");
-  if (fs::exists(root, ec) && !fs::is_empty(root, ec) && !s.overwrite)
-    throw OutputExists(s.out_dir + ": folder is not empty (replacing its dataset was not allowed)");
+  for (const char* part : {"train", "val", "previews", "dataset.json"})
+    if (fs::exists(root / part, ec) && !s.overwrite)
+      throw OutputExists(s.out_dir + ": holds a dataset (" + part + "; replacing it was not allowed)");
   fs::create_directories(root, ec);
   if (ec) throw file_error(s.out_dir, "cannot create folder: " + ec.message());
 }

@@ -48,9 +48,9 @@ std::vector<RangeImage> simulate_split(const DatasetSpec& spec, Split split, con
 // Writes the dataset: train/, val/ and previews/ each appear whole, in place
 // of the old ones, once every scan is written, and dataset.json last (a run
 // that fails or is killed before then leaves the old dataset). UsageError
-// for a bad spec or a non-empty out_dir without overwrite; DataError naming
-// the path when a file cannot be written; Interrupted once a stop is
-// requested (util/stop_signal.h).
+// for a bad spec, OutputExists for an out_dir that holds a dataset without
+// overwrite, DataError naming the path when a file cannot be written,
+// Interrupted once a stop is requested (util/stop_signal.h).
 void simulate_dataset(const DatasetSpec& spec, const ProgressFn& progress = {});
 
 }  // namespace tulip

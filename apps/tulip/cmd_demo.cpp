@@ -93,7 +93,7 @@ nlohmann::json real_scan(const DemoArgs& a, const fs::path& out, const std::stri
   return summary_json(r, e);
 }
 
-// 1. The simulated dataset (reused when it is there).
+// 1. The simulated dataset (reused when it is there, complete).
 void simulate_step(const DemoArgs& a, const fs::path& data, const SensorProfile& profile) {
   if (fs::exists(data / "dataset.json")) {
     std::printf("[1/5] reusing the simulated dataset in %s\n", data.c_str());
@@ -109,6 +109,7 @@ void simulate_step(const DemoArgs& a, const fs::path& data, const SensorProfile&
   spec.val = a.val;
   spec.seed = a.seed;
   spec.previews = 2;
+  spec.overwrite = true;  // without dataset.json it is what an interrupted run left
   Progress line;
   simulate_dataset(spec, [&](const DatasetProgress& p) {
     if (!a.quiet) line.update(strprintf("  %d/%d scans, %.1f scans/s", p.done, p.total, p.scans_per_s));

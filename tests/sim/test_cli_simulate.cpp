@@ -45,7 +45,7 @@ TEST(SimCli, SimulateWritesADataset) {
   EXPECT_TRUE(fs::exists(out / "val/00000000.npy"));
   EXPECT_TRUE(fs::exists(out / "previews/train_00000000.png"));
   EXPECT_TRUE(fs::exists(out / "dataset.json"));
-  // Not empty any more: refused (usage), then replaced with --force.
+  // Holding a dataset now: refused (usage), then replaced with --force.
   EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --quiet"), 2);
   EXPECT_EQ(run("simulate --out " + out.string() + " --train 1 --format ply --noise-free --force --quiet"), 0);
   EXPECT_TRUE(fs::exists(out / "train/00000000.ply"));
@@ -106,4 +106,23 @@ TEST(SimCli, StoppedOrKilledWhileReplacingKeepsTheOldDataset) {
     EXPECT_EQ(tulip::testing::names_in(out), (std::set<std::string>{"dataset.json", "train", "val"}));
     EXPECT_EQ(tulip::testing::names_in(out / "train"), (std::set<std::string>{"00000000.npy"}));
   }
+}
+
+// A first run killed before any folder was in place leaves only its staging
+// (and a user's other files do not count): the next run needs no --force.
+TEST(SimCli, AKilledFirstRunDoesNotBlockTheNext) {
+  tulip::testing::Scratch dir;
+  const fs::path out = dir.path() / "ds";
+  fs::create_directories(out);
+  tulip::write_atomic((out / "notes.txt").string(), std::string("mine"));
+  const pid_t pid = tulip::testing::spawn_tulip(
+      {"simulate", "--profile", "kitti", "--out", out.string(), "--train", "400", "--threads", "1", "--quiet"},
+      dir / "log.txt");
+  for (int k = 0; k < 6000 && staged_files(out) == 0; ++k) ::usleep(10000);
+  ASSERT_GT(staged_files(out), 0u) << tulip::read_file(dir / "log.txt");
+  ::kill(pid, SIGKILL);
+  tulip::testing::wait_exit(pid);
+  ASSERT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --val 1 --quiet"), 0);
+  EXPECT_EQ(tulip::testing::names_in(out), (std::set<std::string>{"dataset.json", "notes.txt", "train", "val"}));
+  EXPECT_EQ(run("simulate --profile kitti --out " + out.string() + " --train 1 --quiet"), 2);  // now it holds one
 }
