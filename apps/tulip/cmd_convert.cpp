@@ -1,8 +1,10 @@
 // `tulip convert IN OUT`: scan files to scan files, scans to range images and
 // back, chosen by extension (the projections of docs/reference.md through --profile).
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <vector>
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/convert_capture.h"
@@ -12,6 +14,7 @@
 #include "lidar/scan_io.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
+#include "util/parallel_for.h"
 #include "util/progress.h"
 #include "util/stop_signal.h"
 
@@ -118,9 +121,29 @@ std::string convert_file(const ConvertArgs& a, const std::string& to, Durability
          std::to_string(st.overwritten) + " overwritten";
 }
 
-// Every scan or range image of the folder a.in to a.out/<stem>.<format>:
-// a file that fails is reported and skipped; results appear about every
-// 0.25 s, each complete and on disk; Ctrl-C keeps those finished.
+// Files first .. first + n of the folder, on all cores; the errors of those
+// that failed, in file order, "" for the others. A UsageError (the options,
+// not the file) stops the run.
+std::vector<std::string> convert_some(const ConvertArgs& a, const std::vector<fs::path>& files, size_t first, size_t n,
+                                      const OutputNames& name_of, const std::string& fmt, const StagedFolder& staged) {
+  std::vector<std::string> errors(n);
+  parallel_for_each(n, 0, [&](size_t k) {
+    const fs::path& in = files[first + k];
+    ConvertArgs one = a;
+    one.in = in.string(), one.out = (fs::path(a.out) / name_of(in, fmt)).string();
+    try {
+      convert_file(one, staged.file(name_of(in, fmt)), Durability::Deferred);
+    } catch (const DataError& e) {
+      errors[k] = e.what();
+    }
+  });
+  return errors;
+}
+
+// Every scan or range image of the folder a.in to a.out/<stem>.<format>, a
+// few files at a time: a file that fails is reported and skipped; results
+// appear about every 0.25 s, each complete and on disk; Ctrl-C keeps those
+// finished.
 int convert_folder(const ConvertArgs& a) {
   if (a.capture.frame >= 0) throw UsageError("--frame picks a frame of a capture, not a file of the folder " + a.in);
   const std::string fmt = a.capture.format;
@@ -133,19 +156,18 @@ int convert_folder(const ConvertArgs& a) {
   Progress line;
   size_t failed = 0;
   install_stop_handlers();
+  const size_t chunk = 16;  // files between two looks at the stop request and the commit
   try {
-    for (size_t i = 0; i < files.size(); ++i) {
+    for (size_t first = 0; first < files.size(); first += chunk) {
       if (stop_requested()) throw Interrupted("the files converted so far are in " + a.out);
-      ConvertArgs one = a;
-      one.in = files[i].string(), one.out = (fs::path(a.out) / name_of(files[i], fmt)).string();
-      try {
-        convert_file(one, staged.file(name_of(files[i], fmt)), Durability::Deferred);
-      } catch (const DataError& e) {
+      const size_t n = std::min(chunk, files.size() - first);
+      for (const std::string& why : convert_some(a, files, first, n, name_of, fmt, staged)) {
+        if (why.empty()) continue;
         ++failed;
-        report_skipped(line, e.what());
+        report_skipped(line, why);
       }
-      staged.commit_if_due();
-      line.update(strprintf("convert: %zu/%zu files, %zu failed", i + 1, files.size(), failed));
+      staged.commit_if_due();  // not while files are written: convert_some has returned
+      line.update(strprintf("convert: %zu/%zu files, %zu failed", first + n, files.size(), failed));
     }
   } catch (...) {
     staged.publish();  // the files finished before the stop or the error are kept
