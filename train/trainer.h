@@ -70,10 +70,9 @@ struct TrainResult {
   std::string last_checkpoint, best_checkpoint;
 };
 
-// Runs the loop on this process's rank of `dist`. Only rank 0 writes.
+// Runs the loop on this process's rank of `dist`. Only rank 0 writes. A stop
+// request (util/stop_signal.h) ends the loop after the current step: it
+// saves and returns with `interrupted`.
 TrainResult train(const TrainOptions& opt, Distributed& dist);
-
-// A stop request (util/stop_signal.h) ends the loop after the current step:
-// it saves and returns with `interrupted`.
 
 }  // namespace tulip

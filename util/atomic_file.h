@@ -20,9 +20,9 @@ namespace tulip {
 enum class Durability { Now, Deferred };
 
 // Calls `fill` with a stream in memory, then writes its bytes to
-// "<path>.tmp-<pid>-<n>", fsyncs it (Durability::Now) and renames it to `path`. Any exception (or
-// a stream failure) leaves no temporary and propagates as DataError naming
-// `path`.
+// "<path>.tmp-<pid>-<n>", fsyncs it (Durability::Now) and renames it to
+// `path`. Any exception (or a stream failure) leaves no temporary and
+// propagates as DataError naming `path`.
 void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill,
                   Durability durability = Durability::Now);
 

@@ -1,6 +1,7 @@
-// SIGINT / SIGTERM as a request to stop: long runs (training, upsampling a
-// folder or a capture) check it between steps, finish what they hold and
-// return, instead of dying with their output half-written.
+// SIGINT / SIGTERM as a request to stop: long runs (training; upsample,
+// convert, prepare and simulate writing folders) check it between steps,
+// finish or drop what they hold and return, instead of dying with their
+// output half-written.
 #pragma once
 
 namespace tulip {

@@ -129,10 +129,11 @@ std::vector<std::string> convert_some(const ConvertArgs& a, const std::vector<fs
   std::vector<std::string> errors(n);
   parallel_for_each(n, 0, [&](size_t k) {
     const fs::path& in = files[first + k];
+    const std::string name = name_of(in, fmt);
     ConvertArgs one = a;
-    one.in = in.string(), one.out = (fs::path(a.out) / name_of(in, fmt)).string();
+    one.in = in.string(), one.out = (fs::path(a.out) / name).string();
     try {
-      convert_file(one, staged.file(name_of(in, fmt)), Durability::Deferred);
+      convert_file(one, staged.file(name), Durability::Deferred);
     } catch (const DataError& e) {
       errors[k] = e.what();
     }

@@ -23,8 +23,8 @@
 #include "train/trainer.h"
 #include "util/atomic_file.h"
 #include "util/error.h"
-#include "util/stop_signal.h"
 #include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace fs = std::filesystem;
 
