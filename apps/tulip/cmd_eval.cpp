@@ -40,6 +40,19 @@ void use_shipped_model(EvalOptions& e) {
     std::printf("no model ships for profile %s: baselines only (give --checkpoint for tulip)\n", e.model.profile.c_str());
 }
 
+// summary.json goes last, and an earlier one first: a folder holding one
+// holds the rest of the same run (a run killed while writing leaves none).
+void write_results(const Args& a, const EvalResult& r) {
+  const fs::path dir = a.out, summary = dir / "summary.json";
+  std::error_code ec;
+  fs::remove(summary, ec);
+  if (ec) throw file_error(summary.string(), "cannot replace it: " + ec.message());
+  write_atomic((dir / "frames.jsonl").string(), frames_jsonl(r));
+  if (a.report) std::printf("wrote the report %s\n", write_report(a.out, report_input(r)).c_str());
+  write_atomic(summary.string(), summary_json(r, a.e).dump(1) + "\n");
+  std::printf("wrote %s and %s\n", (dir / "frames.jsonl").string().c_str(), summary.string().c_str());
+}
+
 int run(Args& a) {
   a.e.protocol = protocol_from_name(a.protocol);
   if (a.report && a.out.empty()) throw UsageError("--report needs --out DIR");
@@ -58,11 +71,7 @@ int run(Args& a) {
   std::error_code ec;
   fs::create_directories(a.out, ec);
   if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
-  const fs::path dir = a.out;
-  write_atomic((dir / "frames.jsonl").string(), frames_jsonl(r));
-  write_atomic((dir / "summary.json").string(), summary_json(r, a.e).dump(1) + "\n");
-  std::printf("wrote %s and %s\n", (dir / "frames.jsonl").string().c_str(), (dir / "summary.json").string().c_str());
-  if (a.report) std::printf("wrote the report %s\n", write_report(a.out, report_input(r)).c_str());
+  write_results(a, r);
   return 0;
 }
 
@@ -92,7 +101,8 @@ cli::Registrar reg(
            ->capture_default_str();
        app.add_option("--frames", e.frames, "Only the first N validation frames (0 = all)")->capture_default_str();
        app.add_option("--batch", e.batch, "Frames per network call")->capture_default_str();
-       cli::add_output(app, a->out, "Write frames.jsonl and summary.json (and the report) here");
+       cli::add_output(app, a->out,
+                      "Write frames.jsonl, the report and, once they are complete, summary.json here");
        app.add_flag("--report", a->report, "Write an HTML report with images and .ply clouds of a few frames");
        app.add_option("--report-frames", a->report_frames, "Frames shown in the report")->capture_default_str();
        cli::add_quiet(app, a->quiet);

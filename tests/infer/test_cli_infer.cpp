@@ -269,6 +269,25 @@ TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
   EXPECT_TRUE(fs::exists(out / "e/index.html"));
 }
 
+// summary.json marks a complete set: an earlier one goes first, the new one
+// last, so a run that fails while writing leaves none beside the new files.
+TEST_F(EndToEnd, EvalThatFailsWhileWritingLeavesNoSummary) {
+  tulip::testing::Scratch out;
+  const std::string cmd = "eval --data " + data_ + " --profile kitti --method bilinear --frames 1 --out " + (out / "e");
+  CliRun r = tulip_cli(cmd + " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  ASSERT_TRUE(fs::exists(out / "e/summary.json"));
+  fs::create_directories(out / "e/index.html/in_the_way");  // the report cannot be written
+  r = tulip_cli(cmd + " --report --quiet");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, out / "e/index.html")) << r.out;
+  EXPECT_FALSE(fs::exists(out / "e/summary.json"));
+  fs::remove_all(out / "e/index.html");
+  r = tulip_cli(cmd + " --report --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(out / "e/summary.json") && fs::exists(out / "e/index.html"));
+}
+
 TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
   tulip::testing::Scratch out;
   CliRun r = tulip_cli("eval --data " + data_ + " --profile kitti --method bilinear --frames 1 --out " + (out / "b") +
