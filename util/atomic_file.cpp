@@ -76,7 +76,69 @@ bool write_all(int fd, const std::vector<ByteSpan>& parts) {
   }
   return true;
 }
+
+// Writes `parts` to `fd` and hands them to the disk as asked; the first
+// failure with errno's reason, or "".
+std::string write_out(int fd, const std::vector<ByteSpan>& parts, bool now) {
+  if (!write_all(fd, parts)) return std::string("write failed: ") + std::strerror(errno);
+  if (now && ::fsync(fd) != 0) return std::string("write failed on fsync: ") + std::strerror(errno);
+  if (!now) start_writeback(fd);
+  return "";
+}
+
+enum class Named { AsPath, AsTemporary, No };
+
+// The bytes in a file without a name (O_TMPFILE) that is linked into the
+// folder only once complete, so that a process killed while writing leaves
+// nothing: as `path` itself when that is free, else as `tmp`. No where the
+// filesystem has no such files or the link is refused (nothing was made).
+Named write_unnamed(const std::string& path, const std::string& tmp, const std::vector<ByteSpan>& parts, bool now) {
+#if defined(__linux__) && defined(O_TMPFILE)
+  const int fd = ::open(parent_of(path).c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0666);
+  if (fd < 0) return Named::No;
+  std::string failed = write_out(fd, parts, now);
+  Named named = Named::No;
+  // /proc/self/fd links without the capability AT_EMPTY_PATH needs.
+  const std::string self = "/proc/self/fd/" + std::to_string(fd);
+  auto link_as = [&](const std::string& name) {
+    return ::linkat(AT_FDCWD, self.c_str(), AT_FDCWD, name.c_str(), AT_SYMLINK_FOLLOW) == 0;
+  };
+  if (failed.empty()) named = link_as(path) ? Named::AsPath : errno == EEXIST && link_as(tmp) ? Named::AsTemporary : Named::No;
+  if (::close(fd) != 0 && failed.empty()) failed = std::string("write failed on close: ") + std::strerror(errno);
+  if (failed.empty()) return named;
+  if (named != Named::No) std::remove((named == Named::AsPath ? path : tmp).c_str());
+  throw file_error(path, failed);
+#else
+  (void)path, (void)tmp, (void)parts, (void)now;
+  return Named::No;
+#endif
+}
+
+// The same through a named temporary (what a kill leaves behind:
+// remove_abandoned_temporaries).
+void write_named(const std::string& path, const std::string& tmp, const std::vector<ByteSpan>& parts, bool now) {
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
+  if (fd < 0) throw file_error(path, std::string("cannot open for writing: ") + std::strerror(errno));
+  std::string failed = write_out(fd, parts, now);
+  if (::close(fd) != 0 && failed.empty()) failed = std::string("write failed on close: ") + std::strerror(errno);
+  if (failed.empty()) return;
+  std::remove(tmp.c_str());
+  throw file_error(path, failed);
+}
 }  // namespace
+
+void write_atomic(const std::string& path, const std::vector<ByteSpan>& parts, Durability durability) {
+  const std::string tmp = temp_name(path);
+  const bool now = durability == Durability::Now;
+  Named named = write_unnamed(path, tmp, parts, now);
+  if (named == Named::No) write_named(path, tmp, parts, now), named = Named::AsTemporary;
+  if (named == Named::AsTemporary && std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    std::remove(tmp.c_str());
+    throw file_error(path, "cannot rename temporary file: " + why);
+  }
+  if (now) fsync_path(parent_of(path));  // the link or rename itself; best effort (some filesystems refuse)
+}
 
 // The stream's bytes go through the gather writer: one way to write a file
 // atomically. (Nothing is created when `fill` throws.)
@@ -87,27 +149,6 @@ void write_atomic(const std::string& path, const std::function<void(std::ostream
   if (!out) throw file_error(path, "write failed: the stream reported an error");
   const std::string bytes = out.str();
   write_atomic(path, bytes, durability);
-}
-
-void write_atomic(const std::string& path, const std::vector<ByteSpan>& parts, Durability durability) {
-  const std::string tmp = temp_name(path);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
-  if (fd < 0) throw file_error(path, std::string("cannot open for writing: ") + std::strerror(errno));
-  std::string failed;  // the first step that failed, with errno's reason
-  auto note = [&](const char* what) {
-    if (failed.empty()) failed = what + std::string(std::strerror(errno));
-  };
-  const bool now = durability == Durability::Now;
-  if (!write_all(fd, parts)) note("write failed: ");
-  else if (now && ::fsync(fd) != 0) note("write failed on fsync: ");  // on disk before the rename makes it the file
-  else if (!now) start_writeback(fd);
-  if (::close(fd) != 0) note("write failed on close: ");
-  if (failed.empty() && std::rename(tmp.c_str(), path.c_str()) != 0) note("cannot rename temporary file: ");
-  if (!failed.empty()) {
-    std::remove(tmp.c_str());
-    throw file_error(path, failed);
-  }
-  if (now) fsync_path(parent_of(path));  // the rename itself; best effort (some filesystems refuse)
 }
 
 void write_atomic(const std::string& path, const std::string& bytes, Durability durability) {

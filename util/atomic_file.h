@@ -1,5 +1,6 @@
 // Write a file so that readers never see a half-written one: the bytes go to
-// a temporary name beside the target and are renamed over it on success.
+// a file without a name in the target's folder, linked in once complete (a
+// killed process leaves nothing), or to a temporary name renamed over it.
 // A folder written whole or not at all: StagedFolder.
 #pragma once
 #include <chrono>
@@ -19,10 +20,12 @@ namespace tulip {
 // costs the writer more than encoding it).
 enum class Durability { Now, Deferred };
 
-// Calls `fill` with a stream in memory, then writes its bytes to
-// "<path>.tmp-<pid>-<n>", fsyncs it (Durability::Now) and renames it to
-// `path`. Any exception (or a stream failure) leaves no temporary and
-// propagates as DataError naming `path`.
+// Calls `fill` with a stream in memory, then writes its bytes to an unnamed
+// file in the folder of `path` (O_TMPFILE), fsyncs it (Durability::Now) and
+// links it in as `path` when that is free, else as "<path>.tmp-<pid>-<n>"
+// renamed over `path`. Where the filesystem has no unnamed files, the bytes
+// go to that temporary name instead. Any exception (or a stream failure)
+// leaves no temporary and propagates as DataError naming `path`.
 void write_atomic(const std::string& path, const std::function<void(std::ostream&)>& fill,
                   Durability durability = Durability::Now);
 
@@ -86,7 +89,8 @@ class StagedFolder {
 };
 
 // Removes the temporaries write_atomic left in `dir` ("<name>.tmp-<pid>-<n>")
-// when its process was killed mid-write: those of processes that are gone,
+// when its process was killed mid-write (on filesystems without unnamed
+// files, or between link and rename): those of processes that are gone,
 // and those of this process's pid (an earlier process had it, as in
 // containers), so call it before this process writes into `dir`.
 void remove_abandoned_temporaries(const std::filesystem::path& dir);

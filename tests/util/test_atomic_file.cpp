@@ -2,9 +2,13 @@
 // back, from regular files of any size and from pipes; folders and missing
 // files are errors naming the path; a staged folder appears whole or not at all.
 #include <gtest/gtest.h>
+#include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <set>
@@ -126,6 +130,51 @@ TEST(WriteAtomic, WritesPiecesInOrderStraightFromTheirMemory) {
   } catch (const DataError& e) {
     EXPECT_NE(std::string(e.what()).find(nowhere + ": cannot open for writing"), std::string::npos) << e.what();
   }
+}
+
+// Whether `dir`'s filesystem makes files without a name (O_TMPFILE).
+bool has_unnamed_files(const fs::path& dir) {
+  const int fd = ::open(dir.c_str(), O_TMPFILE | O_WRONLY | O_CLOEXEC, 0600);
+  if (fd >= 0) ::close(fd);
+  return fd >= 0;
+}
+
+// A process killed while it writes: every file under its own name is whole,
+// and where the filesystem has unnamed files nothing else is left (new names
+// are linked in only once written); elsewhere what is left is a temporary
+// the next run removes.
+TEST(WriteAtomic, AProcessKilledWhileWritingLeavesOnlyWholeFiles) {
+  Scratch dir;
+  const std::string bytes = bytes_of(size_t(16) << 20);
+  auto name = [&](int i) { return dir / ("f" + std::to_string(i) + ".bin"); };
+  const pid_t child = ::fork();
+  if (child == 0) {
+    try {
+      for (int i = 0;; ++i) {
+        write_atomic(name(i), bytes, Durability::Deferred);
+        if (i >= 2) std::remove(name(i - 2).c_str());
+      }
+    } catch (...) {
+      ::_exit(1);
+    }
+  }
+  ASSERT_GT(child, 0);
+  for (int waited = 0; dir.count() < 2 && waited < 2000; ++waited)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  ::kill(child, SIGKILL);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the writer stopped by itself";
+  if (!has_unnamed_files(dir.path())) remove_abandoned_temporaries(dir.path());
+  size_t whole = 0;
+  for (const std::string& f : tulip::testing::names_in(dir.path())) {
+    EXPECT_TRUE(f.size() > 5 && f[0] == 'f' && f.substr(f.size() - 4) == ".bin" &&
+                f.find(".tmp-") == std::string::npos) << f;
+    EXPECT_EQ(fs::file_size(dir.path() / f), bytes.size()) << f;
+    ++whole;
+  }
+  EXPECT_GE(whole, 1u);
 }
 
 TEST(StagedFolder, RevealedAtPublishANewTargetAppearsWhole) {
