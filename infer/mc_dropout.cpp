@@ -59,7 +59,7 @@ void set_mc_of(FastLidarSr& n, bool on) { n.net()->set_mc_dropout(on); }
 bool log_of(FastLidarSr& n) { return n.net()->log_transform(); }
 
 template <class Net>
-McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch) {
+McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int mc_batch, const BeforeCall& before_call) {
   if (passes < 1) throw UsageError("Monte-Carlo dropout needs at least 1 pass, got " + std::to_string(passes));
   if (mc_batch < 1) throw UsageError("MC passes per network call must be >= 1, got " + std::to_string(mc_batch));
   if (input.dim() != 4 || input.size(0) != 1) throw UsageError("mc_dropout takes one input (1 x C x h x W)");
@@ -75,6 +75,7 @@ McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int m
   McResult r;
   for (int done = 0; done < passes; done += mc_batch) {
     const int64_t k = std::min(mc_batch, passes - done);
+    if (before_call) before_call();
     auto out = to_normalized(run_network(net, input.expand({k, -1, -1, -1}).contiguous()), log);
     acc.add(out);
     ++r.calls;
@@ -86,16 +87,16 @@ McResult mc_dropout_with(Net& net, const torch::Tensor& input, int passes, int m
 }
 }  // namespace
 
-McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch) {
-  return mc_dropout_with(net, input, passes, mc_batch);
+McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch, const BeforeCall& before_call) {
+  return mc_dropout_with(net, input, passes, mc_batch, before_call);
 }
 
-McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch) {
-  return mc_dropout_with(net, input, passes, mc_batch);
+McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch, const BeforeCall& before_call) {
+  return mc_dropout_with(net, input, passes, mc_batch, before_call);
 }
 
-McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch) {
-  return mc_dropout_with(net, input, passes, mc_batch);
+McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch, const BeforeCall& before_call) {
+  return mc_dropout_with(net, input, passes, mc_batch, before_call);
 }
 
 torch::Tensor mc_threshold(const torch::Tensor& mean, const torch::Tensor& sigma, double lambda) {

@@ -13,6 +13,7 @@
 #include <torch/torch.h>
 
 #include <cstdint>
+#include <functional>
 
 #include "infer/fast_lidarsr.h"
 #include "infer/fast_tulip.h"
@@ -55,9 +56,14 @@ struct McResult {
 // N stochastic passes of one input (1 x 1 x h x W network space, on the net's
 // device), mc_batch at a time. Switches MC sampling on for the call and
 // restores the net's previous setting. UsageError for N < 1 or mc_batch < 1.
-McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch);
-McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch);
-McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch);
+// `before_call` (optional) runs before each network call; what it throws
+// abandons the passes and propagates.
+using BeforeCall = std::function<void()>;
+McResult mc_dropout(Network net, const torch::Tensor& input, int passes, int mc_batch, const BeforeCall& before_call = {});
+McResult mc_dropout(FastTulip& net, const torch::Tensor& input, int passes, int mc_batch,
+                    const BeforeCall& before_call = {});
+McResult mc_dropout(FastLidarSr& net, const torch::Tensor& input, int passes, int mc_batch,
+                    const BeforeCall& before_call = {});
 
 // MC dropout's masks come from the default generator of the device (the
 // network's dropout layers take no other). For its lifetime the generator is

@@ -177,6 +177,7 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
     for (size_t first = 0; first < inputs.size(); first += size_t(batch)) {
       const size_t n = std::min(inputs.size() - first, size_t(batch));
       auto x = tensor_of(first, n);
+      if (opt_.before_call) opt_.before_call();
       auto pred = to_normalized(run_once(x), net_->log_transform());
       for (size_t i = 0; i < n; ++i) out.push_back({tensor_to_image(pred[int64_t(i)]), Image(), 0});
     }
@@ -185,9 +186,10 @@ std::vector<Prediction> Upsampler::predict(const std::vector<Image>& inputs, int
   for (size_t i = 0; i < inputs.size(); ++i) {
     const SeededGenerator seeded(device_, opt_.seed);
     const torch::Tensor x = tensor_of(i, 1);
-    McResult mc = fast_           ? mc_dropout(*fast_, x, opt_.mc_passes, opt_.mc_batch)
-                  : fast_lidarsr_ ? mc_dropout(*fast_lidarsr_, x, opt_.mc_passes, opt_.mc_batch)
-                                  : mc_dropout(net_, x, opt_.mc_passes, opt_.mc_batch);
+    const BeforeCall& hook = opt_.before_call;
+    McResult mc = fast_           ? mc_dropout(*fast_, x, opt_.mc_passes, opt_.mc_batch, hook)
+                  : fast_lidarsr_ ? mc_dropout(*fast_lidarsr_, x, opt_.mc_passes, opt_.mc_batch, hook)
+                                  : mc_dropout(net_, x, opt_.mc_passes, opt_.mc_batch, hook);
     auto kept = mc_threshold(mc.mean, mc.sigma, lambda_);
     Prediction p{tensor_to_image(kept), tensor_to_image(mc.sigma), 0};
     p.uncertain = size_t(((mc.mean > 0) & (kept == 0)).sum().item<int64_t>());

@@ -15,17 +15,17 @@
 // pixels (lidar/prediction.h: the post-processing the metrics score).
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
-
-#include "infer/fast_iln.h"
-#include "infer/fast_lidarsr.h"
-#include "infer/fast_tulip.h"
 #include <string>
 #include <vector>
 
 #include <torch/torch.h>
 
 #include "data/transforms.h"
+#include "infer/fast_iln.h"
+#include "infer/fast_lidarsr.h"
+#include "infer/fast_tulip.h"
 #include "lidar/point_cloud.h"
 #include "lidar/profile.h"
 #include "lidar/scan_io.h"
@@ -44,6 +44,9 @@ struct UpsamplerOptions {
   Precision precision = Precision::automatic;  // the network's GEMMs: bf16 where the CPU has it natively (auto);
                                                // ILN: fp32 unless bf16 is asked for; LiDAR-SR: plain fp32
   int rows = 0, cols = 0;        // output size other than the model's (models that answer any size: ILN)
+  std::function<void()> before_call;  // optional: runs before each network call, on its thread (a batch
+                                     // of frames, of MC passes); what it throws abandons the call and propagates,
+                                     // the Upsampler left as it was (the Python bindings raise Ctrl-C from it)
   uint64_t seed = 0;             // MC sampling: each frame's masks are drawn from this seed, so a frame's result
                                  // (for a given mc_batch) does not depend on the frames before it; the program's
                                  // own torch generator is left as it was

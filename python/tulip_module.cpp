@@ -81,6 +81,13 @@ RangeImage array_to_image(const FloatArray& a) {
 
 py::object json_to_python(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
 
+// Between network calls, with the GIL: Ctrl-C (or any Python signal
+// handler that raises) ends a long call there instead of after it.
+void check_signals() {
+  py::gil_scoped_acquire gil;
+  if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+}
+
 class PyUpsampler {
  public:
   PyUpsampler(const std::optional<std::string>& checkpoint, const std::string& profile, int mc, int mc_batch,
@@ -96,6 +103,7 @@ class PyUpsampler {
     o.seed = seed;
     o.device = device;
     o.precision = parse_precision(precision);
+    o.before_call = check_signals;
     up_ = std::make_unique<Upsampler>(o);
   }
 
@@ -246,7 +254,8 @@ void bind_upsampler(py::module_& m) {
            py::arg("return_sigma") = false,
            "input: a scan (N x 3..6 points) or a range image in metres (low-res H x W[ x 2], or full-res, whose rows\n"
            "0, f, 2f, ... are used). Returns the dense cloud (N x 4); with return_image / return_sigma also the\n"
-           "predicted H x W x 2 range image and the MC sigma map (H x W, metres). Releases the GIL while it runs.")
+           "predicted H x W x 2 range image and the MC sigma map (H x W, metres). Releases the GIL while it runs;\n"
+           "Ctrl-C (KeyboardInterrupt) stops it between two network calls.")
       .def_property_readonly("checkpoint", &PyUpsampler::checkpoint, "The checkpoint in use.")
       .def_property_readonly("model", &PyUpsampler::model, "The model's kind: 'tulip', 'lidarsr' or 'iln'.")
       .def_property_readonly("input_shape", &PyUpsampler::input_shape, "The network's input rows, cols.")

@@ -2,6 +2,7 @@
 import json
 import os
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -79,6 +80,26 @@ def test_upsampler_with_mc_returns_sigma():
     cloud, sigma = up.upsample(full, return_sigma=True)
     assert sigma.shape == (64, 1024)
     assert np.all(sigma >= 0)
+
+
+def test_ctrl_c_stops_a_long_upsample_between_network_calls():
+    # A million MC passes would take hours; SIGINT half a second in must end
+    # the call with KeyboardInterrupt (in a child, bounded by the timeout).
+    script = f"""
+import os, signal, threading
+import tulip
+signal.signal(signal.SIGINT, signal.default_int_handler)  # even where SIGINT was ignored
+up = tulip.Upsampler(mc=1000000, mc_batch=8)
+full = tulip.project(tulip.read_scan({SCAN!r}), "kitti")
+threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+try:
+    up.upsample(full)
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "interrupted"
 
 
 def test_metrics_match_the_command_line(tmp_path):

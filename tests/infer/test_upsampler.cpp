@@ -235,6 +235,40 @@ TEST(Upsampler, McLeavesTheProgramsGeneratorAsItWas) {
   EXPECT_EQ(up.upsample(low).sigma, first.sigma);
 }
 
+// before_call runs before each network call; what it throws abandons the
+// call, and the next call gives what a fresh Upsampler gives.
+TEST(Upsampler, BeforeCallRunsBeforeEachNetworkCallAndMayAbandonIt) {
+  struct Stop {};
+  int calls = 0, stop_at = -1;
+  UpsamplerOptions o;
+  o.mc_passes = 7;
+  o.mc_batch = 3;  // 3 calls a frame
+  o.before_call = [&] {
+    if (++calls == stop_at) throw Stop{};
+  };
+  Upsampler up(make_tulip(tiny_config(), 21), builtin_profile("kitti"), o);
+  const RangeImage low = up.low_image(full_image());
+  const UpsampleResult fresh = up.upsample(low);
+  EXPECT_EQ(calls, 3);
+  calls = 0, stop_at = 2;
+  torch::manual_seed(5);
+  const torch::Tensor expected = torch::rand({8});
+  torch::manual_seed(5);
+  EXPECT_THROW(up.upsample(low), Stop);
+  EXPECT_EQ(calls, 2);
+  EXPECT_TRUE(torch::equal(torch::rand({8}), expected));  // the program's generator as it was
+  stop_at = -1;
+  const UpsampleResult again = up.upsample(low);
+  EXPECT_EQ(again.sigma, fresh.sigma);
+  EXPECT_EQ(again.image.range, fresh.image.range);
+  // Without MC: one call per batch of frames.
+  o.mc_passes = 0;
+  calls = 0;
+  Upsampler plain(make_tulip(tiny_config(), 21), builtin_profile("kitti"), o);
+  plain.upsample(std::vector<RangeImage>(5, low), /*batch=*/2);
+  EXPECT_EQ(calls, 3);
+}
+
 TEST(Upsampler, BadInputsNameTheSource) {
   Upsampler up = tiny_upsampler();
   RangeImage wrong(32, 1024);
