@@ -152,6 +152,77 @@ std::vector<float> read_elevation_file(const std::string& path) {
   return v;
 }
 
+// A profile .json's top-level object; errors name the file.
+nlohmann::json read_json_object(const std::string& path) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw file_error(path, std::string("not valid JSON: ") + e.what());
+  }
+  if (!j.is_object()) throw file_error(path, "profile must be a JSON object");
+  return j;
+}
+
+// A custom profile's fields, read with errors naming the file and the field.
+struct ProfileFields {
+  const nlohmann::json& j;
+  const std::string& path;
+
+  double number(const char* key, bool required, double fallback) const {
+    if (!j.contains(key)) {
+      if (required) throw file_error(path, std::string("profile has no '") + key + "' field");
+      return fallback;
+    }
+    if (!j[key].is_number()) throw file_error(path, std::string("profile field '") + key + "' must be a number");
+    return j[key].get<double>();
+  }
+  int integer(const char* key) const {
+    const double v = number(key, true, 0);
+    if (v != std::floor(v) || v < 1 || v > 100000)
+      throw file_error(path, std::string("profile field '") + key + "' must be a positive integer");
+    return static_cast<int>(v);
+  }
+};
+
+// max_range (required), min_range (default 0) and the valid interval.
+void read_ranges(const ProfileFields& f, SensorProfile& p) {
+  p.max_range = static_cast<float>(f.number("max_range", true, 0));
+  p.min_range = static_cast<float>(f.number("min_range", false, 0));
+  if (!(p.max_range > 0)) throw file_error(f.path, "profile field 'max_range' must be > 0");
+  if (p.min_range < 0 || p.min_range >= p.max_range)
+    throw file_error(f.path, "profile field 'min_range' must be in [0, max_range)");
+  p.valid_min = p.min_range / p.max_range;
+  p.valid_max = 1.f;
+}
+
+// "elevation_table" (degrees) or "elevation_file" (relative to the profile):
+// one entry a row, strictly decreasing; the field of view follows from it.
+void read_elevations(const ProfileFields& f, SensorProfile& p) {
+  const nlohmann::json& j = f.j;
+  if (j.contains("elevation_table")) {
+    if (!j["elevation_table"].is_array()) throw file_error(f.path, "profile field 'elevation_table' must be an array");
+    for (auto& v : j["elevation_table"]) {
+      if (!v.is_number()) throw file_error(f.path, "profile field 'elevation_table' must hold numbers");
+      p.elevation_deg.push_back(v.get<float>());
+    }
+  } else {
+    if (!j["elevation_file"].is_string()) throw file_error(f.path, "profile field 'elevation_file' must be a path");
+    std::string file = j["elevation_file"].get<std::string>();
+    const auto slash = f.path.find_last_of('/');
+    if (!file.empty() && file[0] != '/' && slash != std::string::npos) file = f.path.substr(0, slash + 1) + file;
+    p.elevation_deg = read_elevation_file(file);
+  }
+  if (int(p.elevation_deg.size()) != p.rows)
+    throw file_error(f.path, "elevation table has " + std::to_string(p.elevation_deg.size()) + " entries for " +
+                                 std::to_string(p.rows) + " rows");
+  for (size_t i = 1; i < p.elevation_deg.size(); ++i)
+    if (!(p.elevation_deg[i] < p.elevation_deg[i - 1]))
+      throw file_error(f.path, "elevation table must decrease strictly (row 0 is the top beam)");
+  p.fov_up_deg = p.elevation_deg.front();
+  p.fov_down_deg = p.elevation_deg.back();
+}
+
 }  // namespace
 
 SensorProfile SensorProfile::downsampled(int factor) const {
@@ -237,76 +308,25 @@ SensorProfile builtin_profile(const std::string& name, int rows, int cols) {
 }
 
 SensorProfile load_profile(const std::string& path) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(read_file(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw file_error(path, std::string("not valid JSON: ") + e.what());
-  }
-  if (!j.is_object()) throw file_error(path, "profile must be a JSON object");
+  const nlohmann::json j = read_json_object(path);
   if (is_ouster_metadata(j)) {
     const std::string stem = path.substr(path.find_last_of('/') + 1);
     return ouster_profile(parse_ouster_metadata(j.dump(), path), stem.substr(0, stem.rfind('.')));
   }
-
-  auto number = [&](const char* key, bool required, double fallback) -> double {
-    if (!j.contains(key)) {
-      if (required) throw file_error(path, std::string("profile has no '") + key + "' field");
-      return fallback;
-    }
-    if (!j[key].is_number()) throw file_error(path, std::string("profile field '") + key + "' must be a number");
-    return j[key].get<double>();
-  };
-  auto integer = [&](const char* key) -> int {
-    const double v = number(key, true, 0);
-    if (v != std::floor(v) || v < 1 || v > 100000)
-      throw file_error(path, std::string("profile field '") + key + "' must be a positive integer");
-    return static_cast<int>(v);
-  };
-
+  const ProfileFields f{j, path};
   SensorProfile p;
   p.model = BeamModel::Uniform;
   p.name = j.contains("name") && j["name"].is_string() ? j["name"].get<std::string>() : path;
-  p.rows = p.full_rows = integer("rows");
-  p.cols = integer("cols");
-  p.max_range = static_cast<float>(number("max_range", true, 0));
-  p.min_range = static_cast<float>(number("min_range", false, 0));
-  if (!(p.max_range > 0)) throw file_error(path, "profile field 'max_range' must be > 0");
-  if (p.min_range < 0 || p.min_range >= p.max_range)
-    throw file_error(path, "profile field 'min_range' must be in [0, max_range)");
-  p.valid_min = p.min_range / p.max_range;
-  p.valid_max = 1.f;
-  p.mc_threshold = static_cast<float>(number("mc_threshold", false, 0.03));
-
+  p.rows = p.full_rows = f.integer("rows");
+  p.cols = f.integer("cols");
+  read_ranges(f, p);
+  p.mc_threshold = static_cast<float>(f.number("mc_threshold", false, 0.03));
   if (j.contains("elevation_table") || j.contains("elevation_file")) {
-    if (j.contains("elevation_table")) {
-      if (!j["elevation_table"].is_array()) throw file_error(path, "profile field 'elevation_table' must be an array");
-      for (auto& v : j["elevation_table"]) {
-        if (!v.is_number()) throw file_error(path, "profile field 'elevation_table' must hold numbers");
-        p.elevation_deg.push_back(v.get<float>());
-      }
-    } else {
-      if (!j["elevation_file"].is_string()) throw file_error(path, "profile field 'elevation_file' must be a path");
-      std::string f = j["elevation_file"].get<std::string>();
-      if (!f.empty() && f[0] != '/') {
-        const auto slash = path.find_last_of('/');
-        if (slash != std::string::npos) f = path.substr(0, slash + 1) + f;
-      }
-      p.elevation_deg = read_elevation_file(f);
-    }
-    if (int(p.elevation_deg.size()) != p.rows)
-      throw file_error(path, "elevation table has " + std::to_string(p.elevation_deg.size()) + " entries for " +
-                                 std::to_string(p.rows) + " rows");
-    for (size_t i = 1; i < p.elevation_deg.size(); ++i)
-      if (!(p.elevation_deg[i] < p.elevation_deg[i - 1]))
-        throw file_error(path, "elevation table must decrease strictly (row 0 is the top beam)");
-    p.fov_up_deg = p.elevation_deg.front();
-    p.fov_down_deg = p.elevation_deg.back();
+    read_elevations(f, p);
   } else {
-    p.fov_up_deg = static_cast<float>(number("fov_up", true, 0));
-    p.fov_down_deg = static_cast<float>(number("fov_down", true, 0));
-    if (!(p.fov_up_deg > p.fov_down_deg) && p.rows > 1)
-      throw file_error(path, "profile needs fov_up > fov_down");
+    p.fov_up_deg = static_cast<float>(f.number("fov_up", true, 0));
+    p.fov_down_deg = static_cast<float>(f.number("fov_down", true, 0));
+    if (!(p.fov_up_deg > p.fov_down_deg) && p.rows > 1) throw file_error(path, "profile needs fov_up > fov_down");
     if (p.fov_up_deg > 90 || p.fov_down_deg < -90) throw file_error(path, "profile field of view must lie in [-90, 90]");
   }
   read_row_keys(j, path, p);
