@@ -187,6 +187,7 @@ int run_convert(const ConvertArgs& a) {
     return run_convert_capture(a.capture, a.in, a.out, WriteOptions{!a.ascii, a.compress, a.fields}, a.points, a.cols);
   std::error_code ec;
   if (fs::is_directory(a.in, ec)) return convert_folder(a);
+  cli::check_output_file(a.out);
   std::cout << convert_file(a, a.out, Durability::Now) << "\n";
   return 0;
 }

@@ -3,6 +3,7 @@
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/options.h"
+#include "apps/tulip/scan_folder.h"
 #include "infer/fast_tulip.h"
 #include "lidar/npy.h"
 #include "model/checkpoint.h"
@@ -21,6 +22,7 @@ struct Options {
 int run(const Options& o) {
   torch::Device device = tulip::parse_device(o.device);
   if (o.batch < 1) throw tulip::UsageError("--batch must be >= 1");
+  tulip::cli::check_output_file(o.output);
   tulip::Network net = tulip::load_network(o.checkpoint, o.config, device);
   auto tulip_net = std::dynamic_pointer_cast<tulip::TulipNetImpl>(net.ptr());
   const tulip::Size2 low = net->input_size(), high = net->output_size();

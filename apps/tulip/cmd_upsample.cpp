@@ -230,6 +230,7 @@ int run(Args& a) {
   const bool capture = a.capture.given() || is_capture_path(a.input);
   if (capture && !a.capture.given())
     throw UsageError(a.input + " is a capture: give --meta META.json (Ouster) or --sensor MODEL (Velodyne)");
+  if (!capture && !fs::is_directory(a.input, ec)) cli::check_output_file(a.output);
   Upsampler up(a.up);
   if (capture) return run_capture(a, up);
   return fs::is_directory(a.input, ec) ? run_folder(a, up) : run_file(a, up);

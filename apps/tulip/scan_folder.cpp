@@ -41,6 +41,13 @@ void make_output_folder(const std::string& in, const std::string& out) {
   if (ec) throw file_error(out, "cannot create the output folder: " + ec.message());
 }
 
+void check_output_file(const std::string& path) {
+  const fs::path dir = fs::path(path).parent_path();
+  std::error_code ec;
+  if (dir.empty() || fs::is_directory(dir, ec)) return;
+  throw file_error(path, fs::exists(dir, ec) ? dir.string() + " is not a folder" : "its folder " + dir.string() + " does not exist");
+}
+
 OutputNames::OutputNames(const std::vector<fs::path>& inputs) {
   for (const auto& f : inputs) ++stems_[f.stem().string()];
 }

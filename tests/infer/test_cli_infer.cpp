@@ -221,6 +221,12 @@ TEST_F(EndToEnd, UpsampleErrors) {
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_TRUE(contains(r.out, ck_ + ": the model upsamples 16x1024 to 64x1024")) << r.out;
   EXPECT_FALSE(fs::exists(out / "o.ply"));
+  // An output folder that does not exist: said before the model runs.
+  r = tulip_cli("upsample --checkpoint " + ck_ + " --input " + bins_[0] + " --output " + (out / "no/o.ply"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, out / "no/o.ply") && contains(r.out, "its folder " + (out / "no") + " does not exist"))
+      << r.out;
+  EXPECT_FALSE(contains(r.out, "rows from")) << r.out;
   // NaN in a range image.
   std::vector<float> v(16 * 1024, 10.f);
   v[5 * 1024 + 3] = std::nanf("");

@@ -93,7 +93,11 @@ TEST(CliConvert, BadInputGivesExitCodeMessageAndNoOutput) {
   expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "o.npy") + " --profile durlar"), 1,
                  "kitti_scan.bin", "needs 262144 points");
   expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "no/dir/o.pcd")), 1, dir / "no/dir/o.pcd",
-                 "cannot open for writing");
+                 "its folder " + (dir / "no/dir") + " does not exist");
+  tulip::testing::write_bytes(dir / "file", "x");
+  expect_failure(tulip_cli("convert " + kDir + "kitti_scan.bin " + (dir / "file/o.pcd")), 1, dir / "file/o.pcd",
+                 (dir / "file") + " is not a folder");
+  fs::remove(dir / "file");
   EXPECT_EQ(tulip_cli("convert").code, 2);
   EXPECT_EQ(dir.count(), 1u);  // only the input we made
   const CliRun h = tulip_cli("convert --help");

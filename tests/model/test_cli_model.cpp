@@ -77,6 +77,11 @@ TEST(CliForward, BadInputsExitCodesAndNoOutput) {
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("output.npy"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(out));
+  // an output folder that does not exist
+  r = run("forward --checkpoint " + fx("checkpoint.pth") + " --input " + fx("input.npy") + " --output " +
+          tmp("no/such/out.npy"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("no/such/out.npy: its folder "), std::string::npos) << r.out;
   // corrupt checkpoint
   std::string bad = tmp("corrupt.pth");
   tulip::write_atomic(bad, tulip::read_file(fx("checkpoint.pth")).substr(0, 5000));
