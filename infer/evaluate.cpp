@@ -10,6 +10,7 @@
 #include "eval/baselines.h"
 #include "lidar/scan_io.h"
 #include "util/error.h"
+#include "util/stop_signal.h"
 
 namespace tulip {
 namespace {
@@ -100,6 +101,7 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
   cfg.low_root = opt.low_data;
   const Dataset val(cfg, Split::Val);  // checks the first file's shape against the profile
   const size_t n = opt.frames > 0 ? std::min(val.size(), size_t(opt.frames)) : val.size();
+  r.frames_asked = n;
   r.frames.assign(r.methods.size(), {});
   const int batch = std::max(1, opt.batch);
   const int low_rows = r.profile.rows / r.factor;
@@ -128,6 +130,10 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
       r.frame_names.push_back(f.name);
     }
     if (progress) progress(r.frame_names.size(), n);
+    if (stop_requested() && r.frame_names.size() < n) {
+      r.stopped = true;
+      break;
+    }
   }
   for (const auto& per_frame : r.frames) r.summaries.push_back(summarize(per_frame));
   return r;
@@ -153,6 +159,7 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
                       {"factor", r.factor},
                       {"protocol", protocol_name(r.protocol)},
                       {"frames", r.frame_names.size()},
+                      {"stopped", r.stopped},
                       {"method_order", r.methods},
                       {"methods", methods}};
   if (!opt.model.checkpoint.empty()) {
@@ -201,7 +208,9 @@ std::string comparison_table(const EvalResult& r) {
   std::ostringstream os;
   char line[512];
   os << r.profile.name << " " << r.profile.rows / r.factor << "x" << r.profile.cols << " -> " << r.profile.rows << "x"
-     << r.profile.cols << ", " << r.frame_names.size() << " frames, protocol " << protocol_name(r.protocol)
+     << r.profile.cols << ", " << r.frame_names.size() << " frames"
+     << (r.stopped ? " (stopped: of " + std::to_string(r.frames_asked) + ")" : std::string()) << ", protocol "
+     << protocol_name(r.protocol)
      << (r.mc ? ", tulip with MC dropout" : "") << "\n";
   std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", "method", "MAE (m)", "IoU", "CD (m^2)",
                 "CD (m)", "F1");

@@ -47,6 +47,8 @@ struct EvalResult {
   std::vector<std::vector<FrameMetrics>> frames;  // [method][frame]
   std::vector<Summary> summaries;                 // [method]
   std::vector<EvalSample> samples;
+  size_t frames_asked = 0;  // the frames the split (and --frames) gave
+  bool stopped = false;     // a stop was requested (util/stop_signal.h): the frames before it only
 };
 
 // The method list `requested` resolves to; `model` is the checkpoint's kind
@@ -54,7 +56,9 @@ struct EvalResult {
 // for a model method the checkpoint is not.
 std::vector<std::string> eval_methods(const std::vector<std::string>& requested, const std::string& model);
 
-// Progress: frames done, frames in all.
+// Progress: frames done, frames in all. A stop request (util/stop_signal.h)
+// ends the split after the batch in hand: the result covers the frames
+// before it and says so (stopped).
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress = {});
 
 // One JSON line per frame: {"frame", "index", "methods": {m: metrics}}.

@@ -1,7 +1,7 @@
 // SIGINT / SIGTERM as a request to stop: long runs (training; upsample,
-// convert, prepare and simulate writing folders) check it between steps,
-// finish or drop what they hold and return, instead of dying with their
-// output half-written.
+// convert, prepare and simulate writing folders; eval over a split) check it
+// between steps, finish or drop what they hold and return, instead of dying
+// with their output half-written or their work lost.
 #pragma once
 
 namespace tulip {

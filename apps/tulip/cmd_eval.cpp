@@ -14,6 +14,7 @@
 #include "util/atomic_file.h"
 #include "util/error.h"
 #include "util/progress.h"
+#include "util/stop_signal.h"
 
 namespace tulip {
 namespace cmd_eval {  // named per file: the CLI is a unity build
@@ -62,17 +63,21 @@ int run(Args& a) {
     throw UsageError("--mc and --config need --checkpoint");
   a.e.keep_samples = a.report ? a.report_frames : 0;
   Progress line;
+  install_stop_handlers();
   const EvalResult r = evaluate_split(a.e, [&](size_t done, size_t total) {
     if (!a.quiet) line.update(strprintf("eval: %zu/%zu frames", done, total));
   });
   line.finish();
   std::printf("%s", comparison_table(r).c_str());
-  if (a.out.empty()) return 0;
-  std::error_code ec;
-  fs::create_directories(a.out, ec);
-  if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
-  write_results(a, r);
-  return 0;
+  if (!a.out.empty()) {
+    std::error_code ec;
+    fs::create_directories(a.out, ec);
+    if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
+    write_results(a, r);
+  }
+  if (!r.stopped) return 0;
+  std::fprintf(stderr, "stopped: the results cover the first %zu of %zu frames\n", r.frame_names.size(), r.frames_asked);
+  return 130;
 }
 
 cli::Registrar reg(

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/support/cli.h"
+#include <signal.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -10,6 +11,7 @@
 #include <cstdio>
 #include <fstream>
 #include <set>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "lidar/npy.h"
@@ -17,6 +19,7 @@
 #include "model/config.h"
 #include "tests/infer/infer_test_util.h"
 #include "util/atomic_file.h"
+#include "util/progress.h"
 
 using tulip::testing::CliRun;
 using tulip::testing::tulip_cli;
@@ -273,6 +276,43 @@ TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
   }
   EXPECT_EQ(n, 2);
   EXPECT_TRUE(fs::exists(out / "e/index.html"));
+}
+
+// Ctrl-C in a long evaluation: the table and the files cover the frames
+// evaluated so far, say so, and the exit code is 130.
+TEST_F(EndToEnd, EvalStoppedBySigintReportsTheFramesSoFar) {
+  tulip::testing::Scratch scratch;
+  const fs::path val = scratch.path() / "many/val";
+  fs::create_directories(val);
+  std::vector<fs::path> frames;
+  for (const auto& e : fs::directory_iterator(fs::path(data_) / "val")) frames.push_back(e.path());
+  std::sort(frames.begin(), frames.end());
+  ASSERT_FALSE(frames.empty());
+  const size_t n = 4000;  // minutes of work
+  for (size_t i = 0; i < n; ++i) fs::create_hard_link(frames[i % frames.size()], val / strprintf("%05zu.npy", i));
+  const std::string log = scratch / "log.txt";
+  const pid_t pid = tulip::testing::spawn_tulip({"eval", "--data", (scratch.path() / "many").string(), "--profile",
+                                                 "kitti", "--method", "bilinear", "--batch", "4", "--out",
+                                                 scratch / "e"},
+                                                log);
+  for (int k = 0; k < 6000 && !contains(read_file(log), "eval: "); ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(tulip::testing::wait_exit(pid), 130) << read_file(log);
+  const std::string said = read_file(log);
+  EXPECT_TRUE(contains(said, "(stopped: of 4000)")) << said;
+  const auto j = nlohmann::json::parse(read_file(scratch / "e/summary.json"));
+  EXPECT_EQ(j["stopped"], true);
+  const size_t done = j["frames"].get<size_t>();
+  EXPECT_GE(done, 4u);
+  EXPECT_LT(done, n);
+  EXPECT_EQ(done % 4, 0u);  // whole batches
+  EXPECT_EQ(j["methods"]["bilinear"]["frames"].get<size_t>(), done);
+  EXPECT_TRUE(contains(said, "stopped: the results cover the first " + std::to_string(done) + " of 4000 frames")) << said;
+  std::ifstream lines(scratch / "e/frames.jsonl");
+  size_t count = 0;
+  for (std::string line; std::getline(lines, line);) ++count;
+  EXPECT_EQ(count, done);
 }
 
 // summary.json marks a complete set: an earlier one goes first, the new one
