@@ -55,6 +55,14 @@ const char* const kRealScan = "examples/real/kitti_000000.bin";
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
+// evaluate_split, all of it: Ctrl-C stops the demo there rather than report
+// part of the frames.
+EvalResult evaluate_whole(const EvalOptions& e, const std::function<void(size_t, size_t)>& progress = {}) {
+  EvalResult r = evaluate_split(e, progress);
+  if (r.stopped) throw Interrupted("the trained network is kept; run `tulip demo` again to evaluate it");
+  return r;
+}
+
 // A real 64-beam scan, projected as the reference does; rows 0, 4, 8, ... are
 // the 16-beam input. The demo network and the shipped model beside bilinear,
 // official protocol, and a report of the frame. null when no scan is found.
@@ -75,14 +83,14 @@ nlohmann::json real_scan(const DemoArgs& a, const fs::path& out, const std::stri
   e.model.profile = "kitti";
   e.methods = {"bilinear"};
   e.keep_samples = 1;
-  EvalResult r = evaluate_split(e);
+  EvalResult r = evaluate_whole(e);
   e.methods = {"tulip"};
   e.model.checkpoint = demo_net;
-  append_method(r, evaluate_split(e), "tulip", "demo net");
+  append_method(r, evaluate_whole(e), "tulip", "demo net");
   const std::string shipped = find_shipped_model("kitti");
   if (!shipped.empty()) {
     e.model.checkpoint = shipped;
-    append_method(r, evaluate_split(e), "tulip", "shipped");
+    append_method(r, evaluate_whole(e), "tulip", "shipped");
     std::printf("  shipped model: %s\n", shipped.c_str());
   }
   std::printf("%s", comparison_table(r).c_str());
@@ -169,7 +177,6 @@ bool train_step(const DemoArgs& a, const fs::path& data, const fs::path& run_dir
               "(warmup + cosine over the time)\n",
               (long long)cfg.embed_dim, (long long)TulipNet(cfg)->parameter_count(), a.crop, a.batch, a.minutes);
   Distributed single(DistEnv{}, torch::kCPU);
-  install_stop_handlers();
   const TrainResult r = train(o, single);
   std::printf("  loss %.4f -> %.4f over %lld steps (%.4f s a step, median), %.1f min of training\n", r.first_loss,
               r.last_loss, (long long)r.steps, r.step_seconds, r.train_seconds / 60);
@@ -198,7 +205,7 @@ EvalResult evaluate_protocol(const DemoArgs& a, const fs::path& data, const fs::
   e.keep_samples = p == Protocol::Official ? a.report_frames : 0;
   e.model.checkpoint = trained.string();
   Progress line;
-  EvalResult r = evaluate_split(e, [&](size_t d, size_t n) {
+  EvalResult r = evaluate_whole(e, [&](size_t d, size_t n) {
     if (!a.quiet) line.update(strprintf("  %s: %zu/%zu frames", protocol_name(p), d, n));
   });
   line.finish();
@@ -206,10 +213,10 @@ EvalResult evaluate_protocol(const DemoArgs& a, const fs::path& data, const fs::
   if (a.mc > 0) {
     EvalOptions m = e;
     m.model.mc_passes = a.mc;
-    append_method(r, evaluate_split(m), "tulip", "tulip MC" + std::to_string(a.mc));
+    append_method(r, evaluate_whole(m), "tulip", "tulip MC" + std::to_string(a.mc));
   }
   e.model.checkpoint = untrained.string();
-  append_method(r, evaluate_split(e), "tulip", "untrained");
+  append_method(r, evaluate_whole(e), "tulip", "untrained");
   if (!a.quiet) std::fprintf(stderr, "\n");
   std::printf("\nprotocol: %s\n%s", protocol_name(p), comparison_table(r).c_str());
   summary[protocol_name(p)] = summary_json(r, e);
@@ -224,6 +231,7 @@ int run(const DemoArgs& a) {
   const fs::path untrained = out / "untrained.pth", trained = out / "tulip.pth";
   fs::create_directories(out);
   const SensorProfile profile = builtin_profile("kitti");
+  install_stop_handlers();  // each step stops cleanly, and a second run goes on from what is done
 
   simulate_step(a, data, profile);
   if (!fs::exists(untrained))

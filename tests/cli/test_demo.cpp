@@ -1,9 +1,11 @@
 // A miniature `tulip demo`: the whole pipeline stays wired.
 #include <gtest/gtest.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <thread>
 #include <nlohmann/json.hpp>
 
 #include "tests/support/cli.h"
@@ -23,6 +25,11 @@ fs::path demo_dir(const std::string& name) {
 
 std::string mini_demo(const fs::path& out) {
   return "demo --out " + out.string() + " --minutes 0.05 --train 4 --val 2 --batch 2 --embed-dim 8 --report-frames 1 --quiet";
+}
+
+std::string text_of(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
 nlohmann::json summary(const fs::path& out) {
@@ -76,5 +83,26 @@ TEST(Demo, MonteCarloRowSamplesTheDropPathNetwork) {
     EXPECT_NE(m["tulip MC3"]["all"]["mae_m"]["mean"].get<double>(), m["tulip"]["all"]["mae_m"]["mean"].get<double>())
         << protocol;
   }
+  fs::remove_all(out);
+}
+
+// Ctrl-C while the demo evaluates: exit 130 saying the trained network is
+// kept, and no summary of part of the frames.
+TEST(Demo, StoppedWhileEvaluatingKeepsTheNetworkAndWritesNoSummary) {
+  const fs::path out = demo_dir("demo_stop_test");
+  fs::create_directories(out);
+  const std::string log = (out / "log.txt").string();
+  const pid_t pid = tulip::testing::spawn_tulip({"demo", "--out", (out / "d").string(), "--minutes", "0.05", "--train",
+                                                 "4", "--val", "12", "--batch", "2", "--embed-dim", "8"},
+                                                log);
+  for (int k = 0; k < 12000 && text_of(log).find("[3/5]") == std::string::npos; ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ::kill(pid, SIGINT);
+  EXPECT_EQ(tulip::testing::wait_exit(pid), 130);
+  const std::string said = text_of(log);
+  EXPECT_NE(said.find("stopped: the trained network is kept; run `tulip demo` again to evaluate it"), std::string::npos)
+      << said;
+  EXPECT_FALSE(fs::exists(out / "d/summary.json"));
+  EXPECT_TRUE(fs::exists(out / "d/tulip.pth"));
   fs::remove_all(out);
 }
