@@ -62,6 +62,11 @@ int run(Args& a) {
   if (a.e.model.checkpoint.empty() && (a.e.model.mc_passes > 0 || !a.e.model.config.empty()))
     throw UsageError("--mc and --config need --checkpoint");
   a.e.keep_samples = a.report ? a.report_frames : 0;
+  if (!a.out.empty()) {  // before the work, which may be long
+    std::error_code ec;
+    fs::create_directories(a.out, ec);
+    if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
+  }
   Progress line;
   install_stop_handlers();
   const EvalResult r = evaluate_split(a.e, [&](size_t done, size_t total) {
@@ -69,12 +74,7 @@ int run(Args& a) {
   });
   line.finish();
   std::printf("%s", comparison_table(r).c_str());
-  if (!a.out.empty()) {
-    std::error_code ec;
-    fs::create_directories(a.out, ec);
-    if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
-    write_results(a, r);
-  }
+  if (!a.out.empty()) write_results(a, r);
   if (!r.stopped) return 0;
   std::fprintf(stderr, "stopped: the results cover the first %zu of %zu frames\n", r.frame_names.size(), r.frames_asked);
   return 130;

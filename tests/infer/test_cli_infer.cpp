@@ -18,6 +18,7 @@
 #include "lidar/scan_io.h"
 #include "model/config.h"
 #include "tests/infer/infer_test_util.h"
+#include "tests/support/files.h"
 #include "util/atomic_file.h"
 #include "util/progress.h"
 
@@ -332,6 +333,12 @@ TEST_F(EndToEnd, EvalThatFailsWhileWritingLeavesNoSummary) {
   r = tulip_cli(cmd + " --report --quiet");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(out / "e/summary.json") && fs::exists(out / "e/index.html"));
+  // An output folder that cannot be made: said before any frame is evaluated.
+  tulip::testing::write_bytes(out / "file", "x");
+  r = tulip_cli("eval --data " + data_ + " --profile kitti --method bilinear --out " + (out / "file/e"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_TRUE(contains(r.out, out / "file/e") && contains(r.out, "cannot create the output folder")) << r.out;
+  EXPECT_FALSE(contains(r.out, "frames")) << r.out;
 }
 
 TEST_F(EndToEnd, EvalBaselinesOnlyWithoutCheckpoint) {
