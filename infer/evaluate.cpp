@@ -162,6 +162,7 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
                       {"stopped", r.stopped},
                       {"method_order", r.methods},
                       {"methods", methods}};
+  if (r.stopped) j["frames_asked"] = r.frames_asked;
   if (!opt.model.checkpoint.empty()) {
     j["checkpoint"] = opt.model.checkpoint;
     j["mc_passes"] = opt.model.mc_passes;

@@ -304,6 +304,7 @@ TEST_F(EndToEnd, EvalStoppedBySigintReportsTheFramesSoFar) {
   EXPECT_TRUE(contains(said, "(stopped: of 4000)")) << said;
   const auto j = nlohmann::json::parse(read_file(scratch / "e/summary.json"));
   EXPECT_EQ(j["stopped"], true);
+  EXPECT_EQ(j["frames_asked"], n);
   const size_t done = j["frames"].get<size_t>();
   EXPECT_GE(done, 4u);
   EXPECT_LT(done, n);
