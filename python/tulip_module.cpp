@@ -11,6 +11,7 @@
 #include "eval/summary.h"
 #include "infer/shipped_models.h"
 #include "infer/upsampler.h"
+#include "lidar/formats/capture.h"
 #include "lidar/projection.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
@@ -222,6 +223,79 @@ void bind_geometry(py::module_& m) {
       "ring by ring). A new ring starts where the azimuth jumps back across the seam.");
 }
 
+// A capture's complete frames, one at a time as the file is read.
+struct PyCaptureFrame {
+  uint64_t frame_id = 0, timestamp_ns = 0;
+  py::array_t<float> points;
+  py::object image;  // H x W x 2, or None (Velodyne with image=False)
+};
+
+class PyCapture {
+ public:
+  PyCapture(const std::string& path, const std::optional<std::string>& meta, const std::optional<std::string>& sensor,
+            const std::optional<std::string>& calibration, const std::string& echo, int cols, bool image, int port) {
+    if (echo != "strongest" && echo != "last") throw UsageError("echo must be 'strongest' or 'last', not '" + echo + "'");
+    CaptureOptions o;
+    o.ouster_metadata = meta.value_or("");
+    o.velodyne_sensor = sensor.value_or("");
+    o.velodyne_calibration = calibration.value_or("");
+    o.echo = echo == "last" ? VelodyneReturn::Last : VelodyneReturn::Strongest;
+    o.image_cols = cols, o.image = image, o.udp_port = port;
+    reader_ = std::make_unique<CaptureReader>(path, o);
+  }
+
+  PyCaptureFrame next() {
+    std::optional<CaptureFrame> frame;
+    {
+      py::gil_scoped_release free;
+      if (std::optional<PendingCaptureFrame> f = reader_->next()) frame = f->make();
+    }
+    if (!frame) throw py::stop_iteration();
+    PyCaptureFrame out;
+    out.frame_id = frame->frame_id, out.timestamp_ns = frame->timestamp_ns;
+    out.points = cloud_to_array(frame->cloud);
+    out.image = frame->image.size() == 0 ? py::none() : py::object(image_to_array(frame->image));
+    return out;
+  }
+
+  py::dict stats() const {
+    const CaptureStats s = reader_->stats();
+    py::dict d;
+    d["frames_complete"] = s.frames_complete, d["frames_incomplete"] = s.frames_incomplete;
+    d["packets_used"] = s.packets_used, d["packets_skipped"] = s.packets_skipped;
+    d["packets_other_port"] = s.packets_other_port;
+    return d;
+  }
+
+ private:
+  std::unique_ptr<CaptureReader> reader_;
+};
+
+void bind_capture(py::module_& m) {
+  py::class_<PyCaptureFrame>(m, "CaptureFrame", "One complete frame (revolution) of a capture.")
+      .def_readonly("frame_id", &PyCaptureFrame::frame_id, "Ouster: the sensor's frame id; Velodyne: the revolution")
+      .def_readonly("timestamp_ns", &PyCaptureFrame::timestamp_ns, "Ouster: sensor time; Velodyne: capture time")
+      .def_readonly("points", &PyCaptureFrame::points, "N x 6 float32: x y z intensity ring time (returns only)")
+      .def_readonly("image", &PyCaptureFrame::image, "H x W x 2 range image (metres, intensity), row 0 the top beam");
+  py::class_<PyCapture>(m, "Capture",
+                        "A .pcap / .pcapng capture's complete frames, read as they are iterated.\n\n"
+                        "  for frame in tulip.Capture('drive.pcap', sensor='vlp16'):   # or meta='meta.json' (Ouster)\n"
+                        "      dense = up.upsample(frame.points)\n\n"
+                        "meta: an Ouster sensor's metadata JSON; sensor: a Velodyne model (vlp16, vlp32c, hdl32,\n"
+                        "hdl64); calibration: a Velodyne per-laser table; echo: 'strongest' or 'last' (dual-return\n"
+                        "captures); cols: Velodyne range-image width (0: the default); image: False for clouds only\n"
+                        "(Velodyne); port: the lidar UDP port (0: the metadata's, or 2368). Damaged files raise\n"
+                        "DataError after the frames before the damage.")
+      .def(py::init<const std::string&, const std::optional<std::string>&, const std::optional<std::string>&,
+                    const std::optional<std::string>&, const std::string&, int, bool, int>(),
+           py::arg("path"), py::arg("meta") = py::none(), py::arg("sensor") = py::none(),
+           py::arg("calibration") = py::none(), py::arg("echo") = "strongest", py::arg("cols") = 0,
+           py::arg("image") = true, py::arg("port") = 0)
+      .def("__iter__", [](PyCapture& c) -> PyCapture& { return c; }, py::return_value_policy::reference_internal)
+      .def("__next__", &PyCapture::next)
+      .def_property_readonly("stats", &PyCapture::stats, "Frames and packets so far (complete once iterated).");
+}
+
 // Metrics and the shipped models.
 void bind_evaluation(py::module_& m) {
   m.def("metrics", &metrics, py::arg("gt"), py::arg("pred"), py::arg("profile") = "kitti",
@@ -271,6 +345,7 @@ PYBIND11_MODULE(tulip, m) {
   py::register_exception<UsageError>(m, "UsageError", PyExc_ValueError);
   bind_files(m);
   bind_geometry(m);
+  bind_capture(m);
   bind_evaluation(m);
   bind_upsampler(m);
 }

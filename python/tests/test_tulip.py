@@ -1,6 +1,7 @@
 """`import tulip`: scan I/O, projections, the Upsampler and metrics from Python."""
 import json
 import os
+import struct
 import subprocess
 import sys
 
@@ -100,6 +101,60 @@ except KeyboardInterrupt:
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "interrupted"
+
+
+def ipv4_checksum(header):
+    total = sum(struct.unpack("!10H", header))
+    while total >> 16:
+        total = (total & 0xFFFF) + (total >> 16)
+    return ~total & 0xFFFF
+
+
+def write_vlp16_capture(path, turns):
+    """A VLP-16 capture (Ethernet, IPv4, UDP port 2368) written from Velodyne's published packet
+    layout: 12 firings a packet, 0.4 degrees apart from azimuth 0, so each turn is a frame."""
+    packets = turns * 36000 // 40 // 12
+    out = bytearray(struct.pack("<IHHiIII", 0xA1B2C3D4, 2, 4, 0, 0, 65535, 1))
+    for p in range(packets):
+        payload = bytearray()
+        for b in range(12):
+            firing = p * 12 + b
+            payload += struct.pack("<HH", 0xEEFF, (firing * 40) % 36000)
+            for ch in range(32):
+                raw = 0 if (firing + ch) % 13 == 0 else 2000 + (firing * 37 + ch * 101) % 8000  # 2 mm units
+                payload += struct.pack("<HB", raw, (firing + ch * 3) % 256)
+        payload += struct.pack("<IBB", p * 1327, 0x37, 0x22)  # time (us), strongest return, VLP-16
+        udp = struct.pack("!HHHH", 2368, 2368, 8 + len(payload), 0) + payload
+        ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), p, 0, 64, 17, 0, bytes([192, 168, 1, 201]),
+                         bytes([255, 255, 255, 255]))
+        ip = ip[:10] + struct.pack("!H", ipv4_checksum(ip)) + ip[12:]
+        frame = b"\xff" * 6 + b"\x60\x76\x88\x00\x00\x00" + b"\x08\x00" + ip + udp
+        out += struct.pack("<IIII", p // 1000, (p % 1000) * 1000, len(frame), len(frame)) + frame
+    path.write_bytes(bytes(out))
+
+
+def test_capture_frames_match_the_command_line_and_upsample(tmp_path):
+    cap_path = tmp_path / "v.pcap"
+    write_vlp16_capture(cap_path, turns=3)
+    capture = tulip.Capture(str(cap_path), sensor="vlp16")
+    frames = list(capture)
+    assert len(frames) == 3 and capture.stats["frames_complete"] == 3
+    f = frames[1]
+    assert f.points.shape[1] == 6 and len(f.points) > 10000
+    assert set(np.unique(f.points[:, 4]).astype(int)) == set(range(16))  # rings
+    assert f.image.shape[0] == 16 and f.image.shape[2] == 2
+    # The same frame as `tulip convert --frame 1` writes it.
+    cli = tmp_path / "f1.pcd"
+    run = subprocess.run([os.environ["TULIP_BINARY"], "convert", str(cap_path), str(cli), "--sensor", "vlp16",
+                          "--frame", "1"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(tulip.read_scan(str(cli)), f.points)
+    # A 16-beam frame upsamples with the shipped kitti model.
+    assert len(tulip.Upsampler().upsample(f.points)) > len(f.points)
+    with pytest.raises(ValueError, match="give either the Ouster metadata"):
+        tulip.Capture(str(cap_path))
+    with pytest.raises(tulip.DataError, match="cannot open"):
+        tulip.Capture(str(tmp_path / "none.pcap"), sensor="vlp16")
 
 
 def test_metrics_match_the_command_line(tmp_path):
