@@ -5,6 +5,7 @@
 #include <pybind11/stl.h>
 
 #include <nlohmann/json.hpp>
+#include <mutex>
 #include <optional>
 
 #include "eval/metrics.h"
@@ -248,6 +249,7 @@ class PyCapture {
     std::optional<CaptureFrame> frame;
     {
       py::gil_scoped_release free;
+      std::lock_guard<std::mutex> one_reader(mu_);  // threads may share the iterator
       if (std::optional<PendingCaptureFrame> f = reader_->next()) frame = f->make();
     }
     if (!frame) throw py::stop_iteration();
@@ -258,8 +260,13 @@ class PyCapture {
     return out;
   }
 
-  py::dict stats() const {
-    const CaptureStats s = reader_->stats();
+  py::dict stats() {
+    CaptureStats s;
+    {
+      py::gil_scoped_release free;
+      std::lock_guard<std::mutex> one_reader(mu_);
+      s = reader_->stats();
+    }
     py::dict d;
     d["frames_complete"] = s.frames_complete, d["frames_incomplete"] = s.frames_incomplete;
     d["packets_used"] = s.packets_used, d["packets_skipped"] = s.packets_skipped;
@@ -269,6 +276,7 @@ class PyCapture {
 
  private:
   std::unique_ptr<CaptureReader> reader_;
+  std::mutex mu_;
 };
 
 void bind_capture(py::module_& m) {
