@@ -85,8 +85,15 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
   EvalResult r;
   r.protocol = opt.protocol;
   std::unique_ptr<Upsampler> up;
+  struct StopNow {};
   if (!opt.model.checkpoint.empty() && wants_model) {
-    const UpsamplerOptions& mo = opt.model;
+    UpsamplerOptions mo = opt.model;
+    // A stop once a batch is done ends the split at the next network call
+    // (MC passes take long), dropping the batch in hand.
+    mo.before_call = [outer = opt.model.before_call, &r] {
+      if (outer) outer();
+      if (stop_requested() && !r.frame_names.empty()) throw StopNow{};
+    };
     up = std::make_unique<Upsampler>(mo);
     r.profile = up->high_profile();
     r.factor = up->factor();
@@ -113,7 +120,12 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
       inputs.push_back(frames.back().input);
     }
     std::vector<Prediction> model_pred;  // the model's
-    if (up) model_pred = up->predict(inputs, batch);
+    try {
+      if (up) model_pred = up->predict(inputs, batch);
+    } catch (const StopNow&) {
+      r.stopped = true;
+      break;
+    }
     for (size_t k = 0; k < frames.size(); ++k) {
       const Frame& f = frames[k];
       const bool keep = r.samples.size() < size_t(std::max(0, opt.keep_samples));

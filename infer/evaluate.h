@@ -57,8 +57,9 @@ struct EvalResult {
 std::vector<std::string> eval_methods(const std::vector<std::string>& requested, const std::string& model);
 
 // Progress: frames done, frames in all. A stop request (util/stop_signal.h)
-// ends the split after the batch in hand: the result covers the frames
-// before it and says so (stopped).
+// ends the split once a batch is done: after the batch in hand, or at the
+// model's next network call, dropping that batch; the result covers the
+// frames before and says so (stopped).
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress = {});
 
 // One JSON line per frame: {"frame", "index", "methods": {m: metrics}}.

@@ -279,27 +279,36 @@ TEST_F(EndToEnd, EvalWritesSummaryWithEveryMethod) {
   EXPECT_TRUE(fs::exists(out / "e/index.html"));
 }
 
+// `frames` hard links to the fixture's validation frames in dir/many/val.
+std::string many_frames(const tulip::testing::Scratch& dir, const std::string& data, size_t frames) {
+  const fs::path val = dir.path() / "many/val";
+  fs::create_directories(val);
+  std::vector<fs::path> have;
+  for (const auto& e : fs::directory_iterator(fs::path(data) / "val")) have.push_back(e.path());
+  std::sort(have.begin(), have.end());
+  for (size_t i = 0; i < frames; ++i) fs::create_hard_link(have[i % have.size()], val / strprintf("%05zu.npy", i));
+  return (dir.path() / "many").string();
+}
+
+// `tulip eval ARGS` sent SIGINT once its first batch is done; its exit code.
+int eval_stopped_after_a_batch(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = tulip::testing::spawn_tulip(args, log);
+  for (int k = 0; k < 6000 && !contains(read_file(log), "eval: "); ++k)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  ::kill(pid, SIGINT);
+  return tulip::testing::wait_exit(pid);
+}
+
 // Ctrl-C in a long evaluation: the table and the files cover the frames
 // evaluated so far, say so, and the exit code is 130.
 TEST_F(EndToEnd, EvalStoppedBySigintReportsTheFramesSoFar) {
   tulip::testing::Scratch scratch;
-  const fs::path val = scratch.path() / "many/val";
-  fs::create_directories(val);
-  std::vector<fs::path> frames;
-  for (const auto& e : fs::directory_iterator(fs::path(data_) / "val")) frames.push_back(e.path());
-  std::sort(frames.begin(), frames.end());
-  ASSERT_FALSE(frames.empty());
   const size_t n = 4000;  // minutes of work
-  for (size_t i = 0; i < n; ++i) fs::create_hard_link(frames[i % frames.size()], val / strprintf("%05zu.npy", i));
   const std::string log = scratch / "log.txt";
-  const pid_t pid = tulip::testing::spawn_tulip({"eval", "--data", (scratch.path() / "many").string(), "--profile",
-                                                 "kitti", "--method", "bilinear", "--batch", "4", "--out",
-                                                 scratch / "e"},
-                                                log);
-  for (int k = 0; k < 6000 && !contains(read_file(log), "eval: "); ++k)
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
-  ::kill(pid, SIGINT);
-  EXPECT_EQ(tulip::testing::wait_exit(pid), 130) << read_file(log);
+  const int code = eval_stopped_after_a_batch({"eval", "--data", many_frames(scratch, data_, n), "--profile", "kitti",
+                                               "--method", "bilinear", "--batch", "4", "--out", scratch / "e"},
+                                              log);
+  EXPECT_EQ(code, 130) << read_file(log);
   const std::string said = read_file(log);
   EXPECT_TRUE(contains(said, "(stopped: of 4000)")) << said;
   const auto j = nlohmann::json::parse(read_file(scratch / "e/summary.json"));
@@ -315,6 +324,23 @@ TEST_F(EndToEnd, EvalStoppedBySigintReportsTheFramesSoFar) {
   size_t count = 0;
   for (std::string line; std::getline(lines, line);) ++count;
   EXPECT_EQ(count, done);
+}
+
+// With the model's MC passes the stop comes at its next network call (80
+// passes, 8 a call, about a second a frame here): the batch in hand is
+// dropped, so a run stopped in its second batch covers the first one only.
+TEST_F(EndToEnd, EvalWithMcStopsAtTheNextNetworkCall) {
+  tulip::testing::Scratch scratch;
+  const std::string log = scratch / "log.txt";
+  const int code = eval_stopped_after_a_batch({"eval", "--data", many_frames(scratch, data_, 40), "--profile", "kitti",
+                                               "--checkpoint", ck_, "--mc", "80", "--batch", "1", "--out",
+                                               scratch / "e"},
+                                              log);
+  EXPECT_EQ(code, 130) << read_file(log);
+  const auto j = nlohmann::json::parse(read_file(scratch / "e/summary.json"));
+  EXPECT_EQ(j["stopped"], true);
+  EXPECT_EQ(j["frames"], 1) << read_file(log);
+  EXPECT_EQ(j["methods"]["tulip"]["frames"], 1);
 }
 
 // summary.json marks a complete set: an earlier one goes first, the new one
