@@ -123,7 +123,6 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
     try {
       if (up) model_pred = up->predict(inputs, batch);
     } catch (const StopNow&) {
-      r.stopped = true;
       break;
     }
     for (size_t k = 0; k < frames.size(); ++k) {
@@ -142,10 +141,7 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
       r.frame_names.push_back(f.name);
     }
     if (progress) progress(r.frame_names.size(), n);
-    if (stop_requested() && r.frame_names.size() < n) {
-      r.stopped = true;
-      break;
-    }
+    if (stop_requested()) break;
   }
   for (const auto& per_frame : r.frames) r.summaries.push_back(summarize(per_frame));
   return r;
@@ -171,10 +167,10 @@ nlohmann::json summary_json(const EvalResult& r, const EvalOptions& opt) {
                       {"factor", r.factor},
                       {"protocol", protocol_name(r.protocol)},
                       {"frames", r.frame_names.size()},
-                      {"stopped", r.stopped},
+                      {"stopped", r.stopped()},
                       {"method_order", r.methods},
                       {"methods", methods}};
-  if (r.stopped) j["frames_asked"] = r.frames_asked;
+  if (r.stopped()) j["frames_asked"] = r.frames_asked;
   if (!opt.model.checkpoint.empty()) {
     j["checkpoint"] = opt.model.checkpoint;
     j["mc_passes"] = opt.model.mc_passes;
@@ -222,7 +218,7 @@ std::string comparison_table(const EvalResult& r) {
   char line[512];
   os << r.profile.name << " " << r.profile.rows / r.factor << "x" << r.profile.cols << " -> " << r.profile.rows << "x"
      << r.profile.cols << ", " << r.frame_names.size() << " frames"
-     << (r.stopped ? " (stopped: of " + std::to_string(r.frames_asked) + ")" : std::string()) << ", protocol "
+     << (r.stopped() ? " (stopped: of " + std::to_string(r.frames_asked) + ")" : std::string()) << ", protocol "
      << protocol_name(r.protocol)
      << (r.mc ? ", tulip with MC dropout" : "") << "\n";
   std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", "method", "MAE (m)", "IoU", "CD (m^2)",

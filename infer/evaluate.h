@@ -48,7 +48,8 @@ struct EvalResult {
   std::vector<Summary> summaries;                 // [method]
   std::vector<EvalSample> samples;
   size_t frames_asked = 0;  // the frames the split (and --frames) gave
-  bool stopped = false;     // a stop was requested (util/stop_signal.h): the frames before it only
+  // A stop was requested (util/stop_signal.h): the frames before it only.
+  bool stopped() const { return frame_names.size() < frames_asked; }
 };
 
 // The method list `requested` resolves to; `model` is the checkpoint's kind

@@ -59,7 +59,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // part of the frames.
 EvalResult evaluate_whole(const EvalOptions& e, const std::function<void(size_t, size_t)>& progress = {}) {
   EvalResult r = evaluate_split(e, progress);
-  if (r.stopped) throw Interrupted("the trained network is kept; run `tulip demo` again to evaluate it");
+  if (r.stopped()) throw Interrupted("the trained network is kept; run `tulip demo` again to evaluate it");
   return r;
 }
 
