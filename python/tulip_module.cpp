@@ -13,6 +13,7 @@
 #include "infer/shipped_models.h"
 #include "infer/upsampler.h"
 #include "lidar/formats/capture.h"
+#include "lidar/formats/velodyne.h"
 #include "lidar/projection.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
@@ -235,12 +236,11 @@ class PyCapture {
  public:
   PyCapture(const std::string& path, const std::optional<std::string>& meta, const std::optional<std::string>& sensor,
             const std::optional<std::string>& calibration, const std::string& echo, int cols, bool image, int port) {
-    if (echo != "strongest" && echo != "last") throw UsageError("echo must be 'strongest' or 'last', not '" + echo + "'");
     CaptureOptions o;
     o.ouster_metadata = meta.value_or("");
     o.velodyne_sensor = sensor.value_or("");
     o.velodyne_calibration = calibration.value_or("");
-    o.echo = echo == "last" ? VelodyneReturn::Last : VelodyneReturn::Strongest;
+    o.echo = velodyne_return_from_name(echo, "echo");
     o.image_cols = cols, o.image = image, o.udp_port = port;
     reader_ = std::make_unique<CaptureReader>(path, o);
   }

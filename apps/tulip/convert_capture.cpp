@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "lidar/formats/capture.h"
+#include "lidar/formats/velodyne.h"
 #include "util/error.h"
 #include "util/stop_signal.h"
 
@@ -124,12 +125,10 @@ std::filesystem::path folder_target(const std::string& out) {
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols) {
   if (!is_capture_path(in))
     throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
-  if (a.echo != "strongest" && a.echo != "last")
-    throw UsageError("--return must be strongest or last, not '" + a.echo + "'");
-  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne captures (--sensor)");
   CaptureOptions o;
+  o.echo = velodyne_return_from_name(a.echo, "--return");
+  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne captures (--sensor)");
   o.ouster_metadata = a.meta, o.velodyne_sensor = a.sensor, o.velodyne_calibration = a.calibration;
-  o.echo = a.echo == "last" ? VelodyneReturn::Last : VelodyneReturn::Strongest;
   o.image_cols = cols, o.udp_port = a.port;
   return o;
 }

@@ -112,6 +112,12 @@ VelodyneModel velodyne_model_from_name(const std::string& name) {
   throw UsageError("unknown Velodyne sensor '" + name + "' (expected vlp16, vlp32c, hdl32 or hdl64)");
 }
 
+VelodyneReturn velodyne_return_from_name(const std::string& name, const std::string& option) {
+  if (name == "strongest") return VelodyneReturn::Strongest;
+  if (name == "last") return VelodyneReturn::Last;
+  throw UsageError(option + " must be strongest or last, not '" + name + "'");
+}
+
 const char* velodyne_model_name(VelodyneModel m) {
   switch (m) {
     case VelodyneModel::Vlp16: return "VLP-16";

@@ -17,6 +17,9 @@ enum class VelodyneReturn { Strongest, Last };  // which echo of a dual-return p
 
 // "vlp16", "vlp32c", "hdl32" (or "hdl32e"), "hdl64" (or "hdl64e"); UsageError otherwise.
 VelodyneModel velodyne_model_from_name(const std::string& name);
+// "strongest" or "last"; otherwise a UsageError naming `option`, the setting
+// it was given as.
+VelodyneReturn velodyne_return_from_name(const std::string& name, const std::string& option);
 const char* velodyne_model_name(VelodyneModel m);
 int velodyne_lasers(VelodyneModel m);
 
