@@ -8,6 +8,7 @@
 
 #include "apps/tulip/command.h"
 #include "apps/tulip/options.h"
+#include "apps/tulip/scan_folder.h"
 #include "eval/report.h"
 #include "infer/evaluate.h"
 #include "infer/shipped_models.h"
@@ -62,11 +63,7 @@ int run(Args& a) {
   if (a.e.model.checkpoint.empty() && (a.e.model.mc_passes > 0 || !a.e.model.config.empty()))
     throw UsageError("--mc and --config need --checkpoint");
   a.e.keep_samples = a.report ? a.report_frames : 0;
-  if (!a.out.empty()) {  // before the work, which may be long
-    std::error_code ec;
-    fs::create_directories(a.out, ec);
-    if (ec) throw file_error(a.out, "cannot create the output folder: " + ec.message());
-  }
+  if (!a.out.empty()) cli::create_output_folder(a.out);  // before the work, which may be long
   Progress line;
   install_stop_handlers();
   const EvalResult r = evaluate_split(a.e, [&](size_t done, size_t total) {
@@ -75,7 +72,7 @@ int run(Args& a) {
   line.finish();
   std::printf("%s", comparison_table(r).c_str());
   if (!a.out.empty()) write_results(a, r);
-  if (!r.stopped) return 0;
+  if (!r.stopped()) return 0;
   std::fprintf(stderr, "stopped: the results cover the first %zu of %zu frames\n", r.frame_names.size(), r.frames_asked);
   return 130;
 }

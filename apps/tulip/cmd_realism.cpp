@@ -5,6 +5,7 @@
 #include <memory>
 
 #include "apps/tulip/command.h"
+#include "apps/tulip/scan_folder.h"
 #include "apps/tulip/shared_options.h"
 #include "eval/realism.h"
 #include "lidar/scan_io.h"
@@ -58,10 +59,7 @@ void print_lasers(const Args& a, const SensorProfile& p) {
 }
 
 void write_outputs(const std::string& out, const RealismReport& r) {
-  std::error_code ec;
-  fs::create_directories(out, ec);
-  if (ec || !fs::is_directory(out))
-    throw file_error(out, "cannot create the output folder" + (ec ? ": " + ec.message() : ""));
+  cli::create_output_folder(out);
   write_atomic((fs::path(out) / "report.json").string(), realism_json(r).dump(1) + "\n");
   write_atomic((fs::path(out) / "report.txt").string(), realism_table(r));
   write_realism_png((fs::path(out) / "realism.png").string(), r);

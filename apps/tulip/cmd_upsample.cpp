@@ -230,10 +230,11 @@ int run(Args& a) {
   const bool capture = a.capture.given() || is_capture_path(a.input);
   if (capture && !a.capture.given())
     throw UsageError(a.input + " is a capture: give --meta META.json (Ouster) or --sensor MODEL (Velodyne)");
-  if (!capture && !fs::is_directory(a.input, ec)) cli::check_output_file(a.output);
+  const bool folder = !capture && fs::is_directory(a.input, ec);
+  if (!capture && !folder) cli::check_output_file(a.output);
   Upsampler up(a.up);
   if (capture) return run_capture(a, up);
-  return fs::is_directory(a.input, ec) ? run_folder(a, up) : run_file(a, up);
+  return folder ? run_folder(a, up) : run_file(a, up);
 }
 
 cli::Registrar reg(

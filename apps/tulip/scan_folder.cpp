@@ -37,8 +37,14 @@ void make_output_folder(const std::string& in, const std::string& out) {
   if (fs::exists(out, ec) && !fs::is_directory(out, ec))
     throw UsageError("--input is a folder, so --out must be one; " + out + " is a file");
   if (fs::exists(out, ec) && fs::equivalent(in, out, ec)) throw UsageError("--out must differ from the input folder " + in);
+  create_output_folder(out);
+}
+
+void create_output_folder(const std::string& out) {
+  std::error_code ec, is_dir_ec;
   fs::create_directories(out, ec);
-  if (ec) throw file_error(out, "cannot create the output folder: " + ec.message());
+  if (!ec && fs::is_directory(out, is_dir_ec)) return;
+  throw file_error(out, "cannot create the output folder" + (ec ? ": " + ec.message() : std::string()));
 }
 
 void check_output_file(const std::string& path) {

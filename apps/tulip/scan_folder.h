@@ -19,6 +19,10 @@ std::vector<std::filesystem::path> scan_files(const std::string& dir);
 // itself; created when missing (DataError when it cannot be).
 void make_output_folder(const std::string& in, const std::string& out);
 
+// The folder `out` and those above it, made when missing; DataError naming
+// it when they cannot be.
+void create_output_folder(const std::string& out);
+
 // The folder of a single output file exists (checked before any work):
 // DataError naming the file otherwise.
 void check_output_file(const std::string& path);
