@@ -10,6 +10,7 @@
 #include "eval/baselines.h"
 #include "lidar/scan_io.h"
 #include "util/error.h"
+#include "util/progress.h"
 #include "util/stop_signal.h"
 
 namespace tulip {
@@ -52,10 +53,7 @@ const PaperRow kPaper[] = {
 };
 
 std::string pm(const Stat& s, int prec) {
-  char buf[64];
-  if (s.n == 0) return "n/a";
-  std::snprintf(buf, sizeof buf, "%.*f ± %.*f", prec, s.mean, prec, s.std);
-  return buf;
+  return s.n == 0 ? "n/a" : strprintf("%.*f ± %.*f", prec, s.mean, prec, s.std);
 }
 
 }  // namespace
@@ -79,26 +77,59 @@ std::vector<std::string> eval_methods(const std::vector<std::string>& requested,
   return out;
 }
 
+namespace {
+
+struct StopNow {};  // thrown by the model's before_call: ends the split
+
+// The checkpoint's Upsampler, its profile, factor and MC settings in `r`.
+// A stop once a batch is done ends the split at the next network call (MC
+// passes take long), dropping the batch in hand.
+std::unique_ptr<Upsampler> open_model(const EvalOptions& opt, EvalResult& r) {
+  UpsamplerOptions mo = opt.model;
+  mo.before_call = [outer = opt.model.before_call, &r] {
+    if (outer) outer();
+    if (stop_requested() && !r.frame_names.empty()) throw StopNow{};
+  };
+  auto up = std::make_unique<Upsampler>(mo);
+  r.profile = up->high_profile();
+  r.factor = up->factor();
+  r.mc = mo.mc_passes > 0;
+  r.threshold = up->threshold();
+  return up;
+}
+
+// Every method's metrics of `frames` into `r` (the model's predictions in
+// `model_pred`), and their images while fewer than `keep` are kept.
+void score_frames(const std::vector<Frame>& frames, const std::vector<Prediction>& model_pred, const Upsampler* up,
+                  int keep, EvalResult& r) {
+  const int low_rows = r.profile.rows / r.factor;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    const Frame& f = frames[k];
+    const bool kept = r.samples.size() < size_t(std::max(0, keep));
+    if (kept) r.samples.push_back({f.name, f.high, f.low, {}});
+    for (size_t m = 0; m < r.methods.size(); ++m) {
+      const bool is_model = up && r.methods[m] == up->model_name();
+      const std::vector<float> pred =
+          is_model ? model_pred[k].mean.data
+                   : upsample_rows(f.low.data, low_rows, f.low.cols, r.factor, interp_from_name(r.methods[m]));
+      r.frames[m].push_back(evaluate_frame(f.high.data.data(), pred.data(), r.profile, r.factor, r.protocol,
+                                           is_model && r.mc));
+      if (kept) r.samples.back().pred.push_back(pred);
+    }
+    r.frame_names.push_back(f.name);
+  }
+}
+
+}  // namespace
+
 EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_t, size_t)>& progress) {
   if (opt.frames < 0) throw UsageError("the number of frames must be >= 0, got " + std::to_string(opt.frames));
   const bool wants_model = opt.methods.empty() || std::any_of(opt.methods.begin(), opt.methods.end(), is_kind_name);
   EvalResult r;
   r.protocol = opt.protocol;
   std::unique_ptr<Upsampler> up;
-  struct StopNow {};
   if (!opt.model.checkpoint.empty() && wants_model) {
-    UpsamplerOptions mo = opt.model;
-    // A stop once a batch is done ends the split at the next network call
-    // (MC passes take long), dropping the batch in hand.
-    mo.before_call = [outer = opt.model.before_call, &r] {
-      if (outer) outer();
-      if (stop_requested() && !r.frame_names.empty()) throw StopNow{};
-    };
-    up = std::make_unique<Upsampler>(mo);
-    r.profile = up->high_profile();
-    r.factor = up->factor();
-    r.mc = mo.mc_passes > 0;
-    r.threshold = up->threshold();
+    up = open_model(opt, r);
   } else {
     r.profile = data_profile(opt);
     r.factor = opt.factor;
@@ -110,36 +141,21 @@ EvalResult evaluate_split(const EvalOptions& opt, const std::function<void(size_
   const size_t n = opt.frames > 0 ? std::min(val.size(), size_t(opt.frames)) : val.size();
   r.frames_asked = n;
   r.frames.assign(r.methods.size(), {});
-  const int batch = std::max(1, opt.batch);
-  const int low_rows = r.profile.rows / r.factor;
-  for (size_t first = 0; first < n; first += size_t(batch)) {
+  const size_t batch = size_t(std::max(1, opt.batch));
+  for (size_t first = 0; first < n; first += batch) {
     std::vector<Frame> frames;
     std::vector<Image> inputs;
-    for (size_t i = first; i < std::min(n, first + size_t(batch)); ++i) {
+    for (size_t i = first; i < std::min(n, first + batch); ++i) {
       frames.push_back(val.frame(i));
       inputs.push_back(frames.back().input);
     }
-    std::vector<Prediction> model_pred;  // the model's
+    std::vector<Prediction> model_pred;
     try {
-      if (up) model_pred = up->predict(inputs, batch);
+      if (up) model_pred = up->predict(inputs, int(batch));
     } catch (const StopNow&) {
       break;
     }
-    for (size_t k = 0; k < frames.size(); ++k) {
-      const Frame& f = frames[k];
-      const bool keep = r.samples.size() < size_t(std::max(0, opt.keep_samples));
-      if (keep) r.samples.push_back({f.name, f.high, f.low, {}});
-      for (size_t m = 0; m < r.methods.size(); ++m) {
-        const bool is_model = up && r.methods[m] == up->model_name();
-        const std::vector<float> pred =
-            is_model ? model_pred[k].mean.data
-                     : upsample_rows(f.low.data, low_rows, f.low.cols, r.factor, interp_from_name(r.methods[m]));
-        const bool mc = is_model && r.mc;
-        r.frames[m].push_back(evaluate_frame(f.high.data.data(), pred.data(), r.profile, r.factor, r.protocol, mc));
-        if (keep) r.samples.back().pred.push_back(pred);
-      }
-      r.frame_names.push_back(f.name);
-    }
+    score_frames(frames, model_pred, up.get(), opt.keep_samples, r);
     if (progress) progress(r.frame_names.size(), n);
     if (stop_requested()) break;
   }
@@ -213,75 +229,80 @@ HeadToHead head_to_head(const EvalResult& r, const std::string& a, const std::st
   return h;
 }
 
-std::string comparison_table(const EvalResult& r) {
+namespace {
+
+std::string table_heading(const EvalResult& r) {
   std::ostringstream os;
-  char line[512];
   os << r.profile.name << " " << r.profile.rows / r.factor << "x" << r.profile.cols << " -> " << r.profile.rows << "x"
      << r.profile.cols << ", " << r.frame_names.size() << " frames"
      << (r.stopped() ? " (stopped: of " + std::to_string(r.frames_asked) + ")" : std::string()) << ", protocol "
-     << protocol_name(r.protocol)
-     << (r.mc ? ", tulip with MC dropout" : "") << "\n";
-  std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", "method", "MAE (m)", "IoU", "CD (m^2)",
-                "CD (m)", "F1");
-  os << line;
+     << protocol_name(r.protocol) << (r.mc ? ", tulip with MC dropout" : "") << "\n";
+  return os.str();
+}
+
+std::string metric_rows(const EvalResult& r) {
+  std::string out = strprintf("%-10s %-20s %-20s %-20s %-20s %-20s\n", "method", "MAE (m)", "IoU", "CD (m^2)",
+                              "CD (m)", "F1");
   for (size_t m = 0; m < r.methods.size(); ++m) {
     const auto& s = r.summaries[m].all;
-    std::snprintf(line, sizeof line, "%-10s %-20s %-20s %-20s %-20s %-20s\n", r.methods[m].c_str(),
-                  pm(find_stat(s, "mae_m"), 4).c_str(), pm(find_stat(s, "iou"), 4).c_str(),
-                  pm(find_stat(s, "chamfer_sq_m2"), 4).c_str(), pm(find_stat(s, "chamfer_m"), 4).c_str(),
-                  pm(find_stat(s, "f1"), 4).c_str());
-    os << line;
+    out += strprintf("%-10s %-20s %-20s %-20s %-20s %-20s\n", r.methods[m].c_str(),
+                     pm(find_stat(s, "mae_m"), 4).c_str(), pm(find_stat(s, "iou"), 4).c_str(),
+                     pm(find_stat(s, "chamfer_sq_m2"), 4).c_str(), pm(find_stat(s, "chamfer_m"), 4).c_str(),
+                     pm(find_stat(s, "f1"), 4).c_str());
   }
-  if (r.factor == 4 && r.protocol == Protocol::Official) {
-    bool any = false;
-    for (const PaperRow& p : kPaper)
-      if (r.profile.name == p.set && r.profile.rows == p.rows && r.profile.cols == p.cols) {
-        std::snprintf(line, sizeof line, "%-10s %-20.4f %-20.4f %-20.5g   (paper, %s)\n", p.method, p.mae, p.iou, p.cd,
-                      p.set);
-        os << line;
-        any = true;
-      }
-    // The printed bilinear rows are far below what the reference's own metric
-    // code gives bilinear on real frames; say so next to them.
-    if (any)
-      os << "(paper) rows are the paper's numbers, not measured here; its bilinear rows do not reproduce:\n"
-            "the reference's own metric code gives bilinear IoU ~0.28-0.32 on real KITTI frames.\n";
-  }
-  os << "\nper range bin (IoU / CD m^2, by ground-truth range):\n";
-  std::snprintf(line, sizeof line, "%-10s", "method");
-  os << line;
-  for (const auto& b : range_bins()) {
-    std::snprintf(line, sizeof line, " %-20s", b.name.c_str());
-    os << line;
-  }
-  os << "\n";
+  return out;
+}
+
+// The paper's rows for this dataset (4x, official protocol only).
+std::string paper_rows(const EvalResult& r) {
+  if (r.factor != 4 || r.protocol != Protocol::Official) return "";
+  std::string out;
+  for (const PaperRow& p : kPaper)
+    if (r.profile.name == p.set && r.profile.rows == p.rows && r.profile.cols == p.cols)
+      out += strprintf("%-10s %-20.4f %-20.4f %-20.5g   (paper, %s)\n", p.method, p.mae, p.iou, p.cd, p.set);
+  // The printed bilinear rows are far below what the reference's own metric
+  // code gives bilinear on real frames; say so next to them.
+  if (!out.empty())
+    out += "(paper) rows are the paper's numbers, not measured here; its bilinear rows do not reproduce:\n"
+           "the reference's own metric code gives bilinear IoU ~0.28-0.32 on real KITTI frames.\n";
+  return out;
+}
+
+std::string range_bin_rows(const EvalResult& r) {
+  std::string out = "\nper range bin (IoU / CD m^2, by ground-truth range):\n" + strprintf("%-10s", "method");
+  for (const auto& b : range_bins()) out += strprintf(" %-20s", b.name.c_str());
+  out += "\n";
   for (size_t m = 0; m < r.methods.size(); ++m) {
-    std::snprintf(line, sizeof line, "%-10s", r.methods[m].c_str());
-    os << line;
+    out += strprintf("%-10s", r.methods[m].c_str());
     for (size_t b = 0; b < range_bins().size(); ++b) {
       const auto& s = r.summaries[m].bins[b];
       const Stat &iou = find_stat(s, "iou"), &cd = find_stat(s, "chamfer_sq_m2");
-      char cell[64] = "n/a";
-      if (iou.n) std::snprintf(cell, sizeof cell, "%.4f / %.4f", iou.mean, cd.mean);
-      std::snprintf(line, sizeof line, " %-20s", cell);
-      os << line;
+      out += strprintf(" %-20s", iou.n ? strprintf("%.4f / %.4f", iou.mean, cd.mean).c_str() : "n/a");
     }
-    os << "\n";
+    out += "\n";
   }
-  bool first = true;
+  return out;
+}
+
+// The model's frame-by-frame wins against each baseline.
+std::string head_to_head_rows(const EvalResult& r) {
   const auto model = std::find_if(r.methods.begin(), r.methods.end(), is_kind_name);
-  if (model != r.methods.end())
-    for (const std::string& m : r.methods) {
-      if (is_kind_name(m) || m == "untrained") continue;  // baselines only
-      const HeadToHead h = head_to_head(r, *model, m);
-      std::snprintf(line, sizeof line,
-                    "%s frame by frame: %s better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",
-                    m.c_str(), model->c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames, h.iou_gain,
-                    h.iou_gain_sd);
-      os << (first ? "\n" : "") << line;
-      first = false;
-    }
-  return os.str();
+  if (model == r.methods.end()) return "";
+  std::string out;
+  for (const std::string& m : r.methods) {
+    if (is_kind_name(m) || m == "untrained") continue;  // baselines only
+    const HeadToHead h = head_to_head(r, *model, m);
+    out += strprintf("%s frame by frame: %s better on MAE %zu/%zu, IoU %zu/%zu, CD %zu/%zu; IoU gain %+.4f ± %.4f\n",
+                     m.c_str(), model->c_str(), h.mae, h.frames, h.iou, h.frames, h.chamfer, h.frames, h.iou_gain,
+                     h.iou_gain_sd);
+  }
+  return out.empty() ? out : "\n" + out;
+}
+
+}  // namespace
+
+std::string comparison_table(const EvalResult& r) {
+  return table_heading(r) + metric_rows(r) + paper_rows(r) + range_bin_rows(r) + head_to_head_rows(r);
 }
 
 ReportInput report_input(const EvalResult& r) {
