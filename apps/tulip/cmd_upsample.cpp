@@ -111,9 +111,27 @@ void commit_or_stop(StagedFolder& staged) {
   }
 }
 
-int run_folder(const Args& a, Upsampler& up) {
+// The format of a folder's or a capture's clouds: --format, default ply.
+std::string stream_format(const Args& a) {
   const std::string fmt = a.format.empty() ? "ply" : a.format;
   if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
+  return fmt;
+}
+
+// What a folder's run did; its exit code (1 when a file failed).
+int folder_summary(const Args& a, const std::string& fmt, size_t files, size_t failed, size_t points,
+                   const std::map<std::string, size_t>& rows_from) {
+  for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
+  std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n", files - failed,
+              files, a.input.c_str(), a.output.c_str(), fmt.c_str(),
+              files > failed ? double(points) / double(files - failed) : 0.0);
+  if (failed == 0) return 0;
+  std::fprintf(stderr, "error: %zu of %zu files failed\n", failed, files);
+  return 1;
+}
+
+int run_folder(const Args& a, Upsampler& up) {
+  const std::string fmt = stream_format(a);
   const std::vector<fs::path> files = cli::scan_files(a.input);
   cli::make_output_folder(a.input, a.output);
   const cli::OutputNames out_name(files);
@@ -160,25 +178,15 @@ int run_folder(const Args& a, Upsampler& up) {
     throw;
   }
   staged.publish();
-  const size_t failed = st.failed;
   line.finish();
-  for (const auto& [how, n] : rows_from) std::printf("rows from %s: %zu files\n", how.c_str(), n);
-  std::printf("upsampled %zu of %zu files from %s to %s (%s, %.0f points per cloud on average)\n",
-              files.size() - failed, files.size(), a.input.c_str(), a.output.c_str(), fmt.c_str(),
-              files.size() > failed ? double(points) / double(files.size() - failed) : 0.0);
-  if (failed) {
-    std::fprintf(stderr, "error: %zu of %zu files failed\n", failed, files.size());
-    return 1;
-  }
-  return 0;
+  return folder_summary(a, fmt, files.size(), st.failed, points, rows_from);
 }
 
 // A capture's complete frames to <out>/000000.<fmt>, ...: written to a hidden
 // folder first, so a capture damaged halfway leaves nothing; a frame that
 // cannot be placed is skipped and counted, as a folder's files are.
 int run_capture(const Args& a, Upsampler& up) {
-  const std::string fmt = a.format.empty() ? "ply" : a.format;
-  if (!known_cloud_format(fmt)) throw UsageError("--format must be ply, pcd, bin or npy, not '" + fmt + "'");
+  const std::string fmt = stream_format(a);
   const CaptureOptions opt = cli::capture_options(a.capture, a.input, 0);
   StagedFolder staged(cli::folder_target(a.output), StagedFolder::Reveal::AtPublish);
   std::map<std::string, size_t> rows_from;
