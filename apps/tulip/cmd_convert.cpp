@@ -63,6 +63,52 @@ SensorProfile profile_for_image(const ConvertArgs& a, const RangeImage& img) {
   }
 }
 
+// A range image in: a range image out, or its points (with --profile).
+std::string convert_image(const ConvertArgs& a, const std::string& to, const WriteOptions& wo, bool out_image,
+                          const std::string& arrow) {
+  if (a.profile.empty() && !out_image) throw UsageError("--profile is needed to unproject " + a.in + " to points");
+  if (a.profile.empty() && a.normalized)
+    throw UsageError("--profile is needed to scale the normalized image " + a.in + " to metres");
+  RangeImage img = read_range_image(a.in);
+  if (!a.profile.empty()) {
+    const SensorProfile p = profile_for_image(a, img);
+    if (a.normalized)
+      for (float& r : img.range) r *= p.max_range;
+    if (!out_image) {
+      write_scan(to, unproject(img, p), wo);
+      return arrow + std::to_string(img.size()) + " points (" + p.name + " " + std::to_string(p.rows) + "x" +
+             std::to_string(p.cols) + ", zeros included)";
+    }
+  }
+  write_range_image(to, img, wo.durability);
+  return arrow + std::to_string(img.rows) + "x" + std::to_string(img.cols) + " range image";
+}
+
+// Points in: points out, or their range image (with --profile).
+std::string convert_cloud(const ConvertArgs& a, ScanFormat in_fmt, ScanFormat out_fmt, const std::string& to,
+                          const WriteOptions& wo, bool out_image, const std::string& arrow) {
+  const PointCloud cloud = read_scan(a.in, ReadOptions{in_fmt == ScanFormat::Bin ? a.fields : ""});
+  if (!out_image) {
+    write_scan(to, cloud, wo);
+    return arrow + std::to_string(cloud.size()) + " points, " + layout_words(a.in, in_fmt, a, false) + " -> " +
+           layout_words(a.out, out_fmt, a, true);
+  }
+  if (a.profile.empty()) throw UsageError("--profile is needed to project " + a.in + " to a range image");
+  const SensorProfile p = resolve_profile(a.profile, a.rows, a.cols);
+  ProjectStats st;
+  RangeImage img;
+  try {
+    img = project(cloud, p, &st);
+  } catch (const DataError& e) {
+    throw file_error(a.in, e.what());
+  }
+  write_range_image(to, img, wo.durability);
+  return arrow + p.name + " " + std::to_string(p.rows) + "x" + std::to_string(p.cols) + ", " +
+         std::to_string(st.input) + " points, " + std::to_string(st.projected) + " projected, " +
+         std::to_string(st.out_of_view) + " out of view, " + std::to_string(st.non_finite) + " non-finite skipped, " +
+         std::to_string(st.overwritten) + " overwritten";
+}
+
 // One file: a.in converted as a.out names (its format, and the messages),
 // written to `to` (a.out itself, or its place in a staged folder); the line
 // that says what was done.
@@ -79,46 +125,8 @@ std::string convert_file(const ConvertArgs& a, const std::string& to, Durability
   const bool out_image = out_fmt == ScanFormat::Rimg || (out_fmt == ScanFormat::Npy && !a.points &&
                                                          (in_image || !a.profile.empty()));
   const std::string arrow = a.in + " -> " + a.out + ": ";
-
-  if (in_image) {
-    if (a.profile.empty() && !out_image) throw UsageError("--profile is needed to unproject " + a.in + " to points");
-    if (a.profile.empty() && a.normalized)
-      throw UsageError("--profile is needed to scale the normalized image " + a.in + " to metres");
-    RangeImage img = read_range_image(a.in);
-    if (!a.profile.empty()) {
-      const SensorProfile p = profile_for_image(a, img);
-      if (a.normalized)
-        for (float& r : img.range) r *= p.max_range;
-      if (!out_image) {
-        write_scan(to, unproject(img, p), wo);
-        return arrow + std::to_string(img.size()) + " points (" + p.name + " " + std::to_string(p.rows) + "x" +
-               std::to_string(p.cols) + ", zeros included)";
-      }
-    }
-    write_range_image(to, img, durability);
-    return arrow + std::to_string(img.rows) + "x" + std::to_string(img.cols) + " range image";
-  }
-
-  const PointCloud cloud = read_scan(a.in, ReadOptions{in_fmt == ScanFormat::Bin ? a.fields : ""});
-  if (!out_image) {
-    write_scan(to, cloud, wo);
-    return arrow + std::to_string(cloud.size()) + " points, " + layout_words(a.in, in_fmt, a, false) + " -> " +
-           layout_words(a.out, out_fmt, a, true);
-  }
-  if (a.profile.empty()) throw UsageError("--profile is needed to project " + a.in + " to a range image");
-  const SensorProfile p = resolve_profile(a.profile, a.rows, a.cols);
-  ProjectStats st;
-  RangeImage img;
-  try {
-    img = project(cloud, p, &st);
-  } catch (const DataError& e) {
-    throw file_error(a.in, e.what());
-  }
-  write_range_image(to, img, durability);
-  return arrow + p.name + " " + std::to_string(p.rows) + "x" + std::to_string(p.cols) + ", " +
-         std::to_string(st.input) + " points, " + std::to_string(st.projected) + " projected, " +
-         std::to_string(st.out_of_view) + " out of view, " + std::to_string(st.non_finite) + " non-finite skipped, " +
-         std::to_string(st.overwritten) + " overwritten";
+  if (in_image) return convert_image(a, to, wo, out_image, arrow);
+  return convert_cloud(a, in_fmt, out_fmt, to, wo, out_image, arrow);
 }
 
 // Files first .. first + n of the folder, on all cores; the errors of those
