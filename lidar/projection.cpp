@@ -85,15 +85,13 @@ struct BeamTable {
   std::vector<float> full_elev;       // elevation (deg) of every full-grid row, for project()
 };
 
-void fill_table(BeamTable& t, const SensorProfile& p) {
-  const int H = p.rows, W = p.cols;
+// Each row's elevation cosine and sine, in the reference's precision per
+// beam model, and its column shift.
+void fill_rows(BeamTable& t, const SensorProfile& p) {
+  const int H = p.rows;
   t.cv.resize(H);
   t.sv.resize(H);
   t.shift.resize(H);
-  t.ax.assign(W, 0.f);
-  t.ay.assign(W, 0.f);
-  t.ox.assign(W, 0.f);
-  t.oy.assign(W, 0.f);
   for (int v = 0; v < H; ++v) {
     const float deg = p.elevation_of_row(v);
     t.shift[v] = p.shift_of_row(v);
@@ -111,6 +109,15 @@ void fill_table(BeamTable& t, const SensorProfile& p) {
       t.sv[v] = static_cast<float>(std::sin(rad));
     }
   }
+}
+
+// Each column's azimuth direction (and the Ouster's beam origin offset).
+void fill_columns(BeamTable& t, const SensorProfile& p) {
+  const int W = p.cols;
+  t.ax.assign(W, 0.f);
+  t.ay.assign(W, 0.f);
+  t.ox.assign(W, 0.f);
+  t.oy.assign(W, 0.f);
   for (int u = 0; u < W; ++u) {
     switch (p.model) {
       case BeamModel::Kitti: {  // h = -(j + 1 - W/2) * 360/W + 90, float32
@@ -144,6 +151,11 @@ void fill_table(BeamTable& t, const SensorProfile& p) {
       }
     }
   }
+}
+
+void fill_table(BeamTable& t, const SensorProfile& p) {
+  fill_rows(t, p);
+  fill_columns(t, p);
   if (p.model == BeamModel::Ouster) {
     t.oz = p.sensor_z_m;
     t.off = p.origin_offset_m;
