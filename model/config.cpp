@@ -37,37 +37,43 @@ namespace {
 // Which image-size field a problem is about, so validate() can search it.
 enum class Field { none, img_h, img_w, target_h, target_w };
 
-std::string problem(const ModelConfig& c, Field* field) {
+// What is wrong with the stages, widths and rates, "" when nothing.
+std::string layer_problem(const ModelConfig& c) {
+  if (c.swin_v2) return "swin_v2 = true is not supported (the reference runs use Swin v1 blocks)";
+  if (c.in_chans < 1) return "in_chans must be >= 1";
+  if (c.embed_dim < 1) return "embed_dim must be >= 1";
+  if (c.depths.empty()) return "depths must name at least one stage";
+  if (c.depths.size() != c.num_heads.size())
+    return "depths and num_heads must have the same length (" + std::to_string(c.depths.size()) + " vs " +
+           std::to_string(c.num_heads.size()) + ")";
+  if (c.depths.size() > 12) return "at most 12 stages";
+  for (size_t i = 0; i < c.depths.size(); ++i) {
+    if (c.depths[i] < 1) return "depths[" + std::to_string(i) + "] must be >= 1";
+    if (c.num_heads[i] < 1) return "num_heads[" + std::to_string(i) + "] must be >= 1";
+    int64_t d = c.stage_dim(static_cast<int64_t>(i));
+    if (d % c.num_heads[i] != 0)
+      return "stage " + std::to_string(i) + " width embed_dim*2^" + std::to_string(i) + " = " +
+             std::to_string(d) + " must be divisible by num_heads[" + std::to_string(i) +
+             "] = " + std::to_string(c.num_heads[i]);
+  }
+  if (c.patch_size[0] < 1 || c.patch_size[1] < 1) return "patch_size must be positive";
+  if (c.window_size[0] < 1 || c.window_size[1] < 1) return "window_size must be positive";
+  if (c.circular_padding && c.patch_size[1] % 2 != 0)
+    return "circular_padding pads patch width/2 on each side: patch width " +
+           std::to_string(c.patch_size[1]) + " must be even";
+  if (!(c.mlp_ratio > 0) || c.mlp_hidden(c.embed_dim) < 1) return "mlp_ratio must be > 0";
+  for (double p : {c.drop_rate, c.attn_drop_rate, c.drop_path_rate})
+    if (!(p >= 0 && p < 1)) return "dropout and drop-path rates must lie in [0, 1)";
+  if (!(c.layer_norm_eps > 0)) return "layer_norm_eps must be > 0";
+  return "";
+}
+
+// What is wrong with the image sizes, and which field it is about.
+std::string size_problem(const ModelConfig& c, Field* field) {
   auto fail = [&](Field f, const std::string& msg) {
     if (field) *field = f;
     return msg;
   };
-  if (c.swin_v2) return fail(Field::none, "swin_v2 = true is not supported (the reference runs use Swin v1 blocks)");
-  if (c.in_chans < 1) return fail(Field::none, "in_chans must be >= 1");
-  if (c.embed_dim < 1) return fail(Field::none, "embed_dim must be >= 1");
-  if (c.depths.empty()) return fail(Field::none, "depths must name at least one stage");
-  if (c.depths.size() != c.num_heads.size())
-    return fail(Field::none, "depths and num_heads must have the same length (" + std::to_string(c.depths.size()) +
-                                 " vs " + std::to_string(c.num_heads.size()) + ")");
-  if (c.depths.size() > 12) return fail(Field::none, "at most 12 stages");
-  for (size_t i = 0; i < c.depths.size(); ++i) {
-    if (c.depths[i] < 1) return fail(Field::none, "depths[" + std::to_string(i) + "] must be >= 1");
-    if (c.num_heads[i] < 1) return fail(Field::none, "num_heads[" + std::to_string(i) + "] must be >= 1");
-    int64_t d = c.stage_dim(static_cast<int64_t>(i));
-    if (d % c.num_heads[i] != 0)
-      return fail(Field::none, "stage " + std::to_string(i) + " width embed_dim*2^" + std::to_string(i) + " = " +
-                                   std::to_string(d) + " must be divisible by num_heads[" + std::to_string(i) +
-                                   "] = " + std::to_string(c.num_heads[i]));
-  }
-  if (c.patch_size[0] < 1 || c.patch_size[1] < 1) return fail(Field::none, "patch_size must be positive");
-  if (c.window_size[0] < 1 || c.window_size[1] < 1) return fail(Field::none, "window_size must be positive");
-  if (c.circular_padding && c.patch_size[1] % 2 != 0)
-    return fail(Field::none, "circular_padding pads patch width/2 on each side: patch width " +
-                                 std::to_string(c.patch_size[1]) + " must be even");
-  if (!(c.mlp_ratio > 0) || c.mlp_hidden(c.embed_dim) < 1) return fail(Field::none, "mlp_ratio must be > 0");
-  for (double p : {c.drop_rate, c.attn_drop_rate, c.drop_path_rate})
-    if (!(p >= 0 && p < 1)) return fail(Field::none, "dropout and drop-path rates must lie in [0, 1)");
-  if (!(c.layer_norm_eps > 0)) return fail(Field::none, "layer_norm_eps must be > 0");
   for (int a = 0; a < 2; ++a) {
     Field f = a == 0 ? Field::img_h : Field::img_w;
     const char* axis = a == 0 ? "height" : "width";
@@ -101,8 +107,13 @@ std::string problem(const ModelConfig& c, Field* field) {
                          " must be a positive multiple of the stage-0 token " + axis + " " + std::to_string(r0[a]) +
                          " (img_size / patch_size), the head upsamples by an integer factor");
   }
-  if (field) *field = Field::none;
   return "";
+}
+
+std::string problem(const ModelConfig& c, Field* field) {
+  if (field) *field = Field::none;
+  const std::string layers = layer_problem(c);
+  return layers.empty() ? size_problem(c, field) : layers;
 }
 
 int64_t& field_ref(ModelConfig& c, Field f) {
