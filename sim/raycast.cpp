@@ -246,23 +246,62 @@ bool on_road(const Ground& g, float x, float y) {
   return false;
 }
 
-bool intersect_ground(const Ground& g, const float o[3], const float d[3], float t_max, Hit& hit) {
-  float best = t_max;
+namespace {
+
+// The nearest ground surface met so far.
+struct GroundHit {
+  float t;
   bool found = false;
   float nx = 0, ny = 0, nz = 1;
   Material m = Material::Terrain;
+};
+
+// Curb faces: where the ray leaves a road rectangle below the raised level;
+// none when it stays above their tops until its nearest hit.
+void hit_curb_faces(const Ground& g, const float o[3], const float d[3], float amplitude, GroundHit& h) {
+  const float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
+  const float above = g.z0 + g.slope_x * o[0] + g.slope_y * o[1] + g.curb_height + amplitude - o[2];
+  const bool reachable = above >= 0.f || (denom < 0.f && above / denom < h.t);
+  if (!reachable) return;
+  for (const auto& r : g.roads) {
+    const float planes[4] = {r.x0, r.x1, r.y0, r.y1};
+    for (int k = 0; k < 4; ++k) {
+      int a = k / 2;
+      if (std::fabs(d[a]) < 1e-9f || !std::isfinite(planes[k])) continue;
+      float t = (planes[k] - o[a]) / d[a];
+      if (t <= kEps || t >= h.t) continue;
+      float x = o[0] + t * d[0], y = o[1] + t * d[1], e = 0.02f;
+      const float z_plane = g.z0 + g.slope_x * x + g.slope_y * y, z_ray = o[2] + t * d[2];
+      if (z_ray > z_plane + g.curb_height + amplitude || z_ray < z_plane - amplitude - 0.05f) continue;
+      if (!on_road(g, x - e * d[0], y - e * d[1]) || on_road(g, x + e * d[0], y + e * d[1])) continue;
+      float hz, gx, gy;
+      ground_gradient(g, x, y, hz, gx, gy);
+      float z = o[2] + t * d[2];
+      if (z > hz + g.curb_height || z < hz - 0.05f) continue;
+      h.t = t, h.found = true, h.m = Material::Concrete;
+      h.nx = a == 0 ? (d[0] > 0 ? -1.f : 1.f) : 0.f;
+      h.ny = a == 1 ? (d[1] > 0 ? -1.f : 1.f) : 0.f;
+      h.nz = 0.f;
+    }
+  }
+}
+
+}  // namespace
+
+bool intersect_ground(const Ground& g, const float o[3], const float d[3], float t_max, Hit& hit) {
+  GroundHit h{t_max};
   float t_road = 0.f, fp_road = 0.f;
   auto take_surface = [&](float level, bool want_road, float t) {
     float gx, gy;
     if (!solve_surface(g, o, d, level, t, gx, gy)) return;
     if (want_road) t_road = t, fp_road = d[2] - gx * d[0] - gy * d[1];
-    if (t >= best) return;
+    if (t >= h.t) return;
     const float x = o[0] + t * d[0], y = o[1] + t * d[1];
     const bool road = on_road(g, x, y);
     if (g.curb_height > 0.f && road != want_road) return;
     const float inv = 1.f / std::sqrt(gx * gx + gy * gy + 1.f);
-    best = t, found = true, nx = -gx * inv, ny = -gy * inv, nz = inv;
-    m = road ? Material::Asphalt : raised_material(g, x, y);
+    h.t = t, h.found = true, h.nx = -gx * inv, h.ny = -gy * inv, h.nz = inv;
+    h.m = road ? Material::Asphalt : raised_material(g, x, y);
   };
   // Where the ray crosses the raised level tells which surfaces it can meet:
   // off the road it lands on the raised ground, well inside a road it
@@ -275,39 +314,13 @@ bool intersect_ground(const Ground& g, const float o[3], const float d[3], float
     // The raised level lies curb_height above the road's: one Newton step from the road's hit.
     if (side >= 0)
       take_surface(g.curb_height, false, t_road > 0.f && fp_road < -1e-6f ? t_road + g.curb_height / fp_road : 0.f);
-    // Curb faces: where the ray leaves a road rectangle below the raised
-    // level; none when it stays above their tops until its nearest hit.
-    const float denom = d[2] - g.slope_x * d[0] - g.slope_y * d[1];
-    const float above = g.z0 + g.slope_x * o[0] + g.slope_y * o[1] + g.curb_height + amplitude - o[2];
-    const bool reachable = above >= 0.f || (denom < 0.f && above / denom < best);
-    for (const auto& r : g.roads) {
-      if (!reachable) break;
-      const float planes[4] = {r.x0, r.x1, r.y0, r.y1};
-      for (int k = 0; k < 4; ++k) {
-        int a = k / 2;
-        if (std::fabs(d[a]) < 1e-9f || !std::isfinite(planes[k])) continue;
-        float t = (planes[k] - o[a]) / d[a];
-        if (t <= kEps || t >= best) continue;
-        float x = o[0] + t * d[0], y = o[1] + t * d[1], e = 0.02f;
-        const float z_plane = g.z0 + g.slope_x * x + g.slope_y * y, z_ray = o[2] + t * d[2];
-        if (z_ray > z_plane + g.curb_height + amplitude || z_ray < z_plane - amplitude - 0.05f) continue;
-        if (!on_road(g, x - e * d[0], y - e * d[1]) || on_road(g, x + e * d[0], y + e * d[1])) continue;
-        float h, gx, gy;
-        ground_gradient(g, x, y, h, gx, gy);
-        float z = o[2] + t * d[2];
-        if (z > h + g.curb_height || z < h - 0.05f) continue;
-        best = t, found = true, m = Material::Concrete;
-        nx = a == 0 ? (d[0] > 0 ? -1.f : 1.f) : 0.f;
-        ny = a == 1 ? (d[1] > 0 ? -1.f : 1.f) : 0.f;
-        nz = 0.f;
-      }
-    }
+    hit_curb_faces(g, o, d, amplitude, h);
   }
-  if (!found) return false;
-  hit.t = best;
-  hit.normal[0] = nx, hit.normal[1] = ny, hit.normal[2] = nz;
-  hit.material = m;
-  hit.reflectivity = material_info(m).reflectivity;
+  if (!h.found) return false;
+  hit.t = h.t;
+  hit.normal[0] = h.nx, hit.normal[1] = h.ny, hit.normal[2] = h.nz;
+  hit.material = h.m;
+  hit.reflectivity = material_info(h.m).reflectivity;
   return true;
 }
 
