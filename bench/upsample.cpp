@@ -347,7 +347,7 @@ int run(const Options& o) {
     std::printf("a simulated HDL-64E capture (%d turns of simulated %s scans as packets, 2048 firings a turn; "
                 "--capture for yours):\n", o.frames + 2, p.name.c_str());
     CaptureOptions opt;
-    opt.velodyne_sensor = "hdl64";
+    opt.sensor = "hdl64";
     measure_capture(up, write_hdl64_capture(p, o.frames + 2, dir), opt, dir, o);
   }
   return 0;

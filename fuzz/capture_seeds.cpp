@@ -1,7 +1,7 @@
 // Writes seed captures for fuzz_capture into DIR (run by run.sh): one
-// Ouster frame and captures of each Velodyne model (and a dual-return
-// VLP-16), encoded from the packet layouts as the tests do, each prefixed
-// with the byte that selects the sensor.
+// Ouster frame, captures of each Velodyne model (and a dual-return VLP-16)
+// and Pandar64 ones (single and dual return), encoded from the packet
+// layouts as the tests do, each prefixed with the byte that selects the sensor.
 #include <fstream>
 #include <string>
 
@@ -24,5 +24,8 @@ int main(int argc, char** argv) {
     std::ofstream(dir + "/" + tulip::fuzz::kVelodyneSensors[model] + (dual ? "_dual" : "") + ".pcap", std::ios::binary)
         << char(1 | model << 1) << tulip::fuzz::velodyne_capture(model, dual);
   }
+  for (bool dual : {false, true})
+    std::ofstream(dir + (dual ? "/pandar64_dual.pcap" : "/pandar64.pcap"), std::ios::binary)
+        << char(9) << tulip::fuzz::hesai_capture(dual, false);
   return 0;
 }

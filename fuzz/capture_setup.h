@@ -1,7 +1,7 @@
 // The sensors the capture harnesses decode for: a small Ouster (8 beams,
 // 512 columns, the low-data profile; metadata in memory as the tests
-// write it) and the four Velodyne models, with captures of each encoded by
-// the test suite's packet builder.
+// write it), the four Velodyne models and the Hesai Pandar64, with captures
+// of each encoded by the test suite's packet builder.
 #pragma once
 #include <string>
 
@@ -31,6 +31,18 @@ inline std::string velodyne_capture(int model, bool dual) {
   if (testing::velo_firings_per_packet(v) == 12) v.step = 100, v.start = 0, v.packets = 30;
   testing::PcapBuilder b;
   for (int p = 0; p < v.packets; ++p) b.datagram(testing::velodyne_packet(v, p), 2368, uint64_t(p) * 1000000);
+  return b.bytes;
+}
+
+// A Pandar64 capture at 1 degree a round: a whole turn (60 packets, beyond
+// the harnesses' 64 KiB: for a fixed capture file) or the 50 packets that fit.
+inline std::string hesai_capture(bool dual, bool whole) {
+  testing::HesaiSpec h;
+  if (dual) h.mode = 0x39;
+  h.step = 100, h.start = 0;
+  h.packets = whole ? 36000 / h.step / testing::hesai_rounds_per_packet(h) : 50;
+  testing::PcapBuilder b;
+  for (int p = 0; p < h.packets; ++p) b.datagram(testing::hesai_packet(h, p), 2368, uint64_t(p) * 1000000);
   return b.bytes;
 }
 

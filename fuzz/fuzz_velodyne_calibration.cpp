@@ -22,8 +22,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size == 0) return 0;
   const int model = data[0] & 3;
   tulip::CaptureOptions opt;
-  opt.velodyne_sensor = tulip::fuzz::kVelodyneSensors[model];
-  opt.velodyne_calibration = tulip::fuzz::as_file(data + 1, size - 1, "calibration.json");
+  opt.sensor = tulip::fuzz::kVelodyneSensors[model];
+  opt.sensor_calibration = tulip::fuzz::as_file(data + 1, size - 1, "calibration.json");
   return tulip::fuzz::guarded(
       [&] { tulip::read_capture(capture_path(model), opt, [](tulip::CaptureFrame&) { return true; }); });
 }

@@ -63,6 +63,10 @@ for model, lasers in ((0, 16), (1, 32), (2, 32), (3, 64)):
     put("fuzz_velodyne_calibration", "model%d.json" % model, chr(model) + '{"elevation_deg": [%s], '
         '"azimuth_offset_deg": [%s], "distance_offset_m": [%s], "distance_unit_m": 0.002}' % (elev, az, dist))
 
+# A Hesai angle-correction file: a header line, then channel,elevation,azimuth.
+put("fuzz_hesai_calibration", "angles.csv", "Channel,Elevation,Azimuth\r\n" + "".join(
+    "%d,%.3f,%.3f\r\n" % (ch, 15 - ch * 0.62, (ch % 6 - 2.5) * 2.083) for ch in range(1, 65)))
+
 # A state dict {"w": tensor[2]} as torch.save writes it.
 torch = types.ModuleType("torch")
 utils = types.ModuleType("torch._utils")

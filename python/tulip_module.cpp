@@ -229,7 +229,7 @@ void bind_geometry(py::module_& m) {
 struct PyCaptureFrame {
   uint64_t frame_id = 0, timestamp_ns = 0;
   py::array_t<float> points;
-  py::object image;  // H x W x 2, or None (Velodyne with image=False)
+  py::object image;  // H x W x 2, or None (Velodyne or Hesai with image=False)
 };
 
 class PyCapture {
@@ -238,8 +238,8 @@ class PyCapture {
             const std::optional<std::string>& calibration, const std::string& echo, int cols, bool image, int port) {
     CaptureOptions o;
     o.ouster_metadata = meta.value_or("");
-    o.velodyne_sensor = sensor.value_or("");
-    o.velodyne_calibration = calibration.value_or("");
+    o.sensor = sensor.value_or("");
+    o.sensor_calibration = calibration.value_or("");
     o.echo = velodyne_return_from_name(echo, "echo");
     o.image_cols = cols, o.image = image, o.udp_port = port;
     reader_ = std::make_unique<CaptureReader>(path, o);
@@ -281,18 +281,19 @@ class PyCapture {
 
 void bind_capture(py::module_& m) {
   py::class_<PyCaptureFrame>(m, "CaptureFrame", "One complete frame (revolution) of a capture.")
-      .def_readonly("frame_id", &PyCaptureFrame::frame_id, "Ouster: the sensor's frame id; Velodyne: the revolution")
-      .def_readonly("timestamp_ns", &PyCaptureFrame::timestamp_ns, "Ouster: sensor time; Velodyne: capture time")
+      .def_readonly("frame_id", &PyCaptureFrame::frame_id, "Ouster: the sensor's frame id; Velodyne, Hesai: the revolution")
+      .def_readonly("timestamp_ns", &PyCaptureFrame::timestamp_ns, "Ouster: sensor time; Velodyne, Hesai: capture time")
       .def_readonly("points", &PyCaptureFrame::points, "N x 6 float32: x y z intensity ring time (returns only)")
       .def_readonly("image", &PyCaptureFrame::image, "H x W x 2 range image (metres, intensity), row 0 the top beam");
   py::class_<PyCapture>(m, "Capture",
                         "A .pcap / .pcapng capture's complete frames, read as they are iterated.\n\n"
                         "  for frame in tulip.Capture('drive.pcap', sensor='vlp16'):   # or meta='meta.json' (Ouster)\n"
                         "      dense = up.upsample(frame.points)\n\n"
-                        "meta: an Ouster sensor's metadata JSON; sensor: a Velodyne model (vlp16, vlp32c, hdl32,\n"
-                        "hdl64); calibration: a Velodyne per-laser table; echo: 'strongest' or 'last' (dual-return\n"
-                        "captures); cols: Velodyne range-image width (0: the default); image: False for clouds only\n"
-                        "(Velodyne); port: the lidar UDP port (0: the metadata's, or 2368). Damaged files raise\n"
+                        "meta: an Ouster sensor's metadata JSON; sensor: a Velodyne or Hesai model (vlp16, vlp32c,\n"
+                        "hdl32, hdl64, pandar64); calibration: a Velodyne per-laser table or a Hesai angle-correction\n"
+                        "CSV; echo: 'strongest' or 'last' (dual-return captures); cols: Velodyne / Hesai range-image\n"
+                        "width (0: the default); image: False for clouds only (Velodyne, Hesai); port: the lidar UDP\n"
+                        "port (0: the metadata's, or 2368). Damaged files raise\n"
                         "DataError after the frames before the damage.")
       .def(py::init<const std::string&, const std::optional<std::string>&, const std::optional<std::string>&,
                     const std::optional<std::string>&, const std::string&, int, bool, int>(),

@@ -127,20 +127,20 @@ CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& i
     throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
   CaptureOptions o;
   o.echo = velodyne_return_from_name(a.echo, "--return");
-  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne captures (--sensor)");
-  o.ouster_metadata = a.meta, o.velodyne_sensor = a.sensor, o.velodyne_calibration = a.calibration;
+  if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne and Hesai captures (--sensor)");
+  o.ouster_metadata = a.meta, o.sensor = a.sensor, o.sensor_calibration = a.calibration;
   o.image_cols = cols, o.udp_port = a.port;
   return o;
 }
 
 void add_capture_reader_options(CLI::App& app, CaptureConvertArgs& a) {
   app.add_option("--meta", a.meta, "Ouster capture (.pcap): the sensor's metadata JSON");
-  app.add_option("--sensor", a.sensor, "Velodyne capture (.pcap): vlp16, vlp32c, hdl32 or hdl64");
-  app.add_option("--return", a.echo, "Velodyne dual-return captures: strongest (default) or last");
+  app.add_option("--sensor", a.sensor, "Velodyne or Hesai capture (.pcap): vlp16, vlp32c, hdl32, hdl64 or pandar64");
+  app.add_option("--return", a.echo, "Velodyne and Hesai dual-return captures: strongest (default) or last");
   app.add_option("--calibration", a.calibration,
-                 "Velodyne per-laser table (JSON: elevation_deg, azimuth_offset_deg, distance_offset_m); "
-                 "HDL-64E units need their own");
-  app.add_option("--port", a.port, "UDP port of the lidar packets (default: the metadata's, Velodyne 2368)");
+                 "Velodyne per-laser table (JSON: elevation_deg, azimuth_offset_deg, distance_offset_m; "
+                 "HDL-64E units need their own) or Hesai angle-correction CSV (channel,elevation,azimuth)");
+  app.add_option("--port", a.port, "UDP port of the lidar packets (default: the metadata's, or 2368)");
 }
 
 void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
@@ -151,9 +151,9 @@ void add_capture_options(CLI::App& app, CaptureConvertArgs& a) {
 }
 
 int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,
-                        const WriteOptions& wo, bool npy_points, int velodyne_cols) {
+                        const WriteOptions& wo, bool npy_points, int image_cols) {
   using namespace convert_capture_impl;
-  const CaptureOptions opt = capture_options(a, in, velodyne_cols);
+  const CaptureOptions opt = capture_options(a, in, image_cols);
   if (out.empty()) throw UsageError("no output given");
   return is_folder_target(out) ? to_folder(a, opt, in, out, wo, npy_points) : to_file(a, opt, in, out, wo, npy_points);
 }

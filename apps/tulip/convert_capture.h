@@ -1,5 +1,5 @@
 // `tulip convert CAPTURE.pcap OUT --meta META.json | --sensor MODEL`: the
-// complete frames of an Ouster or Velodyne capture as range images (.npy,
+// complete frames of an Ouster, Velodyne or Hesai capture as range images (.npy,
 // .rimg) or clouds (.bin, .pcd, .ply): one frame to a file, or all of them
 // to a folder (written whole or not at all).
 #pragma once
@@ -35,8 +35,9 @@ Interrupted capture_stopped(const std::filesystem::path& target);
 CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& in, int cols);
 
 // `wo` for point outputs; `npy_points`: a .npy output holds N x 4 points
-// instead of the range image; `velodyne_cols`: Velodyne image width (0 = default).
+// instead of the range image; `image_cols`: a Velodyne or
+// Hesai image width (0 = the model's).
 int run_convert_capture(const CaptureConvertArgs& a, const std::string& in, const std::string& out,
-                        const WriteOptions& wo, bool npy_points, int velodyne_cols);
+                        const WriteOptions& wo, bool npy_points, int image_cols);
 
 }  // namespace tulip::cli

@@ -13,7 +13,7 @@ namespace tulip {
 
 namespace {
 
-constexpr int kVelodyneDataPort = 2368;
+constexpr int kDataPort = 2368;  // Velodyne's and Hesai's default
 
 std::string ports_seen(const std::map<uint16_t, size_t>& ports) {
   if (ports.empty()) return "no UDP packets at all";
@@ -31,24 +31,33 @@ std::string product_name(int product) {
 
 VelodyneOptions velodyne_options(const CaptureOptions& opt) {
   VelodyneOptions vo;
-  vo.model = velodyne_model_from_name(opt.velodyne_sensor);
+  vo.model = velodyne_model_from_name(opt.sensor);
   vo.echo = opt.echo;
   vo.image_cols = opt.image_cols;
   vo.image = opt.image;
-  if (!opt.velodyne_calibration.empty()) vo.calibration = read_velodyne_calibration(opt.velodyne_calibration, vo.model);
+  if (!opt.sensor_calibration.empty()) vo.calibration = read_velodyne_calibration(opt.sensor_calibration, vo.model);
   return vo;
 }
 
+HesaiOptions hesai_options(const CaptureOptions& opt) {
+  HesaiOptions ho;
+  ho.echo = opt.echo;
+  ho.image_cols = opt.image_cols;
+  ho.image = opt.image;
+  if (!opt.sensor_calibration.empty()) ho.calibration = read_hesai_calibration(opt.sensor_calibration);
+  return ho;
+}
+
 const CaptureOptions& checked(const std::string& path, const CaptureOptions& opt) {
-  if (opt.ouster_metadata.empty() == opt.velodyne_sensor.empty())
-    throw UsageError(path + ": give either the Ouster metadata (a META.json) or the Velodyne model "
-                            "(vlp16, vlp32c, hdl32 or hdl64)");
+  if (opt.ouster_metadata.empty() == opt.sensor.empty())
+    throw UsageError(path + ": give either the Ouster metadata (a META.json) or the sensor model "
+                            "(vlp16, vlp32c, hdl32, hdl64 or pandar64)");
   return opt;
 }
 
 }  // namespace
 
-// One decoder (Ouster or Velodyne) fed datagrams of its port; its complete
+// One decoder (Ouster, Velodyne or Hesai) fed datagrams of its port; its complete
 // frames wait in `ready` until next() hands them out.
 struct CaptureReader::Impl {
   std::string path;
@@ -57,6 +66,7 @@ struct CaptureReader::Impl {
   int port = 0;
   std::unique_ptr<OusterDecoder> ouster;
   std::unique_ptr<VelodyneDecoder> velodyne;
+  std::unique_ptr<HesaiDecoder> hesai;
   std::deque<PendingCaptureFrame> ready;
   std::map<uint16_t, size_t> other_ports;  // for messages
   size_t other_port_packets = 0;
@@ -64,6 +74,7 @@ struct CaptureReader::Impl {
 
   Impl(const std::string& p, const CaptureOptions& o) : path(p), opt(checked(p, o)) {
     if (!opt.ouster_metadata.empty()) open_ouster();
+    else if (is_hesai_model(opt.sensor)) open_hesai();
     else open_velodyne();
     pcap = std::make_unique<PcapReader>(path);
   }
@@ -81,11 +92,22 @@ struct CaptureReader::Impl {
   }
 
   void open_velodyne() {
-    port = opt.udp_port > 0 ? opt.udp_port : kVelodyneDataPort;
+    port = opt.udp_port > 0 ? opt.udp_port : kDataPort;
     velodyne = std::make_unique<VelodyneDecoder>(velodyne_options(opt), [this](VelodyneRevolution&& rev) {
       const uint64_t index = rev.index;
       ready.push_back({index, [r = std::move(rev)] {
                          VelodyneFrame f = make_velodyne_frame(r);
+                         return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
+                       }});
+    });
+  }
+
+  void open_hesai() {
+    port = opt.udp_port > 0 ? opt.udp_port : kDataPort;
+    hesai = std::make_unique<HesaiDecoder>(hesai_options(opt), [this](HesaiRevolution&& rev) {
+      const uint64_t index = rev.index;
+      ready.push_back({index, [r = std::move(rev)] {
+                         HesaiFrame f = make_hesai_frame(r);
                          return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
                        }});
     });
@@ -99,12 +121,15 @@ struct CaptureReader::Impl {
         ended = true;
         if (ouster) ouster->finish();
         if (velodyne) velodyne->finish();
+        if (hesai) hesai->finish();
         check_packets();
       } else if (d.dst_port != port) {
         ++other_port_packets;
         if (other_ports.size() < 32 || other_ports.count(d.dst_port)) ++other_ports[d.dst_port];
       } else if (ouster) {
         ouster->add_packet(d.payload.data(), d.payload.size());
+      } else if (hesai) {
+        hesai->add_packet(d.payload.data(), d.payload.size(), d.time_ns);
       } else {
         velodyne->add_packet(d.payload.data(), d.payload.size(), d.time_ns);
       }
@@ -121,6 +146,11 @@ struct CaptureReader::Impl {
       st.packets_used = os.packets - st.packets_skipped;
       st.frames_complete = os.frames_complete, st.frames_incomplete = os.frames_incomplete;
       st.columns_invalid = os.columns_invalid;
+    } else if (hesai) {
+      const HesaiStats& hs = hesai->stats();
+      st.packets_skipped = hs.packets_wrong_size + hs.packets_bad_header + hs.packets_bad_mode;
+      st.packets_used = hs.packets - st.packets_skipped;
+      st.frames_complete = hs.frames_complete, st.frames_incomplete = hs.frames_incomplete;
     } else {
       const VelodyneStats& vs = velodyne->stats();
       st.packets_skipped = vs.packets_wrong_size + vs.packets_wrong_product + vs.packets_bad_mode;
@@ -133,6 +163,7 @@ struct CaptureReader::Impl {
   // At the end of the file: a capture with no packet that fits the sensor is an error.
   void check_packets() const {
     if (ouster) check_ouster_packets();
+    else if (hesai) check_hesai_packets();
     else check_velodyne_packets();
   }
 
@@ -151,9 +182,23 @@ struct CaptureReader::Impl {
                                  std::to_string(os.last_wrong_size) + " bytes was seen)");
   }
 
+  void check_hesai_packets() const {
+    const HesaiStats& hs = hesai->stats();
+    if (hs.packets == 0)
+      throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the Pandar64 data port (" +
+                                 ports_seen(other_ports) + ")");
+    if (stats().packets_used > 0) return;
+    const std::string why = hs.packets_wrong_size ? "none is a 1194- or 1198-byte point cloud packet (one of " +
+                                                        std::to_string(hs.last_wrong_size) + " bytes was seen)"
+                            : hs.packets_bad_header ? "none starts with 0xEEFF for 64 channels x 6 blocks"
+                                                    : "none has a known return mode";
+    throw file_error(path, "no usable Pandar64 packet among the " + std::to_string(hs.packets) + " on port " +
+                               std::to_string(port) + ": " + why);
+  }
+
   void check_velodyne_packets() const {
     const VelodyneStats& vs = velodyne->stats();
-    const char* model = velodyne_model_name(velodyne_model_from_name(opt.velodyne_sensor));
+    const char* model = velodyne_model_name(velodyne_model_from_name(opt.sensor));
     if (vs.packets == 0)
       throw file_error(path, "no packets on UDP port " + std::to_string(port) + ", the Velodyne data port (" +
                                  ports_seen(other_ports) + ")");

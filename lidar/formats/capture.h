@@ -1,5 +1,5 @@
-// Sensor captures: a pcap of an Ouster (+ its metadata JSON) or a Velodyne
-// (+ the model name), streamed frame by frame.
+// Sensor captures: a pcap of an Ouster (+ its metadata JSON), a Velodyne or
+// a Hesai (+ the model name), streamed frame by frame.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -9,6 +9,7 @@
 #include <optional>
 #include <string>
 
+#include "lidar/formats/hesai.h"
 #include "lidar/formats/pcap.h"
 #include "lidar/formats/velodyne.h"
 #include "lidar/point_cloud.h"
@@ -16,19 +17,20 @@
 namespace tulip {
 
 struct CaptureOptions {
-  std::string ouster_metadata;       // an Ouster capture: the sensor's metadata JSON
-  std::string velodyne_sensor;       // or a Velodyne one: vlp16, vlp32c, hdl32, hdl64
-  std::string velodyne_calibration;  // optional per-laser table (JSON, see velodyne.h)
+  std::string ouster_metadata;     // an Ouster capture: the sensor's metadata JSON
+  std::string sensor;              // or a Velodyne (vlp16, vlp32c, hdl32, hdl64) or Hesai (pandar64) one
+  std::string sensor_calibration;  // optional: a Velodyne per-laser table (JSON, see velodyne.h) or
+                                   // a Hesai angle-correction CSV (hesai.h)
   VelodyneReturn echo = VelodyneReturn::Strongest;
-  int image_cols = 0;                // Velodyne range-image width (0: the model's default)
-  bool image = true;                 // Velodyne: false = clouds only, CaptureFrame::image empty
-  int udp_port = 0;                  // 0: the metadata's lidar port (Ouster) or 2368 (Velodyne)
+  int image_cols = 0;              // Velodyne / Hesai range-image width (0: the model's default)
+  bool image = true;               // Velodyne / Hesai: false = clouds only, CaptureFrame::image empty
+  int udp_port = 0;                // 0: the metadata's lidar port (Ouster) or 2368 (Velodyne, Hesai)
 };
 
 struct CaptureFrame {
-  uint64_t frame_id = 0;      // Ouster: the sensor's frame id; Velodyne: revolution index in the capture
-  uint64_t timestamp_ns = 0;  // Ouster: first column's sensor time; Velodyne: capture time
-  PointCloud cloud;           // returns only, with ring and time (see ouster.h / velodyne.h for conventions)
+  uint64_t frame_id = 0;      // Ouster: the sensor's frame id; Velodyne, Hesai: revolution index in the capture
+  uint64_t timestamp_ns = 0;  // Ouster: first column's sensor time; Velodyne, Hesai: capture time
+  PointCloud cloud;           // returns only, with ring and time (conventions: ouster.h, velodyne.h, hesai.h)
   RangeImage image;           // row 0 = top beam, metres, intensity = reflectivity
 };
 

@@ -109,7 +109,7 @@ VelodyneModel velodyne_model_from_name(const std::string& name) {
   if (name == "vlp32c") return VelodyneModel::Vlp32c;
   if (name == "hdl32" || name == "hdl32e") return VelodyneModel::Hdl32e;
   if (name == "hdl64" || name == "hdl64e") return VelodyneModel::Hdl64e;
-  throw UsageError("unknown Velodyne sensor '" + name + "' (expected vlp16, vlp32c, hdl32 or hdl64)");
+  throw UsageError("unknown capture sensor '" + name + "' (expected vlp16, vlp32c, hdl32, hdl64 or pandar64)");
 }
 
 VelodyneReturn velodyne_return_from_name(const std::string& name, const std::string& option) {
@@ -190,11 +190,7 @@ std::shared_ptr<const VelodyneTables> tables_of(VelodyneOptions opt) {
   if (opt.calibration.elevation_deg.empty()) opt.calibration = velodyne_default_calibration(opt.model);
   check_calibration(opt.calibration, n, "Velodyne calibration");
   const std::vector<double>& elev = opt.calibration.elevation_deg;
-  std::vector<int> order(static_cast<size_t>(n));
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return elev[size_t(a)] < elev[size_t(b)]; });
-  t->ring_of.resize(size_t(n));
-  for (int r = 0; r < n; ++r) t->ring_of[size_t(order[size_t(r)])] = r;
+  t->ring_of = rings_by_elevation(elev);
   for (int l = 0; l < n; ++l) {
     const double e = elev[size_t(l)] * kPi / 180;
     t->cos_elev.push_back(std::cos(e));
@@ -264,7 +260,7 @@ void VelodyneDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture
 
 // Tracks coverage and starts a new frame where the azimuth wraps.
 void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
-  if (active_ && az < last_az_ - 18000) end_frame();
+  if (active_ && turn_.wraps(az)) end_frame();
   if (!active_) {
     active_ = true;
     frame_ = VelodyneRevolution{};
@@ -275,11 +271,9 @@ void VelodyneDecoder::advance(double az, uint64_t capture_time_ns) {
     frame_.capture_time_ns = capture_time_ns;
     frame_.tables = tables_;
     copied_ = 0;
-    first_az_ = last_az_ = az;
-    max_gap_ = 0;
+    turn_.start(az);
   }
-  max_gap_ = std::max(max_gap_, az - last_az_);
-  last_az_ = az;
+  turn_.add(az);
 }
 
 void VelodyneDecoder::add_firing(const Group& g, int seq, const uint8_t* packet, uint32_t packet_us) {
@@ -299,9 +293,7 @@ void VelodyneDecoder::end_frame() {
   active_ = false;
   const size_t firings = frame_.firings.size();
   last_firings_ = firings, last_bytes_ = frame_.packets.size();  // frame_ may be moved to the sink below
-  const double thr = firings ? 4 * 36000.0 / double(firings) : 0;
-  const bool complete = firings >= 360 && first_az_ <= thr && last_az_ >= 36000 - thr && max_gap_ <= thr;
-  if (!complete) return void(++stats_.frames_incomplete);
+  if (!turn_.complete(firings)) return void(++stats_.frames_incomplete);
   ++stats_.frames_complete;
   if (sink_) sink_(std::move(frame_));
 }
@@ -346,7 +338,6 @@ class FrameMaker {
     return mod360((f.az + f.rate * t_in) / 100.0 - t_.opt.calibration.azimuth_offset_deg[size_t(laser)]);
   }
   void add(const VelodyneFiring& f);
-  void add_to_image(int ring, double az, float dist, float refl);
 
   const VelodyneRevolution& rev_;
   const VelodyneTables& t_;
@@ -395,7 +386,7 @@ void FrameMaker::add(const VelodyneFiring& f) {
     pts[m] = {float(dist[i] * ce * cs[i]), float(-dist[i] * ce * sn[i]), float(dist[i] * se), float(at[i][2])};
     rings[m] = t_.ring_of[l];
     times[m] = float(rel * 1e-6);
-    if (t_.opt.image && keep[i]) add_to_image(rings[m], az[i], float(dist[i]), pts[m].intensity);
+    if (t_.opt.image && keep[i]) place_in_image(frame_.image, rings[m], az[i], float(dist[i]), pts[m].intensity);
     m += keep[i];
   }
   PointCloud& c = frame_.cloud;
@@ -404,17 +395,25 @@ void FrameMaker::add(const VelodyneFiring& f) {
   c.time.insert(c.time.end(), times, times + m);
 }
 
-// A hair of tolerance in the column: azimuths on a bin edge (common, steps
-// divide 360) all fall forward. The nearest return keeps a pixel.
-void FrameMaker::add_to_image(int ring, double az, float dist, float refl) {
-  const int cols = t_.cols;
-  const int col = std::min(cols - 1, int(mod360(az + 180.0) / 360.0 * cols + 1e-6));
-  const size_t at = size_t(frame_.image.rows - 1 - ring) * size_t(cols) + size_t(col);
-  float& r = frame_.image.range[at];
-  if (r == 0 || dist < r) r = dist, frame_.image.intensity[at] = refl;
+}  // namespace
+
+std::vector<int> rings_by_elevation(const std::vector<double>& elev) {
+  std::vector<int> order(elev.size()), ring(elev.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return elev[size_t(a)] < elev[size_t(b)]; });
+  for (size_t r = 0; r < order.size(); ++r) ring[size_t(order[r])] = int(r);
+  return ring;
 }
 
-}  // namespace
+// A hair of tolerance in the column: azimuths on a bin edge (common, steps
+// divide 360) all fall forward.
+void place_in_image(RangeImage& image, int ring, double az, float dist, float refl) {
+  const int cols = image.cols;
+  const int col = std::min(cols - 1, int(mod360(az + 180.0) / 360.0 * cols + 1e-6));
+  const size_t at = size_t(image.rows - 1 - ring) * size_t(cols) + size_t(col);
+  float& r = image.range[at];
+  if (r == 0 || dist < r) r = dist, image.intensity[at] = refl;
+}
 
 VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev) { return FrameMaker(rev).take(); }
 

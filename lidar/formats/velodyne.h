@@ -1,6 +1,7 @@
 // Velodyne VLP-16, VLP-32C, HDL-32E and HDL-64E 1206-byte data packets into
 // frames (one revolution each), from the sensors' user manuals.
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -106,6 +107,27 @@ struct VelodyneRevolution {
 
 VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev);
 
+// What Velodyne and Hesai frames share: the turn their firings make (a frame
+// ends where the azimuth, in centidegrees, wraps past 0; it is complete
+// with at least 360 firings covering 0..360 deg and no gap wider than 4 of
+// their steps)...
+struct TurnCoverage {
+  double first = 0, last = 0, max_gap = 0;
+  bool wraps(double az) const { return az < last - 18000; }
+  void start(double az) { first = last = az, max_gap = 0; }
+  void add(double az) { max_gap = std::max(max_gap, az - last), last = az; }
+  bool complete(size_t firings) const {
+    const double thr = firings ? 4 * 36000.0 / double(firings) : 0;
+    return firings >= 360 && first <= thr && last >= 36000 - thr && max_gap <= thr;
+  }
+};
+// ...each laser's ring, its rank by elevation (0 = lowest; ties keep laser order)...
+std::vector<int> rings_by_elevation(const std::vector<double>& elevation_deg);
+// ...and a return placed in the frame's image: row = rows - 1 - ring, the
+// column its azimuth's bin (clockwise from forward, degrees; the rear at
+// column 0), the nearer return keeping a shared pixel.
+void place_in_image(RangeImage& image, int ring, double azimuth_deg, float dist, float refl);
+
 // Splits the packet stream into revolutions where the azimuth wraps past 0.
 // A frame is complete when its firings cover 0..360 deg with no gap wider
 // than 4 nominal firing steps; incomplete frames are counted and dropped.
@@ -135,7 +157,7 @@ class VelodyneDecoder {
   uint64_t next_index_ = 0;
   VelodyneRevolution frame_;
   size_t copied_ = 0;  // stats_.packets when frame_.packets last took a packet (0: none yet)
-  double first_az_ = 0, last_az_ = 0, max_gap_ = 0;
+  TurnCoverage turn_;
   size_t last_firings_ = 0, last_bytes_ = 0;  // the last frame's, to reserve the next one's
 };
 

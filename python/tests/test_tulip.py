@@ -110,12 +110,24 @@ def ipv4_checksum(header):
     return ~total & 0xFFFF
 
 
-def write_vlp16_capture(path, turns):
-    """A VLP-16 capture (Ethernet, IPv4, UDP port 2368) written from Velodyne's published packet
-    layout: 12 firings a packet, 0.4 degrees apart from azimuth 0, so each turn is a frame."""
-    packets = turns * 36000 // 40 // 12
+def write_capture(path, payloads):
+    """UDP payloads to port 2368 as a pcap (Ethernet, IPv4), one a millisecond."""
     out = bytearray(struct.pack("<IHHiIII", 0xA1B2C3D4, 2, 4, 0, 0, 65535, 1))
-    for p in range(packets):
+    for p, payload in enumerate(payloads):
+        udp = struct.pack("!HHHH", 2368, 2368, 8 + len(payload), 0) + payload
+        ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), p, 0, 64, 17, 0, bytes([192, 168, 1, 201]),
+                         bytes([255, 255, 255, 255]))
+        ip = ip[:10] + struct.pack("!H", ipv4_checksum(ip)) + ip[12:]
+        frame = b"\xff" * 6 + b"\x60\x76\x88\x00\x00\x00" + b"\x08\x00" + ip + udp
+        out += struct.pack("<IIII", p // 1000, (p % 1000) * 1000, len(frame), len(frame)) + frame
+    path.write_bytes(bytes(out))
+
+
+def write_vlp16_capture(path, turns):
+    """A VLP-16 capture written from Velodyne's published packet layout: 12 firings a packet,
+    0.4 degrees apart from azimuth 0, so each turn is a frame."""
+    payloads = []
+    for p in range(turns * 36000 // 40 // 12):
         payload = bytearray()
         for b in range(12):
             firing = p * 12 + b
@@ -124,13 +136,28 @@ def write_vlp16_capture(path, turns):
                 raw = 0 if (firing + ch) % 13 == 0 else 2000 + (firing * 37 + ch * 101) % 8000  # 2 mm units
                 payload += struct.pack("<HB", raw, (firing + ch * 3) % 256)
         payload += struct.pack("<IBB", p * 1327, 0x37, 0x22)  # time (us), strongest return, VLP-16
-        udp = struct.pack("!HHHH", 2368, 2368, 8 + len(payload), 0) + payload
-        ip = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), p, 0, 64, 17, 0, bytes([192, 168, 1, 201]),
-                         bytes([255, 255, 255, 255]))
-        ip = ip[:10] + struct.pack("!H", ipv4_checksum(ip)) + ip[12:]
-        frame = b"\xff" * 6 + b"\x60\x76\x88\x00\x00\x00" + b"\x08\x00" + ip + udp
-        out += struct.pack("<IIII", p // 1000, (p % 1000) * 1000, len(frame), len(frame)) + frame
-    path.write_bytes(bytes(out))
+        payloads.append(bytes(payload))
+    write_capture(path, payloads)
+
+
+def pandar64_raw(rnd, ch):
+    return 1000 + (rnd * 53 + ch * 97) % 30000  # 4 mm units
+
+
+def write_pandar64_capture(path, turns):
+    """A Hesai Pandar64 capture written from the Pandar64 manual's packet layout: 6 rounds of
+    firing a packet, 1 degree apart from azimuth 0, so each turn is a frame."""
+    payloads = []
+    for p in range(turns * 360 // 6):
+        payload = bytearray(struct.pack("<BBBBBBBB", 0xEE, 0xFF, 64, 6, 0, 4, 1, 0))
+        for b in range(6):
+            rnd = p * 6 + b
+            payload += struct.pack("<H", (rnd * 100) % 36000)
+            for ch in range(64):
+                payload += struct.pack("<HB", pandar64_raw(rnd, ch), (rnd + ch) % 256)
+        payload += bytes(8) + struct.pack("<HIBB", 600, (p * 6 + 5) * 56, 0x37, 0x42) + bytes([26, 12, 25, 0, 0, 0])
+        payloads.append(bytes(payload))
+    write_capture(path, payloads)
 
 
 def test_capture_frames_match_the_command_line_and_upsample(tmp_path):
@@ -155,6 +182,27 @@ def test_capture_frames_match_the_command_line_and_upsample(tmp_path):
         tulip.Capture(str(cap_path))
     with pytest.raises(tulip.DataError, match="cannot open"):
         tulip.Capture(str(tmp_path / "none.pcap"), sensor="vlp16")
+
+
+def test_pandar64_capture_frames_follow_the_manual_and_match_the_command_line(tmp_path):
+    cap_path = tmp_path / "p64.pcap"
+    write_pandar64_capture(cap_path, turns=2)
+    frames = list(tulip.Capture(str(cap_path), sensor="pandar64"))
+    assert len(frames) == 2
+    f = frames[1]
+    assert len(f.points) == 360 * 64 and f.image.shape == (64, 1800, 2)
+    assert set(np.unique(f.points[:, 4]).astype(int)) == set(range(64))
+    # Its first point: round 360 (azimuth 0), channel 1 (the top beam, 14.882 deg up, -1.042 deg
+    # azimuth offset); the manual's x right / y forward turned to x forward / y left.
+    d, e, a = pandar64_raw(360, 0) * 0.004, np.radians(14.882), np.radians(-1.042)
+    np.testing.assert_allclose(f.points[0, :3], [d * np.cos(e) * np.cos(a), -d * np.cos(e) * np.sin(a), d * np.sin(e)],
+                               atol=1e-4)
+    assert f.points[0, 4] == 63
+    cli = tmp_path / "f1.pcd"
+    run = subprocess.run([os.environ["TULIP_BINARY"], "convert", str(cap_path), str(cli), "--sensor", "pandar64",
+                          "--frame", "1"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(tulip.read_scan(str(cli)), f.points)
 
 
 def test_metrics_match_the_command_line(tmp_path):

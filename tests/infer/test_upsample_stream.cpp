@@ -167,7 +167,7 @@ TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
   tulip::testing::Scratch dir;
   write_two_turns(VelodyneModel::Hdl64e, dir / "v.pcap");
   CaptureOptions opt;
-  opt.velodyne_sensor = "hdl64";
+  opt.sensor = "hdl64";
   std::vector<PointCloud> clouds;
   read_capture(dir / "v.pcap", opt, [&](CaptureFrame& f) { return clouds.push_back(f.cloud), true; });
   ASSERT_EQ(clouds.size(), 2u);
@@ -194,7 +194,7 @@ TEST(UpsampleStream, ACaptureGivesEachCompleteFrameAsItsCloudAlone) {
   // each is counted and named, nothing written.
   write_two_turns(VelodyneModel::Hdl32e, dir / "v32.pcap");
   CaptureOptions opt32;
-  opt32.velodyne_sensor = "hdl32";
+  opt32.sensor = "hdl32";
   std::vector<size_t> failed;
   const StreamStats s32 = upsample_capture(
       up, dir / "v32.pcap", opt32, [](size_t, const UpsampleResult&) { ADD_FAILURE(); },

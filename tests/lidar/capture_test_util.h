@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "lidar/formats/hesai.h"
 #include "lidar/formats/ouster.h"
 #include "lidar/formats/pcap.h"
 #include "lidar/formats/velodyne.h"
@@ -250,6 +251,57 @@ inline std::string velodyne_packet(const VeloSpec& s, int p) {
   const uint8_t product = s.model == VelodyneModel::Vlp16 ? 0x22 : s.model == VelodyneModel::Vlp32c ? 0x28 : 0x21;
   if (s.model == VelodyneModel::Hdl64e) d[1204] = 'H', d[1205] = char(0x12);  // status bytes, not a mode
   else d[1204] = char(s.mode), d[1205] = char(product);
+  return d;
+}
+
+// ---------------------------------------------------------------- Hesai
+
+// A Pandar64 capture, encoded from the user manual's packet layout.
+struct HesaiSpec {
+  uint8_t mode = 0x37;     // 0x37 strongest, 0x38 last, 0x39 dual (last, strongest)
+  int step = 20;           // centidegrees between rounds of firing (0.2 deg: 10 Hz)
+  int start = 20000;       // azimuth of the first round
+  int packets = 10;
+  uint8_t unit_mm = 4;     // the header's distance unit
+  bool sequence = false;   // the 4-byte UDP sequence after the tail
+  uint32_t t0_us = 999900;  // 0.1 ms before the second: the timestamp wraps inside the capture
+};
+
+inline constexpr double kHesaiFiringUs = 55.56;
+inline int hesai_rounds_per_packet(const HesaiSpec& s) { return s.mode == 0x39 ? 3 : 6; }
+inline int hesai_azimuth(const HesaiSpec& s, int round) { return (s.start + round * s.step) % 36000; }
+// The timestamp of packet p: its last round's firing.
+inline uint32_t hesai_packet_time(const HesaiSpec& s, int p) {
+  const int rounds = hesai_rounds_per_packet(s);
+  return uint32_t(std::fmod(s.t0_us + std::floor((p * rounds + rounds - 1) * kHesaiFiringUs), 1e6));
+}
+// Raw distance of (round, block of the pair, channel); 0 = no return.
+inline uint16_t hesai_raw(int round, int which, int ch) {
+  if ((round * 7 + ch) % 11 == 0) return 0;
+  return uint16_t(300 + (round * 53 + ch * 97) % 30000 + which * 211);
+}
+inline uint8_t hesai_refl(int round, int ch) { return uint8_t((round * 3 + ch * 5) % 256); }
+
+inline std::string hesai_packet(const HesaiSpec& s, int p) {
+  std::string d(s.sequence ? 1198 : 1194, '\0');
+  d[0] = char(0xee), d[1] = char(0xff), d[2] = 64, d[3] = 6, d[4] = 0, d[5] = char(s.unit_mm);
+  d[6] = s.mode == 0x39 ? 2 : 1, d[7] = s.sequence ? 1 : 0;
+  const int rounds = hesai_rounds_per_packet(s);
+  for (int b = 0; b < 6; ++b) {
+    const int round = p * rounds + (rounds == 3 ? b / 2 : b), which = s.mode == 0x39 ? b % 2 : 0;
+    const size_t at = 8 + size_t(b) * 194;
+    put_le(d, at, uint16_t(hesai_azimuth(s, round)), 2);
+    for (int ch = 0; ch < 64; ++ch) {
+      put_le(d, at + 2 + 3 * ch, hesai_raw(round, which, ch), 2);
+      d[at + 4 + 3 * ch] = char(hesai_refl(round, ch));
+    }
+  }
+  put_le(d, 1172 + 8, 600, 2);  // motor speed, rpm
+  put_le(d, 1182, hesai_packet_time(s, p), 4);
+  d[1186] = char(s.mode), d[1187] = 0x42;
+  const char utc[6] = {26, 12, 25, 14, 30, char(p / 1000)};
+  for (int i = 0; i < 6; ++i) d[1188 + size_t(i)] = utc[i];
+  if (s.sequence) put_le(d, 1194, uint32_t(p + 1), 4);
   return d;
 }
 

@@ -428,7 +428,7 @@ TEST(OusterCapture, PacketsThatFitNothingAreAnError) {
   expect_error([&] { read_frames(dir / "cut.pcap", opt); }, dir / "cut.pcap", "truncated");
   // Neither sensor, or both: a usage error.
   EXPECT_THROW(read_frames(dir / "cap.pcap", CaptureOptions{}), UsageError);
-  opt.velodyne_sensor = "vlp16";
+  opt.sensor = "vlp16";
   EXPECT_THROW(read_frames(dir / "cap.pcap", opt), UsageError);
 }
 
@@ -508,14 +508,55 @@ std::vector<std::vector<ExpectedPoint>> expected_revolutions(const VeloSpec& s, 
   return revs;
 }
 
-std::string velodyne_capture(const VeloSpec& s, int skip_packet = -1) {
+// A frame's points against the expected ones, in order; times from the first.
+void expect_points(const CaptureFrame& f, const std::vector<ExpectedPoint>& want) {
+  ASSERT_EQ(f.cloud.size(), want.size());
+  ASSERT_EQ(f.cloud.ring.size(), want.size());
+  for (size_t i = 0; i < want.size(); ++i) {
+    const Point& p = f.cloud.points[i];
+    ASSERT_NEAR(p.x, want[i].x, 1e-4) << i;
+    ASSERT_NEAR(p.y, want[i].y, 1e-4) << i;
+    ASSERT_NEAR(p.z, want[i].z, 1e-4) << i;
+    ASSERT_EQ(p.intensity, want[i].refl) << i;
+    ASSERT_EQ(f.cloud.ring[i], want[i].ring) << i;
+    ASSERT_NEAR(f.cloud.time[i], (want[i].t_us - want[0].t_us) * 1e-6, 1e-7) << i;
+  }
+}
+
+// The frame's image against one made of the expected points: rings x cols,
+// top beam first, the nearest return per azimuth bin (rear at column 0).
+void expect_image(const CaptureFrame& f, const std::vector<ExpectedPoint>& want, int rings, int cols) {
+  ASSERT_EQ(f.image.rows, rings);
+  ASSERT_EQ(f.image.cols, cols);
+  RangeImage img(rings, cols);
+  for (const ExpectedPoint& e : want) {
+    const double az = std::fmod(std::atan2(-e.y, e.x) * 180 / 3.14159265358979323846 + 360, 360.0);
+    const int col = std::min(cols - 1, int(std::fmod(az + 180, 360.0) / 360 * cols + 1e-6));
+    float& r = img.range[size_t(rings - 1 - e.ring) * size_t(cols) + size_t(col)];
+    const float d = float(std::sqrt(e.x * e.x + e.y * e.y + e.z * e.z));
+    if (r == 0 || d < r) r = d;
+  }
+  size_t differ = 0;
+  for (size_t i = 0; i < img.size(); ++i) differ += std::abs(img.range[i] - f.image.range[i]) > 1e-4f;
+  EXPECT_LE(differ, img.size() / 1000) << differ;
+}
+
+// `packets` data packets to port 2368, packet `skip_packet` lost, with
+// another port's packets among them (position or GPS packets).
+std::string data_capture(int packets, const std::function<std::string(int)>& packet, uint64_t t0_ns, uint64_t step_ns,
+                         int skip_packet, uint16_t other_port) {
   PcapBuilder b;
-  for (int p = 0; p < s.packets; ++p) {
+  for (int p = 0; p < packets; ++p) {
     if (p == skip_packet) continue;
-    b.datagram(velodyne_packet(s, p), 2368, 1600000000000000000ull + uint64_t(p) * 1000000);
-    if (p % 50 == 0) b.datagram(std::string(512, 'g'), 8308, 1);  // position packets
+    b.datagram(packet(p), 2368, t0_ns + uint64_t(p) * step_ns);
+    if (p % 50 == 0) b.datagram(std::string(512, 'g'), other_port, 1);
   }
   return b.bytes;
+}
+
+std::string velodyne_capture(const VeloSpec& s, int skip_packet = -1) {
+  return data_capture(s.packets, [&](int p) { return velodyne_packet(s, p); }, 1600000000000000000ull, 1000000,
+                      skip_packet, 8308);
 }
 
 VeloSpec velo_spec(VelodyneModel m, uint8_t mode) {
@@ -550,7 +591,7 @@ TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
     const VeloSpec s = velo_spec(c.model, c.mode);
     write_bytes(dir / "v.pcap", velodyne_capture(s));
     CaptureOptions opt;
-    opt.velodyne_sensor = c.model == VelodyneModel::Vlp16 ? "vlp16" : c.model == VelodyneModel::Vlp32c ? "vlp32c"
+    opt.sensor = c.model == VelodyneModel::Vlp16 ? "vlp16" : c.model == VelodyneModel::Vlp32c ? "vlp32c"
                           : c.model == VelodyneModel::Hdl32e ? "hdl32" : "hdl64";
     opt.echo = c.echo;
     CaptureStats st;
@@ -563,32 +604,9 @@ TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
     const std::vector<ExpectedPoint>& want = revs[1];
     const CaptureFrame& f = frames[0];
     EXPECT_EQ(f.frame_id, 1u);
-    ASSERT_EQ(f.cloud.size(), want.size());
-    ASSERT_EQ(f.cloud.ring.size(), want.size());
-    for (size_t i = 0; i < want.size(); ++i) {
-      const Point& p = f.cloud.points[i];
-      ASSERT_NEAR(p.x, want[i].x, 1e-4) << i;
-      ASSERT_NEAR(p.y, want[i].y, 1e-4) << i;
-      ASSERT_NEAR(p.z, want[i].z, 1e-4) << i;
-      ASSERT_EQ(p.intensity, want[i].refl) << i;
-      ASSERT_EQ(f.cloud.ring[i], want[i].ring) << i;
-      ASSERT_NEAR(f.cloud.time[i], (want[i].t_us - want[0].t_us) * 1e-6, 1e-7) << i;
-    }
-    // The image: lasers x columns, top beam first, nearest return per azimuth bin.
-    const int lasers = velodyne_lasers(c.model), cols = c.model == VelodyneModel::Vlp16 || c.model == VelodyneModel::Vlp32c ? 1800 : 2048;
-    ASSERT_EQ(f.image.rows, lasers);
-    ASSERT_EQ(f.image.cols, cols);
-    RangeImage img(lasers, cols);
-    for (const ExpectedPoint& e : want) {
-      const double az = std::fmod(std::atan2(-e.y, e.x) * 180 / 3.14159265358979323846 + 360, 360.0);
-      const int col = std::min(cols - 1, int(std::fmod(az + 180, 360.0) / 360 * cols + 1e-6));
-      float& r = img.range[size_t(lasers - 1 - e.ring) * cols + col];
-      const float d = float(std::sqrt(e.x * e.x + e.y * e.y + e.z * e.z));
-      if (r == 0 || d < r) r = d;
-    }
-    size_t differ = 0;
-    for (size_t i = 0; i < img.size(); ++i) differ += std::abs(img.range[i] - f.image.range[i]) > 1e-4f;
-    EXPECT_LE(differ, img.size() / 1000) << differ;
+    expect_points(f, want);
+    const int lasers = velodyne_lasers(c.model);
+    expect_image(f, want, lasers, c.model == VelodyneModel::Vlp16 || c.model == VelodyneModel::Vlp32c ? 1800 : 2048);
     // Clouds only: the same points, no image.
     opt.image = false;
     const auto clouds = read_frames(dir / "v.pcap", opt);
@@ -608,16 +626,16 @@ TEST(VelodyneCapture, LostPacketOrOtherModelIsCaught) {
   Scratch dir;
   const VeloSpec s = velo_spec(VelodyneModel::Vlp16, 0x37);
   CaptureOptions opt;
-  opt.velodyne_sensor = "vlp16";
+  opt.sensor = "vlp16";
   write_bytes(dir / "lost.pcap", velodyne_capture(s, s.packets / 2));  // inside the full revolution
   CaptureStats st;
   EXPECT_TRUE(read_frames(dir / "lost.pcap", opt, &st).empty());
   EXPECT_EQ(st.frames_incomplete, 3u);
 
   write_bytes(dir / "v.pcap", velodyne_capture(s));
-  opt.velodyne_sensor = "hdl32";
+  opt.sensor = "hdl32";
   expect_error([&] { read_frames(dir / "v.pcap", opt); }, dir / "v.pcap", "product 0x22 (VLP-16), not a HDL-32E");
-  opt.velodyne_sensor = "vlp99";
+  opt.sensor = "vlp99";
   EXPECT_THROW(read_frames(dir / "v.pcap", opt), UsageError);
 
   // Damaged packets are skipped and counted, not fatal.
@@ -630,7 +648,7 @@ TEST(VelodyneCapture, LostPacketOrOtherModelIsCaught) {
     b.datagram(pkt, 2368, 1);
   }
   write_bytes(dir / "damaged.pcap", b.bytes);
-  opt.velodyne_sensor = "vlp16";
+  opt.sensor = "vlp16";
   read_frames(dir / "damaged.pcap", opt, &st);
   EXPECT_EQ(st.packets_skipped, 2u);
   EXPECT_EQ(st.frames_complete, 1u);  // the damage is before the full revolution
@@ -724,7 +742,7 @@ TEST(CaptureFrames, PointsMadeLaterOnOtherThreadsAreTheFramesReadCaptureGives) {
     v.packets *= 3;  // several whole revolutions
     write_bytes(dir / "v.pcap", velodyne_capture(v));
     CaptureOptions opt;
-    opt.velodyne_sensor = name;
+    opt.sensor = name;
     const size_t whole = read_frames(dir / "v.pcap", opt).size();
     ASSERT_GE(whole, 3u);
     expect_pending_frames_as_read(dir / "v.pcap", opt, whole);
@@ -735,4 +753,178 @@ TEST(CaptureFrames, PointsMadeLaterOnOtherThreadsAreTheFramesReadCaptureGives) {
   CaptureOptions opt;
   opt.ouster_metadata = dir / "meta.json";
   expect_pending_frames_as_read(dir / "o.pcap", opt, 2);  // frames 8 and 9
+}
+
+// ------------------------------------------------------------------ Hesai
+
+namespace {
+
+// Each revolution's points from the generator's rounds and the manual's
+// formulas (x right / y forward there; x forward / y left here).
+std::vector<std::vector<ExpectedPoint>> expected_hesai(const HesaiSpec& s, VelodyneReturn echo,
+                                                       const HesaiCalibration& cal) {
+  const double pi = 3.14159265358979323846;
+  const bool dual = s.mode == 0x39;
+  const int rounds = hesai_rounds_per_packet(s);
+  std::vector<std::vector<ExpectedPoint>> revs(1);
+  double prev = -1;
+  for (int p = 0; p < s.packets; ++p)
+    for (int b = 0; b < 6; ++b) {
+      if (dual && (b % 2 == 1) != (echo == VelodyneReturn::Strongest)) continue;
+      const int in_packet = dual ? b / 2 : b, round = p * rounds + in_packet;
+      const int A = hesai_azimuth(s, round);
+      if (prev >= 0 && A < prev - 18000) revs.emplace_back();
+      prev = A;
+      const double t_us = hesai_packet_time(s, p) - (rounds - 1 - in_packet) * kHesaiFiringUs;
+      for (int ch = 0; ch < 64; ++ch) {
+        const uint16_t raw = hesai_raw(round, dual ? b % 2 : 0, ch);
+        if (raw == 0) continue;
+        int ring = 0;
+        for (int o = 0; o < 64; ++o)
+          ring += cal.elevation_deg[o] < cal.elevation_deg[ch] || (cal.elevation_deg[o] == cal.elevation_deg[ch] && o < ch);
+        const double r = raw * s.unit_mm * 1e-3, w = cal.elevation_deg[ch] * pi / 180;
+        const double a = (A / 100.0 + cal.azimuth_offset_deg[ch]) * pi / 180;
+        const double x_right = r * std::cos(w) * std::sin(a), y_forward = r * std::cos(w) * std::cos(a);
+        revs.back().push_back({y_forward, -x_right, r * std::sin(w), t_us, float(hesai_refl(round, ch)), ring});
+      }
+    }
+  return revs;
+}
+
+std::string hesai_capture(const HesaiSpec& s, int skip_packet = -1) {
+  return data_capture(s.packets, [&](int p) { return hesai_packet(s, p); }, 1700000000000000000ull, 333000,
+                      skip_packet, 10110);
+}
+
+HesaiSpec hesai_spec(uint8_t mode) {
+  HesaiSpec s;
+  s.mode = mode;
+  s.packets = (16000 + 36000 + 18000) / s.step / hesai_rounds_per_packet(s);  // 200 deg to 360, a turn, half of one
+  return s;
+}
+
+
+}  // namespace
+
+TEST(HesaiCapture, EveryReturnModeDecodesExactly) {
+  Scratch dir;
+  struct Case {
+    uint8_t mode;
+    VelodyneReturn echo;
+    bool sequence;
+  };
+  for (const Case& c : {Case{0x37, VelodyneReturn::Strongest, false}, Case{0x38, VelodyneReturn::Strongest, true},
+                        Case{0x39, VelodyneReturn::Strongest, false}, Case{0x39, VelodyneReturn::Last, true}}) {
+    SCOPED_TRACE("mode " + std::to_string(c.mode) + " echo " + std::to_string(int(c.echo)));
+    HesaiSpec s = hesai_spec(c.mode);
+    s.sequence = c.sequence;
+    write_bytes(dir / "h.pcap", hesai_capture(s));
+    CaptureOptions opt;
+    opt.sensor = "pandar64";
+    opt.echo = c.echo;
+    CaptureStats st;
+    const auto frames = read_frames(dir / "h.pcap", opt, &st);
+    ASSERT_EQ(frames.size(), 1u);
+    EXPECT_EQ(st.frames_incomplete, 2u);  // the capture starts and ends mid-revolution
+    EXPECT_EQ(st.packets_used, size_t(s.packets));
+    EXPECT_GT(st.packets_other_port, 0u);
+    const auto revs = expected_hesai(s, c.echo, hesai_default_calibration());
+    ASSERT_EQ(revs.size(), 3u);
+    const CaptureFrame& f = frames[0];
+    EXPECT_EQ(f.frame_id, 1u);
+    expect_points(f, revs[1]);
+    expect_image(f, revs[1], 64, 1800);  // 0.2 deg columns
+  }
+}
+
+TEST(HesaiCapture, AngleCorrectionFileMovesThePoints) {
+  Scratch dir;
+  const HesaiSpec s = hesai_spec(0x37);
+  write_bytes(dir / "h.pcap", hesai_capture(s));
+  HesaiCalibration cal = hesai_default_calibration();
+  std::string csv = "Channel,Elevation,Azimuth\r\n";
+  for (int ch = 0; ch < 64; ++ch) {
+    cal.elevation_deg[ch] += 0.01 * (ch % 5);
+    cal.azimuth_offset_deg[ch] = 0.5 - 0.125 * (ch % 9);
+    char line[80];
+    std::snprintf(line, sizeof line, "%d,%.3f,%.3f\r\n", ch + 1, cal.elevation_deg[ch], cal.azimuth_offset_deg[ch]);
+    csv += line;
+  }
+  write_bytes(dir / "angles.csv", csv);
+  CaptureOptions opt;
+  opt.sensor = "pandar64";
+  opt.sensor_calibration = dir / "angles.csv";
+  const auto frames = read_frames(dir / "h.pcap", opt);
+  ASSERT_EQ(frames.size(), 1u);
+  expect_points(frames[0], expected_hesai(s, VelodyneReturn::Strongest, cal)[1]);
+  opt.image = false;  // clouds only: the same points
+  const auto clouds = read_frames(dir / "h.pcap", opt);
+  ASSERT_EQ(clouds.size(), 1u);
+  EXPECT_EQ(clouds[0].image.size(), 0u);
+  EXPECT_EQ(clouds[0].cloud.time, frames[0].cloud.time);
+  expect_pending_frames_as_read(dir / "h.pcap", opt, 1);
+}
+
+TEST(HesaiCapture, DamagedOrForeignPacketsAreCaught) {
+  Scratch dir;
+  const HesaiSpec s = hesai_spec(0x37);
+  CaptureOptions opt;
+  opt.sensor = "pandar64";
+  write_bytes(dir / "lost.pcap", hesai_capture(s, s.packets / 2));  // inside the full revolution
+  CaptureStats st;
+  EXPECT_TRUE(read_frames(dir / "lost.pcap", opt, &st).empty());
+  EXPECT_EQ(st.frames_incomplete, 3u);
+
+  // Damaged packets are skipped and counted, not fatal.
+  PcapBuilder b;
+  for (int p = 0; p < s.packets; ++p) {
+    std::string pkt = hesai_packet(s, p);
+    if (p == 3) pkt.resize(1000);
+    if (p == 4) pkt[1186] = 0x10;  // unknown return mode
+    if (p == 5) pkt[0] = 0;        // no start of packet
+    if (p == 6) pkt[2] = 40;       // 40 channels: another model
+    b.datagram(pkt, 2368, 1);
+  }
+  write_bytes(dir / "damaged.pcap", b.bytes);
+  read_frames(dir / "damaged.pcap", opt, &st);
+  EXPECT_EQ(st.packets_skipped, 4u);
+  EXPECT_EQ(st.frames_complete, 1u);  // the damage is before the full revolution
+
+  // A Velodyne capture read as a Pandar64, and the reverse: errors naming the file.
+  write_bytes(dir / "v.pcap", velodyne_capture(velo_spec(VelodyneModel::Vlp16, 0x37)));
+  expect_error([&] { read_frames(dir / "v.pcap", opt); }, dir / "v.pcap",
+               "no usable Pandar64 packet among the");
+  expect_error([&] { read_frames(dir / "v.pcap", opt); }, dir / "v.pcap", "(one of 1206 bytes was seen)");
+  write_bytes(dir / "h.pcap", hesai_capture(s));
+  opt.sensor = "vlp16";
+  expect_error([&] { read_frames(dir / "h.pcap", opt); }, dir / "h.pcap", "none is a 1206-byte data packet");
+  opt.sensor = "pandar40";
+  EXPECT_THROW(read_frames(dir / "h.pcap", opt), UsageError);
+}
+
+TEST(HesaiCalibration, AngleCorrectionFilesAndTheirErrors) {
+  Scratch dir;
+  std::string good = "Laser id,Elevation,Azimuth\n";
+  for (int ch = 1; ch <= 64; ++ch) good += std::to_string(ch) + "," + std::to_string(15 - ch * 0.6) + ",-1.042\n";
+  write_bytes(dir / "good.csv", good);
+  const HesaiCalibration c = read_hesai_calibration(dir / "good.csv");
+  ASSERT_EQ(c.elevation_deg.size(), 64u);
+  EXPECT_NEAR(c.elevation_deg[0], 14.4, 1e-9);
+  EXPECT_NEAR(c.azimuth_offset_deg[63], -1.042, 1e-9);
+  const HesaiCalibration d = hesai_default_calibration();
+  EXPECT_NEAR(d.elevation_deg[0], 14.882, 1e-4);  // channel 1: the top beam
+  EXPECT_NEAR(d.elevation_deg[63], -24.897, 1e-4);
+  EXPECT_NEAR(d.azimuth_offset_deg[8], 5.208, 1e-9);
+
+  auto bad = [&](const std::string& name, const std::string& text, const std::string& why) {
+    write_bytes(dir / name, text);
+    expect_error([&] { read_hesai_calibration(dir / name); }, dir / name, why);
+  };
+  bad("short.csv", good.substr(0, good.rfind("64,")), "needs 64 channels, got 63");
+  bad("twice.csv", good + "3,1.0,0.0\n", "channel 3 appears twice");
+  bad("far.csv", good.substr(0, good.rfind("64,")) + "65,1.0,0.0\n", "channel 65 is not 1-64");
+  bad("words.csv", good.substr(0, good.rfind("64,")) + "64,low,0.0\n", "is not `channel,elevation,azimuth`");
+  bad("steep.csv", good.substr(0, good.rfind("64,")) + "64,95,0.0\n", "channel 64: elevation outside [-90, 90]");
+  bad("turned.csv", good.substr(0, good.rfind("64,")) + "64,-20,400\n", "azimuth offset outside [-180, 180]");
+  expect_error([&] { read_hesai_calibration(dir / "none.csv"); }, dir / "none.csv", "");
 }

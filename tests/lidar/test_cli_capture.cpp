@@ -139,7 +139,7 @@ TEST(CliCapture, VelodyneToPoints) {
   for (int p = 0; p < s.packets; ++p) b.datagram(velodyne_packet(s, p), 2368, 1000);
   write_bytes(dir / "v.pcap", b.bytes);
   CaptureOptions o;
-  o.velodyne_sensor = "vlp16", o.echo = VelodyneReturn::Last;
+  o.sensor = "vlp16", o.echo = VelodyneReturn::Last;
   std::vector<CaptureFrame> frames;
   read_capture(dir / "v.pcap", o, [&](CaptureFrame& f) {
     frames.push_back(std::move(f));
@@ -153,6 +153,46 @@ TEST(CliCapture, VelodyneToPoints) {
   ASSERT_EQ(c.size(), frames[0].cloud.size());
   EXPECT_EQ(c.points.back().z, frames[0].cloud.points.back().z);
   EXPECT_EQ(c.time, frames[0].cloud.time);
+}
+
+TEST(CliCapture, HesaiToRangeImagesAndPointsAndUpsampled) {
+  Scratch dir;
+  HesaiSpec s;
+  s.mode = 0x39, s.start = 33000;
+  s.packets = (3000 + 36000 + 3000) / s.step / 3;
+  PcapBuilder b;
+  for (int p = 0; p < s.packets; ++p) b.datagram(hesai_packet(s, p), 2368, 1000);
+  write_bytes(dir / "h.pcap", b.bytes);
+  CaptureOptions o;
+  o.sensor = "pandar64", o.echo = VelodyneReturn::Last;
+  std::vector<CaptureFrame> frames;
+  read_capture(dir / "h.pcap", o, [&](CaptureFrame& f) {
+    frames.push_back(std::move(f));
+    return true;
+  });
+  ASSERT_EQ(frames.size(), 1u);
+  CliRun r = tulip_cli("convert " + (dir / "h.pcap") + " " + (dir / "h.pcd") + " --sensor pandar64 --return last");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const PointCloud c = read_scan(dir / "h.pcd");
+  ASSERT_EQ(c.size(), frames[0].cloud.size());
+  EXPECT_EQ(c.ring, frames[0].cloud.ring);
+  EXPECT_EQ(c.time, frames[0].cloud.time);
+  r = tulip_cli("convert " + (dir / "h.pcap") + " " + (dir / "frames/") + " --sensor pandar64 --return last");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const RangeImage img = read_range_image(dir / "frames/000000.npy");
+  EXPECT_EQ(img.rows, 64);
+  EXPECT_EQ(img.cols, 1800);
+  EXPECT_EQ(img.range, frames[0].image.range);
+  // Its 64 rings are a full Pandar64 scan: the pandar64 profile places them by the ring field.
+  r = tulip_cli("convert " + (dir / "h.pcd") + " " + (dir / "p.npy") + " --profile pandar64");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(read_range_image(dir / "p.npy").rows, 64);
+  // A missing angle-correction file is named; nothing is written.
+  r = tulip_cli("convert " + (dir / "h.pcap") + " " + (dir / "none/") + " --sensor pandar64 --calibration " +
+                (dir / "angles.csv"));
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find(dir / "angles.csv"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir / "none"));
 }
 
 TEST(CliCapture, PrepareScansFromACaptureAndAFolder) {
