@@ -187,6 +187,16 @@ TEST(CliCapture, HesaiToRangeImagesAndPointsAndUpsampled) {
   r = tulip_cli("convert " + (dir / "h.pcd") + " " + (dir / "p.npy") + " --profile pandar64");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_EQ(read_range_image(dir / "p.npy").rows, 64);
+  // As a dataset (the pandar64 profile), and upsampled by the shipped KITTI model (every 4th ring kept).
+  r = tulip_cli("prepare scans --input " + (dir / "h.pcap") + " --sensor pandar64 --return last --profile pandar64 "
+                "--out " + (dir / "ds"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("prepared 1 frames"), std::string::npos) << r.out;
+  r = tulip_cli("upsample --input " + (dir / "h.pcap") + " --sensor pandar64 --return last --out " + (dir / "up") +
+                " --quiet");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("a full scan of 64 rings"), std::string::npos) << r.out;
+  EXPECT_GT(read_scan(dir / "up/000000.ply").size(), 10000u);
   // A missing angle-correction file is named; nothing is written.
   r = tulip_cli("convert " + (dir / "h.pcap") + " " + (dir / "none/") + " --sensor pandar64 --calibration " +
                 (dir / "angles.csv"));
