@@ -91,27 +91,22 @@ struct CaptureReader::Impl {
     });
   }
 
-  void open_velodyne() {
+  // A Velodyne or Hesai decoder on the data port, its revolutions queued
+  // with `make_frame` to make their points later.
+  template <class Decoder, class Options, class Revolution, class Frame>
+  std::unique_ptr<Decoder> spinning_decoder(Options o, Frame (*make_frame)(const Revolution&)) {
     port = opt.udp_port > 0 ? opt.udp_port : kDataPort;
-    velodyne = std::make_unique<VelodyneDecoder>(velodyne_options(opt), [this](VelodyneRevolution&& rev) {
+    return std::make_unique<Decoder>(std::move(o), [this, make_frame](Revolution&& rev) {
       const uint64_t index = rev.index;
-      ready.push_back({index, [r = std::move(rev)] {
-                         VelodyneFrame f = make_velodyne_frame(r);
+      ready.push_back({index, [r = std::move(rev), make_frame] {
+                         Frame f = make_frame(r);
                          return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
                        }});
     });
   }
 
-  void open_hesai() {
-    port = opt.udp_port > 0 ? opt.udp_port : kDataPort;
-    hesai = std::make_unique<HesaiDecoder>(hesai_options(opt), [this](HesaiRevolution&& rev) {
-      const uint64_t index = rev.index;
-      ready.push_back({index, [r = std::move(rev)] {
-                         HesaiFrame f = make_hesai_frame(r);
-                         return CaptureFrame{f.index, f.capture_time_ns, std::move(f.cloud), std::move(f.image)};
-                       }});
-    });
-  }
+  void open_velodyne() { velodyne = spinning_decoder<VelodyneDecoder>(velodyne_options(opt), make_velodyne_frame); }
+  void open_hesai() { hesai = spinning_decoder<HesaiDecoder>(hesai_options(opt), make_hesai_frame); }
 
   // Datagrams into the decoder until a frame is complete or the file ends.
   void pump() {
