@@ -13,7 +13,7 @@
 #include "infer/shipped_models.h"
 #include "infer/upsampler.h"
 #include "lidar/formats/capture.h"
-#include "lidar/formats/velodyne.h"
+#include "lidar/formats/spinning.h"
 #include "lidar/projection.h"
 #include "lidar/rings.h"
 #include "lidar/scan_io.h"
@@ -240,7 +240,7 @@ class PyCapture {
     o.ouster_metadata = meta.value_or("");
     o.sensor = sensor.value_or("");
     o.sensor_calibration = calibration.value_or("");
-    o.echo = velodyne_return_from_name(echo, "echo");
+    o.echo = echo_from_name(echo, "echo");
     o.image_cols = cols, o.image = image, o.udp_port = port;
     reader_ = std::make_unique<CaptureReader>(path, o);
   }

@@ -5,7 +5,7 @@
 #include <iostream>
 
 #include "lidar/formats/capture.h"
-#include "lidar/formats/velodyne.h"
+#include "lidar/formats/spinning.h"
 #include "util/error.h"
 #include "util/stop_signal.h"
 
@@ -126,7 +126,7 @@ CaptureOptions capture_options(const CaptureConvertArgs& a, const std::string& i
   if (!is_capture_path(in))
     throw UsageError("--meta / --sensor apply to .pcap / .pcapng captures, not " + in);
   CaptureOptions o;
-  o.echo = velodyne_return_from_name(a.echo, "--return");
+  o.echo = echo_from_name(a.echo, "--return");
   if (!a.calibration.empty() && a.sensor.empty()) throw UsageError("--calibration is for Velodyne and Hesai captures (--sensor)");
   o.ouster_metadata = a.meta, o.sensor = a.sensor, o.sensor_calibration = a.calibration;
   o.image_cols = cols, o.udp_port = a.port;

@@ -21,7 +21,7 @@ struct CaptureOptions {
   std::string sensor;              // or a Velodyne (vlp16, vlp32c, hdl32, hdl64) or Hesai (pandar64) one
   std::string sensor_calibration;  // optional: a Velodyne per-laser table (JSON, see velodyne.h) or
                                    // a Hesai angle-correction CSV (hesai.h)
-  VelodyneReturn echo = VelodyneReturn::Strongest;
+  Echo echo = Echo::Strongest;
   int image_cols = 0;              // Velodyne / Hesai range-image width (0: the model's default)
   bool image = true;               // Velodyne / Hesai: false = clouds only, CaptureFrame::image empty
   int udp_port = 0;                // 0: the metadata's lidar port (Ouster) or 2368 (Velodyne, Hesai)

@@ -1,7 +1,6 @@
 // Hesai Pandar64 point cloud packets -> revolutions.
 #include "lidar/formats/hesai.h"
 
-#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -132,15 +131,14 @@ void HesaiDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture_ti
   bool copied = false;
   for (int b = 0; b < kBlocks; ++b) {
     // Dual return: the odd-numbered block of a pair (the manual counts from 1) holds the last return.
-    if (dual && (b % 2 == 0) != (tables_->opt.echo == VelodyneReturn::Last)) continue;
+    if (dual && (b % 2 == 0) != (tables_->opt.echo == Echo::Last)) continue;
     const uint8_t* blk = d + kHeaderBytes + b * kBlockBytes;
     const double az = le16(blk);
     if (az >= 36000) {
       ++stats_.blocks_bad;
       continue;
     }
-    const bool starts = !active_ || turn_.wraps(az);
-    advance(az, capture_time_ns);
+    const bool starts = advance(az, capture_time_ns);
     if (starts || !copied) {  // the packet's first block in this frame
       frame_.packets.insert(frame_.packets.end(), d, d + size);
       copied = true;
@@ -152,10 +150,12 @@ void HesaiDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture_ti
   }
 }
 
-// Tracks coverage and starts a new frame where the azimuth wraps.
-void HesaiDecoder::advance(double az, uint64_t capture_time_ns) {
+// Tracks coverage and starts a new frame where the azimuth wraps; true
+// when this block starts one.
+bool HesaiDecoder::advance(double az, uint64_t capture_time_ns) {
   if (active_ && turn_.wraps(az)) end_frame();
-  if (!active_) {
+  const bool starts = !active_;
+  if (starts) {
     active_ = true;
     frame_ = HesaiRevolution{};
     frame_.index = next_index_++;
@@ -164,6 +164,7 @@ void HesaiDecoder::advance(double az, uint64_t capture_time_ns) {
     turn_.start(az);
   }
   turn_.add(az);
+  return starts;
 }
 
 void HesaiDecoder::end_frame() {

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "lidar/formats/velodyne.h"  // VelodyneReturn: which echo of a dual-return packet
+#include "lidar/formats/spinning.h"
 #include "lidar/point_cloud.h"
 
 namespace tulip {
@@ -31,7 +31,7 @@ HesaiCalibration hesai_default_calibration();
 HesaiCalibration read_hesai_calibration(const std::string& path);
 
 struct HesaiOptions {
-  VelodyneReturn echo = VelodyneReturn::Strongest;
+  Echo echo = Echo::Strongest;
   HesaiCalibration calibration;  // empty: the manual's
   int image_cols = 0;            // range image width; 0: 1800 (0.2 deg, the 10 Hz resolution)
   bool image = true;             // false: clouds only
@@ -102,7 +102,7 @@ class HesaiDecoder {
 
  private:
   bool packet_ok(const uint8_t* data, size_t size);
-  void advance(double azimuth_cdeg, uint64_t capture_time_ns);
+  bool advance(double azimuth_cdeg, uint64_t capture_time_ns);
   void end_frame();
 
   std::shared_ptr<const HesaiTables> tables_;

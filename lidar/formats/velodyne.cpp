@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
-#include <numeric>
 
 #include "lidar/fast_angles.h"
 #include "util/atomic_file.h"
@@ -110,12 +109,6 @@ VelodyneModel velodyne_model_from_name(const std::string& name) {
   if (name == "hdl32" || name == "hdl32e") return VelodyneModel::Hdl32e;
   if (name == "hdl64" || name == "hdl64e") return VelodyneModel::Hdl64e;
   throw UsageError("unknown capture sensor '" + name + "' (expected vlp16, vlp32c, hdl32, hdl64 or pandar64)");
-}
-
-VelodyneReturn velodyne_return_from_name(const std::string& name, const std::string& option) {
-  if (name == "strongest") return VelodyneReturn::Strongest;
-  if (name == "last") return VelodyneReturn::Last;
-  throw UsageError(option + " must be strongest or last, not '" + name + "'");
 }
 
 const char* velodyne_model_name(VelodyneModel m) {
@@ -236,7 +229,7 @@ void VelodyneDecoder::add_packet(const uint8_t* d, size_t size, uint64_t capture
       ++stats_.blocks_bad;
       continue;
     }
-    if (dual && (b % 2 == 1) != (opt.echo == VelodyneReturn::Strongest)) continue;
+    if (dual && (b % 2 == 1) != (opt.echo == Echo::Strongest)) continue;
     const int firing = dual || opt.model == VelodyneModel::Hdl64e ? b / 2 : b;
     if (ng == 0 || g[ng - 1].firing != firing) g[ng++] = Group{firing, 0, {}, {}, double(az), 0, firing * s.block_us};
     Group& cur = g[ng - 1];
@@ -396,24 +389,6 @@ void FrameMaker::add(const VelodyneFiring& f) {
 }
 
 }  // namespace
-
-std::vector<int> rings_by_elevation(const std::vector<double>& elev) {
-  std::vector<int> order(elev.size()), ring(elev.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return elev[size_t(a)] < elev[size_t(b)]; });
-  for (size_t r = 0; r < order.size(); ++r) ring[size_t(order[r])] = int(r);
-  return ring;
-}
-
-// A hair of tolerance in the column: azimuths on a bin edge (common, steps
-// divide 360) all fall forward.
-void place_in_image(RangeImage& image, int ring, double az, float dist, float refl) {
-  const int cols = image.cols;
-  const int col = std::min(cols - 1, int(mod360(az + 180.0) / 360.0 * cols + 1e-6));
-  const size_t at = size_t(image.rows - 1 - ring) * size_t(cols) + size_t(col);
-  float& r = image.range[at];
-  if (r == 0 || dist < r) r = dist, image.intensity[at] = refl;
-}
 
 VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev) { return FrameMaker(rev).take(); }
 

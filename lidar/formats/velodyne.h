@@ -1,7 +1,6 @@
 // Velodyne VLP-16, VLP-32C, HDL-32E and HDL-64E 1206-byte data packets into
 // frames (one revolution each), from the sensors' user manuals.
 #pragma once
-#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -9,18 +8,15 @@
 #include <string>
 #include <vector>
 
+#include "lidar/formats/spinning.h"
 #include "lidar/point_cloud.h"
 
 namespace tulip {
 
 enum class VelodyneModel { Vlp16, Vlp32c, Hdl32e, Hdl64e };
-enum class VelodyneReturn { Strongest, Last };  // which echo of a dual-return packet to keep
 
 // "vlp16", "vlp32c", "hdl32" (or "hdl32e"), "hdl64" (or "hdl64e"); UsageError otherwise.
 VelodyneModel velodyne_model_from_name(const std::string& name);
-// "strongest" or "last"; otherwise a UsageError naming `option`, the setting
-// it was given as.
-VelodyneReturn velodyne_return_from_name(const std::string& name, const std::string& option);
 const char* velodyne_model_name(VelodyneModel m);
 int velodyne_lasers(VelodyneModel m);
 
@@ -44,7 +40,7 @@ VelodyneCalibration read_velodyne_calibration(const std::string& path, VelodyneM
 
 struct VelodyneOptions {
   VelodyneModel model = VelodyneModel::Vlp16;
-  VelodyneReturn echo = VelodyneReturn::Strongest;
+  Echo echo = Echo::Strongest;
   VelodyneCalibration calibration;  // empty elevation_deg: the model's default
   int image_cols = 0;               // range image width; 0: 1800 for VLP, 2048 for HDL
   bool image = true;                // false: clouds only (the image is a pass more per point)
@@ -106,27 +102,6 @@ struct VelodyneRevolution {
 };
 
 VelodyneFrame make_velodyne_frame(const VelodyneRevolution& rev);
-
-// What Velodyne and Hesai frames share: the turn their firings make (a frame
-// ends where the azimuth, in centidegrees, wraps past 0; it is complete
-// with at least 360 firings covering 0..360 deg and no gap wider than 4 of
-// their steps)...
-struct TurnCoverage {
-  double first = 0, last = 0, max_gap = 0;
-  bool wraps(double az) const { return az < last - 18000; }
-  void start(double az) { first = last = az, max_gap = 0; }
-  void add(double az) { max_gap = std::max(max_gap, az - last), last = az; }
-  bool complete(size_t firings) const {
-    const double thr = firings ? 4 * 36000.0 / double(firings) : 0;
-    return firings >= 360 && first <= thr && last >= 36000 - thr && max_gap <= thr;
-  }
-};
-// ...each laser's ring, its rank by elevation (0 = lowest; ties keep laser order)...
-std::vector<int> rings_by_elevation(const std::vector<double>& elevation_deg);
-// ...and a return placed in the frame's image: row = rows - 1 - ring, the
-// column its azimuth's bin (clockwise from forward, degrees; the rear at
-// column 0), the nearer return keeping a shared pixel.
-void place_in_image(RangeImage& image, int ring, double azimuth_deg, float dist, float refl);
 
 // Splits the packet stream into revolutions where the azimuth wraps past 0.
 // A frame is complete when its firings cover 0..360 deg with no gap wider

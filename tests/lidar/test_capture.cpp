@@ -470,7 +470,7 @@ double channel_us(VelodyneModel m, int ch) {
 }
 
 // The points of each revolution, straight from the generator's firings.
-std::vector<std::vector<ExpectedPoint>> expected_revolutions(const VeloSpec& s, VelodyneReturn echo) {
+std::vector<std::vector<ExpectedPoint>> expected_revolutions(const VeloSpec& s, Echo echo) {
   const VelodyneCalibration cal = velodyne_default_calibration(s.model);
   const bool vlp16 = s.model == VelodyneModel::Vlp16, dual = s.mode == 0x39;
   const int fpp = velo_firings_per_packet(s), lasers = velodyne_lasers(s.model);
@@ -483,7 +483,7 @@ std::vector<std::vector<ExpectedPoint>> expected_revolutions(const VeloSpec& s, 
   double prev = -1;
   for (int p = 0; p < s.packets; ++p)
     for (int b = 0; b < 12; ++b) {
-      if (dual && (b % 2 == 1) != (echo == VelodyneReturn::Strongest)) continue;
+      if (dual && (b % 2 == 1) != (echo == Echo::Strongest)) continue;
       const int f_in = fpp == 6 ? b / 2 : b, firing = p * fpp + f_in;
       const bool lower = s.model == VelodyneModel::Hdl64e && b % 2 == 1;
       const double A = velo_azimuth(s, firing);
@@ -575,16 +575,16 @@ TEST(VelodyneCapture, EveryModelAndReturnModeDecodesExactly) {
   struct Case {
     VelodyneModel model;
     uint8_t mode;
-    VelodyneReturn echo;
+    Echo echo;
   };
   std::vector<Case> cases;
   for (VelodyneModel m : {VelodyneModel::Vlp16, VelodyneModel::Vlp32c, VelodyneModel::Hdl32e}) {
-    cases.push_back({m, 0x37, VelodyneReturn::Strongest});
-    cases.push_back({m, 0x38, VelodyneReturn::Strongest});
-    cases.push_back({m, 0x39, VelodyneReturn::Strongest});
-    cases.push_back({m, 0x39, VelodyneReturn::Last});
+    cases.push_back({m, 0x37, Echo::Strongest});
+    cases.push_back({m, 0x38, Echo::Strongest});
+    cases.push_back({m, 0x39, Echo::Strongest});
+    cases.push_back({m, 0x39, Echo::Last});
   }
-  cases.push_back({VelodyneModel::Hdl64e, 0x37, VelodyneReturn::Strongest});
+  cases.push_back({VelodyneModel::Hdl64e, 0x37, Echo::Strongest});
   for (const Case& c : cases) {
     SCOPED_TRACE(std::string(velodyne_model_name(c.model)) + " mode " + std::to_string(c.mode) + " echo " +
                  std::to_string(int(c.echo)));
@@ -761,7 +761,7 @@ namespace {
 
 // Each revolution's points from the generator's rounds and the manual's
 // formulas (x right / y forward there; x forward / y left here).
-std::vector<std::vector<ExpectedPoint>> expected_hesai(const HesaiSpec& s, VelodyneReturn echo,
+std::vector<std::vector<ExpectedPoint>> expected_hesai(const HesaiSpec& s, Echo echo,
                                                        const HesaiCalibration& cal) {
   const double pi = 3.14159265358979323846;
   const bool dual = s.mode == 0x39;
@@ -770,7 +770,7 @@ std::vector<std::vector<ExpectedPoint>> expected_hesai(const HesaiSpec& s, Velod
   double prev = -1;
   for (int p = 0; p < s.packets; ++p)
     for (int b = 0; b < 6; ++b) {
-      if (dual && (b % 2 == 1) != (echo == VelodyneReturn::Strongest)) continue;
+      if (dual && (b % 2 == 1) != (echo == Echo::Strongest)) continue;
       const int in_packet = dual ? b / 2 : b, round = p * rounds + in_packet;
       const int A = hesai_azimuth(s, round);
       if (prev >= 0 && A < prev - 18000) revs.emplace_back();
@@ -810,11 +810,11 @@ TEST(HesaiCapture, EveryReturnModeDecodesExactly) {
   Scratch dir;
   struct Case {
     uint8_t mode;
-    VelodyneReturn echo;
+    Echo echo;
     bool sequence;
   };
-  for (const Case& c : {Case{0x37, VelodyneReturn::Strongest, false}, Case{0x38, VelodyneReturn::Strongest, true},
-                        Case{0x39, VelodyneReturn::Strongest, false}, Case{0x39, VelodyneReturn::Last, true}}) {
+  for (const Case& c : {Case{0x37, Echo::Strongest, false}, Case{0x38, Echo::Strongest, true},
+                        Case{0x39, Echo::Strongest, false}, Case{0x39, Echo::Last, true}}) {
     SCOPED_TRACE("mode " + std::to_string(c.mode) + " echo " + std::to_string(int(c.echo)));
     HesaiSpec s = hesai_spec(c.mode);
     s.sequence = c.sequence;
@@ -856,7 +856,7 @@ TEST(HesaiCapture, AngleCorrectionFileMovesThePoints) {
   opt.sensor_calibration = dir / "angles.csv";
   const auto frames = read_frames(dir / "h.pcap", opt);
   ASSERT_EQ(frames.size(), 1u);
-  expect_points(frames[0], expected_hesai(s, VelodyneReturn::Strongest, cal)[1]);
+  expect_points(frames[0], expected_hesai(s, Echo::Strongest, cal)[1]);
   opt.image = false;  // clouds only: the same points
   const auto clouds = read_frames(dir / "h.pcap", opt);
   ASSERT_EQ(clouds.size(), 1u);

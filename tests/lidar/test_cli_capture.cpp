@@ -139,7 +139,7 @@ TEST(CliCapture, VelodyneToPoints) {
   for (int p = 0; p < s.packets; ++p) b.datagram(velodyne_packet(s, p), 2368, 1000);
   write_bytes(dir / "v.pcap", b.bytes);
   CaptureOptions o;
-  o.sensor = "vlp16", o.echo = VelodyneReturn::Last;
+  o.sensor = "vlp16", o.echo = Echo::Last;
   std::vector<CaptureFrame> frames;
   read_capture(dir / "v.pcap", o, [&](CaptureFrame& f) {
     frames.push_back(std::move(f));
@@ -164,7 +164,7 @@ TEST(CliCapture, HesaiToRangeImagesAndPointsAndUpsampled) {
   for (int p = 0; p < s.packets; ++p) b.datagram(hesai_packet(s, p), 2368, 1000);
   write_bytes(dir / "h.pcap", b.bytes);
   CaptureOptions o;
-  o.sensor = "pandar64", o.echo = VelodyneReturn::Last;
+  o.sensor = "pandar64", o.echo = Echo::Last;
   std::vector<CaptureFrame> frames;
   read_capture(dir / "h.pcap", o, [&](CaptureFrame& f) {
     frames.push_back(std::move(f));
